@@ -1,0 +1,1 @@
+"""Controller definitions (published, PI, damping, mu), the LTI stepping kernel and the mu design toolchain."""

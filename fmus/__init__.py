@@ -1,0 +1,1 @@
+"""FMU sources (one pythonfmu slave per component) and the builder of FMUs and SSP files."""
