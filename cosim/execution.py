@@ -1,0 +1,592 @@
+"""The execution: owns one FMU instance per component (FMPy ``FMU2Slave``), the signal bus and the clock.
+
+Each component is instantiated once per :class:`Execution` and reused across runs through ``fmi2Reset`` (or, if
+an FMU refuses to reset, freed and instantiated again). Life-cycle calls go through FMPy's ``FMU2Slave``; the
+per-step calls (``fmi2SetReal``, ``fmi2DoStep``, ``fmi2GetReal``) go straight to the FMU's C entry points with
+value references resolved once and every value kept in one preallocated :mod:`array` (the *bus*), whose memory
+the FMU reads and writes directly: no Python list is built on the hot path.
+
+Bus layout: per simulator, a contiguous block of the outputs the master reads (connected or observed) followed
+by a contiguous block of its connected inputs; a connection is a copy ``bus[input] = factor*bus[output]+offset``.
+Real values live in ``bus`` (``array('d')``); Integer and Boolean values in ``ibus`` (``array('i')``).
+
+How a macro step is taken is the algorithm's business (:mod:`cosim.algorithms`); what is recorded is the
+observers' (:mod:`cosim.observers`); what is injected before the start is the manipulators'
+(:mod:`cosim.manipulators`). All times are in seconds.
+"""
+from __future__ import annotations
+
+import array
+import atexit
+import ctypes
+import math
+import shutil
+import tempfile
+from dataclasses import dataclass
+from functools import partial
+from pathlib import Path
+from typing import Iterable, Mapping, Sequence
+
+from cosim.errors import CosimError
+from cosim.structure import System, coerce_value
+
+STATUS = ("OK", "warning", "discard", "error", "fatal", "pending")
+_ERROR = 1  # statuses above fmi2Warning are failures
+
+_extract_root: Path | None = None
+_extracted: dict[tuple[str, int, int], Path] = {}
+
+
+def _unzip(fmu_path: Path) -> Path:
+    """Extract an FMU once per process (keyed by path, size and mtime) into a private temporary folder."""
+    global _extract_root
+    from fmpy import extract
+
+    st = fmu_path.stat()
+    key = (str(fmu_path.resolve()), st.st_size, st.st_mtime_ns)
+    if key not in _extracted:
+        if _extract_root is None:
+            _extract_root = Path(tempfile.mkdtemp(prefix="upfc-cosim-fmu-"))
+            atexit.register(shutil.rmtree, _extract_root, True)
+        target = Path(tempfile.mkdtemp(prefix=fmu_path.stem + "-", dir=_extract_root))
+        try:
+            extract(str(fmu_path), str(target))
+        except Exception as exc:
+            raise CosimError(f"{fmu_path}: cannot extract FMU: {' '.join(str(exc).split())}") from None
+        _extracted[key] = target
+    return _extracted[key]
+
+
+class _LogSink:
+    """Keeps the last messages an FMU instance logged (to quote them in errors)."""
+
+    def __init__(self):
+        self.messages: list[tuple[int, str]] = []
+
+    def __call__(self, env, instance, status, category, message):
+        text = message.decode("utf-8", "replace") if message else ""
+        self.messages.append((int(status), " ".join(text.split())))
+        del self.messages[:-20]
+
+    def last_problem(self) -> str | None:
+        for status, text in reversed(self.messages):
+            if status >= 1 and text:
+                return text
+        return None
+
+
+class Simulator:
+    """One FMU instance (a slot): FMPy ``FMU2Slave`` for the life cycle plus raw entry points for the hot path.
+
+    Attributes set by :class:`Execution` for the algorithms: ``set_inputs()`` and ``get_outputs()`` (no-argument
+    callables returning the FMI status), ``do_step(c, t, h, flag)`` with ``c = self.c``, ``pushes`` (the bus
+    copies this simulator's outputs feed), ``inputs`` / ``outputs`` (bus index ranges).
+    """
+
+    def __init__(self, name: str, system: System):
+        from fmpy.fmi2 import FMU2Slave, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE, \
+            fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE
+        from fmpy import calloc, free
+
+        self.name = name
+        self.system = system
+        self.interface = system.interfaces[name]
+        self.fmu_path = self.interface.path
+        self.label = f"component '{name}' ({self.fmu_path.name})"
+        unzip_dir = _unzip(self.fmu_path)
+        try:
+            self.fmu = FMU2Slave(guid=self.interface.guid, unzipDirectory=str(unzip_dir),
+                                 modelIdentifier=self.interface.model_identifier, instanceName=name)
+        except Exception as exc:
+            raise CosimError(f"{system.file}: {self.label}: cannot load the FMU: {' '.join(str(exc).split())}") \
+                from None
+        self.log = _LogSink()
+        callbacks = fmi2CallbackFunctions()
+        callbacks.logger = fmi2CallbackLoggerTYPE(self.log)
+        callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+        callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+        try:
+            from fmpy.logging import addLoggerProxy
+
+            addLoggerProxy(ctypes.byref(callbacks))
+        except Exception:
+            pass
+        self._callbacks = callbacks
+        # Fresh function objects without argtypes: ctypes then passes our preallocated objects unconverted.
+        lib = ctypes.CDLL(self.fmu.dll._name)
+        self._lib = lib
+        self._fn = {name: getattr(lib, name) for name in (
+            "fmi2SetReal", "fmi2GetReal", "fmi2SetInteger", "fmi2GetInteger", "fmi2SetBoolean", "fmi2GetBoolean",
+            "fmi2DoStep", "fmi2GetFMUstate", "fmi2SetFMUstate", "fmi2FreeFMUstate")}
+        self.do_step = self._fn["fmi2DoStep"]
+        self.c: ctypes.c_void_p | None = None
+        self.state = "new"  # new, instantiated, initialized, running, terminated, failed, fatal
+        self._instantiate()
+
+    # ---- life cycle -------------------------------------------------------------------------------------------
+    def _instantiate(self) -> None:
+        try:
+            self.fmu.instantiate(callbacks=self._callbacks, loggingOn=False)
+        except Exception as exc:
+            raise CosimError(self._message("fmi2Instantiate", detail=str(exc))) from None
+        self.c = ctypes.c_void_p(self.fmu.component)
+        self.state = "instantiated"
+
+    def prepare(self) -> None:
+        """Bring the instance back to the instantiated state: reset it if it has run, else leave it."""
+        if self.state == "instantiated":
+            return
+        if self.state == "fatal":
+            raise CosimError(self._message("fmi2Reset", detail="the FMU reported a fatal error earlier; "
+                                                               "start a new execution"))
+        try:
+            self.fmu.reset()
+            self.state = "instantiated"
+            self.log.messages.clear()
+            return
+        except Exception:
+            pass
+        try:  # the FMU does not reset: start over with a new instance
+            self.fmu.freeInstance()
+        except Exception:
+            pass
+        self._instantiate()
+
+    def setup(self, start: float, stop: float) -> None:
+        self._checked("fmi2SetupExperiment", lambda: self.fmu.setupExperiment(startTime=start, stopTime=stop))
+
+    def enter_initialization(self) -> None:
+        self._checked("fmi2EnterInitializationMode", self.fmu.enterInitializationMode)
+
+    def exit_initialization(self) -> None:
+        self._checked("fmi2ExitInitializationMode", self.fmu.exitInitializationMode)
+        self.state = "running"
+
+    def terminate(self) -> None:
+        if self.state == "running":
+            self._checked("fmi2Terminate", self.fmu.terminate)
+            self.state = "terminated"
+
+    def free(self) -> None:
+        if self.state in ("new", "fatal"):
+            return
+        try:
+            if self.state == "running":
+                self.fmu.terminate()
+        except Exception:
+            pass
+        try:
+            self.fmu.freeInstance()
+        except Exception:
+            pass
+        self.state = "new"
+        try:
+            self.fmu.freeLibrary()
+        except Exception:
+            pass
+
+    def _checked(self, function: str, call) -> None:
+        try:
+            call()
+        except Exception as exc:
+            self.state = "failed"
+            raise CosimError(self._message(function, detail=str(exc))) from None
+
+    # ---- typed values (slow path: parameters, start values, single reads) ------------------------------------
+    def set_value(self, variable: str, value, where: str) -> None:
+        """Give ``variable`` a value (typed by the model description)."""
+        v = self.system.variable(self.name, variable)
+        value = coerce_value(value, v.type, where)
+        vr = [v.value_reference]
+        setter = {"Real": self.fmu.setReal, "Integer": self.fmu.setInteger, "Enumeration": self.fmu.setInteger,
+                  "Boolean": self.fmu.setBoolean, "String": self.fmu.setString}[v.type]
+        try:
+            setter(vr, [value.encode("utf-8") if v.type == "String" else value])
+        except Exception as exc:
+            self.state = "failed"
+            raise CosimError(self._message(f"fmi2Set{v.type}", variable=variable, detail=str(exc))) from None
+
+    def get_value(self, variable: str):
+        v = self.system.variable(self.name, variable)
+        getter = {"Real": self.fmu.getReal, "Integer": self.fmu.getInteger, "Enumeration": self.fmu.getInteger,
+                  "Boolean": self.fmu.getBoolean, "String": self.fmu.getString}[v.type]
+        try:
+            return getter([v.value_reference])[0]
+        except Exception as exc:
+            raise CosimError(self._message(f"fmi2Get{v.type}", variable=variable, detail=str(exc))) from None
+
+    # ---- state (rollback) ------------------------------------------------------------------------------------
+    def get_state(self) -> ctypes.c_void_p:
+        state = ctypes.c_void_p()
+        status = self._fn["fmi2GetFMUstate"](self.c, ctypes.byref(state))
+        if status > _ERROR:
+            raise CosimError(self._message("fmi2GetFMUstate", status))
+        return state
+
+    def set_state(self, state: ctypes.c_void_p) -> None:
+        status = self._fn["fmi2SetFMUstate"](self.c, state)
+        if status > _ERROR:
+            raise CosimError(self._message("fmi2SetFMUstate", status))
+
+    def free_state(self, state: ctypes.c_void_p) -> None:
+        if state:
+            self._fn["fmi2FreeFMUstate"](self.c, ctypes.byref(state))
+
+    # ---- messages --------------------------------------------------------------------------------------------
+    def _message(self, function: str, status: int | None = None, t: float | None = None,
+                 variable: str | None = None, detail: str | None = None) -> str:
+        parts = [f"{self.system.file}: {self.label}"]
+        if variable:
+            parts[0] += f", variable '{variable}'"
+        what = f"{function} failed"
+        if status is not None:
+            what += f" with status {STATUS[status] if 0 <= status < len(STATUS) else status}"
+        if t is not None:
+            what += f" at t = {t:.6g} s"
+        parts.append(what)
+        reason = self.log.last_problem() or (" ".join(detail.split()) if detail else None)
+        if reason:
+            parts.append(reason)
+        return ": ".join(parts)
+
+    def failure(self, function: str, status: int, t: float, variable: str | None = None) -> CosimError:
+        """The CosimError for a failed hot-path call (and remember the instance needs a reset or more)."""
+        self.state = "fatal" if status == 4 else "failed"
+        return CosimError(self._message(function, status, t, variable))
+
+
+class Clock:
+    """Communication points t_n = (start_ns + n * step_ns) / 1e9 s, counted in integer nanoseconds.
+
+    Times are exact decimals (no accumulated rounding; the same doubles libcosim passes its FMUs). The step must
+    be a whole number of nanoseconds and the run length a whole number of steps.
+    """
+
+    def __init__(self, start: float, step: float, stop: float, where: str):
+        self.start_ns = _nanoseconds(start, "start time", where)
+        self.step_ns = _nanoseconds(step, "step", where)
+        self.stop_ns = _nanoseconds(stop, "stop time", where)
+        if self.step_ns <= 0:
+            raise CosimError(f"{where}: the step must be positive, got {step!r} s")
+        if self.stop_ns <= self.start_ns:
+            raise CosimError(f"{where}: the stop time {stop:g} s must be after the start time {start:g} s")
+        length = self.stop_ns - self.start_ns
+        if length % self.step_ns:
+            raise CosimError(f"{where}: the stop time {stop:g} s is not a whole number of steps of {step:g} s "
+                             f"after the start time {start:g} s ({length / self.step_ns:.6g} steps)")
+        self.steps = length // self.step_ns
+        self.start, self.step, self.stop = self(0), self.step_ns / 1e9, stop
+
+    def __call__(self, n: int) -> float:
+        return (self.start_ns + n * self.step_ns) / 1e9
+
+
+def _nanoseconds(value: float, what: str, where: str) -> int:
+    try:
+        value = float(value)
+    except (TypeError, ValueError):
+        raise CosimError(f"{where}: the {what} must be a number, got {value!r}") from None
+    if not math.isfinite(value):
+        raise CosimError(f"{where}: the {what} must be finite, got {value!r}")
+    ns = round(value * 1e9)
+    if abs(ns / 1e9 - value) > 1e-12 * max(1.0, abs(value)):
+        raise CosimError(f"{where}: the {what} {value!r} s is not a whole number of nanoseconds")
+    return ns
+
+
+@dataclass(frozen=True)
+class Slot:
+    """Where one variable's current value lives: ``bus`` is ``"real"`` or ``"int"``, ``index`` into it."""
+
+    component: str
+    variable: str
+    type: str
+    bus: str
+    index: int
+    causality: str
+
+
+class Execution:
+    """The simulators of one :class:`~cosim.structure.System`, their bus, and the run loop.
+
+    ``observe`` names extra variables (``"instance.variable"``, outputs or locals) the bus must carry for
+    observers; connected inputs and outputs are always on it. One Execution can :meth:`run` many times; each run
+    resets the instances instead of loading the FMUs again.
+    """
+
+    def __init__(self, system: System, observe: Iterable[str] = ()):
+        self.system = system
+        self.simulators: dict[str, Simulator] = {}
+        try:
+            for name in system.component_names:
+                self.simulators[name] = Simulator(name, system)
+        except BaseException:
+            self.close()
+            raise
+        self._layout(tuple(observe))
+        self.time = 0.0
+        self.step_count = 0
+
+    # ---- bus -------------------------------------------------------------------------------------------------
+    def _layout(self, observe: Sequence[str]) -> None:
+        system = self.system
+        wanted_outputs: dict[str, list[str]] = {n: [] for n in self.simulators}
+        inputs: dict[str, list[str]] = {n: [] for n in self.simulators}
+        for conn in system.connections:
+            if conn.start_connector not in wanted_outputs[conn.start_element]:
+                wanted_outputs[conn.start_element].append(conn.start_connector)
+            inputs[conn.end_element].append(conn.end_connector)
+        for q in observe:
+            comp, v = system.resolve(q)
+            if v.causality == "input":
+                if v.name not in inputs[comp]:  # an unconnected input: read it back as an output-like value
+                    wanted_outputs[comp].append(v.name)
+            elif v.name not in wanted_outputs[comp]:
+                if v.type not in ("Real", "Integer", "Boolean", "Enumeration"):
+                    raise CosimError(f"{system.file}: cannot observe {q}: type {v.type} is not supported")
+                wanted_outputs[comp].append(v.name)
+
+        self.slots: dict[str, Slot] = {}
+        real_n = int_n = 0
+        layout = {}
+        for name, sim in self.simulators.items():
+            groups = {}
+            for role, names in (("out", wanted_outputs[name]), ("in", inputs[name])):
+                for var_name in names:
+                    v = system.variable(name, var_name)
+                    kind = "real" if v.type == "Real" else "int"
+                    if kind == "real":
+                        index, real_n = real_n, real_n + 1
+                    else:
+                        index, int_n = int_n, int_n + 1
+                    self.slots[f"{name}.{var_name}"] = Slot(name, var_name, v.type, kind, index, v.causality)
+                    groups.setdefault((role, v.type if v.type != "Enumeration" else "Integer"), []).append(
+                        (v.value_reference, index))
+            layout[name] = groups
+        self.bus = array.array("d", [0.0]) * max(real_n, 1)
+        self.ibus = array.array("i", [0]) * max(int_n, 1)
+        real_base = self.bus.buffer_info()[0]
+        int_base = self.ibus.buffer_info()[0]
+
+        for name, sim in self.simulators.items():
+            setters, getters = [], []
+            sim.outputs = range(0)
+            sim.inputs = range(0)
+            for (role, type_name), entries in layout[name].items():
+                indices = [i for _, i in entries]
+                assert indices == list(range(indices[0], indices[0] + len(indices)))  # contiguous by construction
+                vrs = (ctypes.c_uint * len(entries))(*[vr for vr, _ in entries])
+                if type_name == "Real":
+                    ptr = ctypes.c_void_p(real_base + 8 * indices[0])
+                    if role == "out":
+                        sim.outputs = range(indices[0], indices[0] + len(indices))
+                else:
+                    ptr = ctypes.c_void_p(int_base + 4 * indices[0])
+                fn = sim._fn[("fmi2Set" if role == "in" else "fmi2Get") + type_name]
+                call = partial(fn, sim.c, vrs, len(entries), ptr)
+                call.fmi_function = fn.__name__
+                (setters if role == "in" else getters).append(call)
+                if role == "in" and type_name == "Real":
+                    sim.inputs = range(indices[0], indices[0] + len(indices))
+            sim.setters, sim.getters = setters, getters
+            sim.set_inputs = _combine(setters)
+            sim.get_outputs = _combine(getters)
+
+        # connections become bus copies, grouped by the simulator whose outputs feed them
+        for sim in self.simulators.values():
+            sim.pushes, sim.int_pushes, sim.scaled_pushes = [], [], []
+        self.consumers: dict[str, set[str]] = {n: set() for n in self.simulators}
+        for conn in system.connections:
+            src = self.slots[f"{conn.start_element}.{conn.start_connector}"]
+            dst = self.slots[f"{conn.end_element}.{conn.end_connector}"]
+            sim = self.simulators[conn.start_element]
+            self.consumers[conn.start_element].add(conn.end_element)
+            if src.bus == "int":
+                sim.int_pushes.append((dst.index, src.index))
+            elif (conn.factor, conn.offset) == (1.0, 0.0):
+                sim.pushes.append((dst.index, src.index))
+            else:
+                sim.scaled_pushes.append((dst.index, src.index, conn.factor, conn.offset))
+
+    def _rebind(self, sim: Simulator) -> None:
+        """Re-create the hot-path partials after a simulator got a new instance handle."""
+        for group in (sim.setters, sim.getters):
+            for k, call in enumerate(group):
+                group[k] = partial(call.func, sim.c, *call.args[1:])
+        sim.set_inputs = _combine(sim.setters)
+        sim.get_outputs = _combine(sim.getters)
+
+    def slot(self, qualified: str) -> Slot:
+        """Where ``"instance.variable"`` lives on the bus (it must be connected or observed)."""
+        try:
+            return self.slots[qualified]
+        except KeyError:
+            self.system.resolve(qualified)  # raises for unknown names
+            raise CosimError(f"{self.system.file}: {qualified} is not on the bus; observe it when creating the "
+                             f"execution") from None
+
+    def value(self, qualified: str):
+        """The current bus value of ``"instance.variable"``."""
+        s = self.slot(qualified)
+        return self.bus[s.index] if s.bus == "real" else self.ibus[s.index]
+
+    def push(self, sim: Simulator) -> None:
+        """Copy ``sim``'s outputs into the inputs they are connected to (on the bus only)."""
+        bus = self.bus
+        for d, s in sim.pushes:
+            bus[d] = bus[s]
+        for d, s, f, o in sim.scaled_pushes:
+            bus[d] = f * bus[s] + o
+        ibus = self.ibus
+        for d, s in sim.int_pushes:
+            ibus[d] = ibus[s]
+
+    def check_finite(self, sim: Simulator, t: float) -> None:
+        """Raise a CosimError naming the variable if ``sim``'s outputs on the bus are not all finite."""
+        bus = self.bus
+        for i in sim.outputs:
+            if not math.isfinite(bus[i]):
+                name = next(s.variable for s in self.slots.values() if s.bus == "real" and s.index == i)
+                sim.state = "failed"
+                raise CosimError(f"{self.system.file}: {sim.label}, variable '{name}': the FMU returned "
+                                 f"{bus[i]!r} at t = {t:.6g} s")
+
+    # ---- run ---------------------------------------------------------------------------------------------------
+    def initialize(self, start: float, stop: float, parameters: Mapping[str, object] | None = None) -> None:
+        """Reset (or keep) every instance, set up the experiment, apply the SSP's values then ``parameters``
+        (``{"instance.variable": value}``, the manipulators' overrides), and leave initialization mode."""
+        overrides: dict[str, dict[str, object]] = {n: {} for n in self.simulators}
+        for qualified, value in (parameters or {}).items():
+            comp, v = self.system.resolve(qualified)
+            overrides[comp][v.name] = self.system.check_settable(comp, v.name, value, "override")
+        for name, sim in self.simulators.items():
+            old = sim.c
+            sim.prepare()
+            if sim.c is not old:
+                self._rebind(sim)
+            sim.setup(start, stop)
+        for name, sim in self.simulators.items():
+            values = dict(self.system.start_values.get(name, {}))
+            values.update(overrides[name])
+            for var, value in values.items():
+                sim.set_value(var, value, f"{self.system.file}: {name}.{var}")
+            # unconnected inputs the SSP gives a value to are set above; connected inputs start from the bus
+            sim.enter_initialization()
+        for sim in self.simulators.values():
+            sim.exit_initialization()
+        self.time = start
+        self.step_count = 0
+
+    def read_all(self, t: float) -> None:
+        """Fetch every simulator's outputs (after initialization) and check them."""
+        for sim in self.simulators.values():
+            status = sim.get_outputs()
+            if status > _ERROR:
+                raise sim.failure("fmi2GetReal", status, t)
+            self.check_finite(sim, t)
+
+    def rates(self, clock: Clock, steps: Mapping[str, float] | None = None) -> dict[str, int]:
+        """Each component's communication step as a multiple of the base step: from ``steps`` (s, by component),
+        else the SSP's step-size hint, else 1. Every multiple must be a whole number that divides the run."""
+        rates = {}
+        where = str(self.system.file)
+        steps = dict(steps or {})
+        unknown = set(steps) - set(self.simulators)
+        if unknown:
+            raise CosimError(f"{where}: communication steps given for unknown components {sorted(unknown)}")
+        for name in self.simulators:
+            h = steps.get(name, self.system.component(name).step_size)
+            if h is None:
+                rates[name] = 1
+                continue
+            h_ns = _nanoseconds(h, f"communication step of '{name}'", where)
+            if h_ns <= 0 or h_ns % clock.step_ns:
+                raise CosimError(f"{where}: the communication step {h:g} s of '{name}' is not a whole multiple of "
+                                 f"the base step {clock.step:g} s")
+            m = h_ns // clock.step_ns
+            if clock.steps % m:
+                raise CosimError(f"{where}: the communication step {h:g} s of '{name}' does not divide the run "
+                                 f"from {clock.start:g} s to {clock.stop:g} s")
+            rates[name] = m
+        return rates
+
+    def run(self, algorithm, *, step: float, stop: float, start: float = 0.0,
+            steps: Mapping[str, float] | None = None, parameters: Mapping[str, object] | None = None,
+            observers: Sequence = ()) -> Clock:
+        """Initialize every instance and step ``algorithm`` from ``start`` to ``stop`` (s) with base ``step``.
+
+        ``steps`` gives components their own communication step (s, a multiple of ``step``); ``parameters``
+        overrides values on top of the SSP (``{"instance.variable": value}``). Observers are told about every
+        step and are finished also when the run fails; the failure is then raised as a one-line CosimError.
+        Returns the run's :class:`Clock`.
+        """
+        clock = Clock(start, step, stop, str(self.system.file))
+        rates = self.rates(clock, steps)
+        algorithm.bind(self, clock, rates)
+        self.clock = clock
+        self.initialize(clock.start, clock.stop, parameters)
+        error: BaseException | None = None
+        n = 0
+        started = []
+        try:
+            algorithm.initialize()
+            for obs in observers:
+                obs.start(self, clock)
+                started.append(obs)
+            notify = [obs.step_complete for obs in observers]
+            step_fn = algorithm.step
+            for n in range(clock.steps):
+                step_fn(n)
+                for f in notify:
+                    f(n + 1)
+            n = clock.steps
+        except BaseException as exc:
+            error = exc
+            raise
+        finally:
+            self.step_count = n
+            self.time = clock(n)
+            for obs in started:
+                obs.finish(n, error)
+            if error is None:
+                self.terminate()
+        return clock
+
+    def terminate(self) -> None:
+        for sim in self.simulators.values():
+            if sim.state == "running":
+                sim.terminate()
+
+    def close(self) -> None:
+        """Free every instance (the Execution cannot run afterwards)."""
+        for sim in self.simulators.values():
+            sim.free()
+        self.simulators = {}
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+
+def _combine(calls):
+    """One no-argument callable for several FMI get/set calls (the single-call case costs nothing extra)."""
+    if not calls:
+        return _ok
+    if len(calls) == 1:
+        return calls[0]
+
+    def call_all():
+        status = 0
+        for call in calls:
+            s = call()
+            if s > status:
+                status = s
+        return status
+
+    return call_all
+
+
+def _ok():
+    return 0

@@ -1,0 +1,112 @@
+"""The master's view of one FMU: its variables, capabilities and direct feed-through, read from modelDescription.xml.
+
+Only what the master needs, in plain frozen dataclasses, so the rest of ``cosim/`` never touches FMPy's XML model.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from types import MappingProxyType
+from typing import Mapping
+
+from cosim.errors import CosimError
+
+VALUE_TYPES = ("Real", "Integer", "Boolean", "String", "Enumeration")
+"""FMI 2.0 scalar types, the names SSP 1.0 also uses (ssc:Real, ssv:Real, ...)."""
+
+
+@dataclass(frozen=True)
+class FmuVariable:
+    """One scalar variable of an FMU (``start`` as written in the XML, or None)."""
+
+    name: str
+    type: str
+    causality: str
+    variability: str
+    value_reference: int
+    start: str | None = None
+    unit: str | None = None
+    description: str | None = None
+
+
+@dataclass(frozen=True)
+class FmuInterface:
+    """What an FMU offers the master: its variables by name and its co-simulation capabilities.
+
+    ``feedthrough[output]`` is the set of input names that output depends on directly (algebraically) at a
+    communication point; an output without a declared ``dependencies`` attribute is taken to depend on every input,
+    as FMI 2.0 prescribes.
+    """
+
+    path: Path
+    model_identifier: str
+    guid: str
+    fmi_version: str
+    variables: Mapping[str, FmuVariable]
+    can_get_and_set_state: bool
+    can_handle_variable_step: bool
+    can_be_instantiated_only_once: bool
+    feedthrough: Mapping[str, frozenset[str]]
+    default_step: float | None = None
+
+    def has_feedthrough(self) -> bool:
+        """True if any output depends directly on any input."""
+        return any(self.feedthrough.values())
+
+
+def read_interface(fmu_path: str | Path) -> FmuInterface:
+    """Read an FMU's modelDescription.xml (from the .fmu archive or an extracted folder).
+
+    Raises :class:`CosimError` naming the file if it is not an FMI 2.0 co-simulation FMU.
+    """
+    from fmpy import read_model_description
+
+    path = Path(fmu_path)
+    if not path.exists():
+        raise CosimError(f"{path}: FMU file not found")
+    try:
+        md = read_model_description(str(path), validate=False)
+    except Exception as exc:  # FMPy raises plain exceptions for unreadable archives and XML
+        raise CosimError(f"{path}: cannot read modelDescription.xml: {_one_line(exc)}") from None
+    if not str(md.fmiVersion).startswith("2."):
+        raise CosimError(f"{path}: FMI version {md.fmiVersion} is not supported (FMI 2.0 only)")
+    cs = md.coSimulation
+    if cs is None:
+        raise CosimError(f"{path}: the FMU does not support co-simulation")
+    variables = {}
+    for v in md.modelVariables:
+        variables[v.name] = FmuVariable(
+            name=v.name,
+            type=v.type,
+            causality=v.causality or "local",
+            variability=v.variability or "continuous",
+            value_reference=int(v.valueReference),
+            start=None if v.start is None else str(v.start),
+            unit=v.unit or (v.declaredType.unit if v.declaredType is not None else None),
+            description=v.description,
+        )
+    inputs = frozenset(name for name, v in variables.items() if v.causality == "input")
+    feedthrough = {name: inputs for name, v in variables.items() if v.causality == "output"}
+    for unknown in md.outputs:
+        if unknown.dependencies is not None:
+            feedthrough[unknown.variable.name] = frozenset(d.name for d in unknown.dependencies if d.name in inputs)
+    default_step = None
+    if md.defaultExperiment is not None and md.defaultExperiment.stepSize is not None:
+        default_step = float(md.defaultExperiment.stepSize)
+    return FmuInterface(
+        path=path,
+        model_identifier=cs.modelIdentifier,
+        guid=md.guid,
+        fmi_version=str(md.fmiVersion),
+        variables=MappingProxyType(variables),
+        can_get_and_set_state=bool(cs.canGetAndSetFMUstate),
+        can_handle_variable_step=bool(cs.canHandleVariableCommunicationStepSize),
+        can_be_instantiated_only_once=bool(cs.canBeInstantiatedOnlyOncePerProcess),
+        feedthrough=MappingProxyType(feedthrough),
+        default_step=default_step,
+    )
+
+
+def _one_line(exc: BaseException) -> str:
+    text = " ".join(str(exc).split())
+    return text or type(exc).__name__

@@ -1,0 +1,308 @@
+"""Read an SSP 1.0 system (``.ssp`` archive, ``.ssd`` file, or a folder holding ``SystemStructure.ssd``).
+
+What is read: the components (FMU instances and their sources), their declared connectors, their parameter
+bindings (inline ``ssv:ParameterSet`` or a referenced ``.ssv`` file), the connections (with an optional
+``ssc:LinearTransformation``), the DefaultExperiment's start and stop times, and libcosim's step annotations
+(``osp:FixedStepAlgorithm baseStepSize`` and per-component ``osp:StepSizeHint``), so one file drives both engines.
+The SSD is checked against the SSP 1.0 XML schema before it is read. What the master does not support (nested
+systems, signal dictionaries, parameter mappings, non-FMU components) is refused with a one-line
+:class:`CosimError`, never ignored.
+
+The result is an unvalidated :class:`~cosim.structure.SystemStructure`; :func:`read_system` also validates it.
+"""
+from __future__ import annotations
+
+import atexit
+import hashlib
+import shutil
+import tempfile
+import zipfile
+from pathlib import Path
+from urllib.parse import unquote, urlparse
+
+from cosim.errors import CosimError
+from cosim.structure import Component, Connection, Connector, ParameterValue, SystemStructure, System, validate
+
+NS = {
+    "ssc": "http://ssp-standard.org/SSP1/SystemStructureCommon",
+    "ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
+    "ssv": "http://ssp-standard.org/SSP1/SystemStructureParameterValues",
+    "ssm": "http://ssp-standard.org/SSP1/SystemStructureParameterMapping",
+    "osp": "http://opensimulationplatform.com/SSP/OSPAnnotations",
+}
+SSD_NAME = "SystemStructure.ssd"
+FMU_MIME = "application/x-fmu-sharedlibrary"
+OSP_ANNOTATION = "com.opensimulationplatform"
+_TYPES = ("Real", "Integer", "Boolean", "String", "Enumeration", "Binary")
+
+_extract_root: Path | None = None
+
+
+def read_system(path: str | Path) -> System:
+    """Read and validate an SSP system; the :class:`~cosim.structure.System` is ready to run."""
+    return validate(read_structure(path))
+
+
+def read_structure(path: str | Path) -> SystemStructure:
+    """Read an SSP system without checking it against its FMUs (see :func:`cosim.structure.validate`)."""
+    path = Path(path)
+    if not path.exists():
+        raise CosimError(f"{path}: SSP file not found")
+    if path.is_dir():
+        ssd = path / SSD_NAME
+        if not ssd.is_file():
+            raise CosimError(f"{path}: folder holds no {SSD_NAME}")
+        return _parse_ssd(ssd, label=path)
+    if path.suffix.lower() == ".ssd":
+        return _parse_ssd(path, label=path)
+    if not zipfile.is_zipfile(path):
+        raise CosimError(f"{path}: not an SSP archive (not a zip file)")
+    folder = _extract(path)
+    ssd = folder / SSD_NAME
+    if not ssd.is_file():
+        raise CosimError(f"{path}: archive holds no {SSD_NAME}")
+    return _parse_ssd(ssd, label=path, archive=path)
+
+
+def _extract(archive: Path) -> Path:
+    """Unpack ``archive`` once per content into a private temporary folder (removed at exit)."""
+    global _extract_root
+    if _extract_root is None:
+        _extract_root = Path(tempfile.mkdtemp(prefix="upfc-cosim-ssp-"))
+        atexit.register(shutil.rmtree, _extract_root, True)
+    digest = hashlib.sha1(archive.read_bytes()).hexdigest()[:16]
+    folder = _extract_root / f"{archive.stem}-{digest}"
+    if not folder.is_dir():
+        tmp = Path(tempfile.mkdtemp(dir=_extract_root))
+        try:
+            with zipfile.ZipFile(archive) as zf:
+                for name in zf.namelist():
+                    target = (tmp / name).resolve()
+                    if not str(target).startswith(str(tmp.resolve())):
+                        raise CosimError(f"{archive}: archive member '{name}' escapes the archive")
+                zf.extractall(tmp)
+        except zipfile.BadZipFile as exc:
+            shutil.rmtree(tmp, True)
+            raise CosimError(f"{archive}: broken SSP archive: {exc}") from None
+        tmp.rename(folder)
+    return folder
+
+
+def _schema():
+    """The SSP 1.0 SSD schema (shipped with FMPy), or None if it cannot be loaded."""
+    from lxml import etree
+
+    try:
+        import fmpy.ssp
+
+        xsd = Path(fmpy.ssp.__file__).parent / "schema" / "SystemStructureDescription.xsd"
+        return etree.XMLSchema(file=str(xsd))
+    except Exception:
+        return None
+
+
+def _parse_ssd(ssd: Path, label: Path, archive: Path | None = None) -> SystemStructure:
+    from lxml import etree
+
+    try:
+        tree = etree.parse(str(ssd))
+    except etree.XMLSyntaxError as exc:
+        raise CosimError(f"{label}: malformed SystemStructure.ssd: {exc}") from None
+    root = tree.getroot()
+    if root.tag != f"{{{NS['ssd']}}}SystemStructureDescription":
+        raise CosimError(f"{label}: not an SSP 1.0 system structure (root element {etree.QName(root).localname}, "
+                         f"namespace {etree.QName(root).namespace})")
+    version = root.get("version")
+    if version != "1.0":
+        raise CosimError(f"{label}: SSP version {version!r} is not supported (SSP 1.0 only)")
+    schema = _schema()
+    if schema is not None and not schema.validate(tree):
+        err = schema.error_log.last_error
+        raise CosimError(f"{label}: SystemStructure.ssd does not follow the SSP 1.0 schema (line {err.line}: "
+                         f"{' '.join(err.message.split())})")
+
+    system = root.find("ssd:System", NS)
+    for unsupported, what in (("ssd:SignalDictionaries", "signal dictionaries"),
+                              ("ssd:Elements/ssd:System", "nested systems"),
+                              ("ssd:Elements/ssd:SignalDictionaryReference", "signal dictionary references")):
+        if system.find(unsupported, NS) is not None:
+            raise CosimError(f"{label}: {what} are not supported")
+
+    base = ssd.parent
+    components = []
+    for element in system.findall("ssd:Elements/ssd:Component", NS):
+        components.append(_component(element, base, label, archive))
+
+    system_bindings = _bindings(system, base, label)
+    if system_bindings:
+        by_name = {c.name: c for c in components}
+        extra: dict[str, list[ParameterValue]] = {}
+        for p in system_bindings:
+            comp, dot, var = p.variable.partition(".")
+            if not dot or comp not in by_name:
+                raise CosimError(f"{p.origin}: system-level parameter '{p.variable}' does not name "
+                                 f"<component>.<variable> of an existing component")
+            extra.setdefault(comp, []).append(ParameterValue(var, p.type, p.value, p.origin))
+        components = [Component(c.name, c.source, c.fmu_path, c.connectors, c.parameters + tuple(extra.get(c.name, ())),
+                                c.step_size) for c in components]
+
+    connections = []
+    for conn in system.findall("ssd:Connections/ssd:Connection", NS):
+        connections.append(_connection(conn, label))
+
+    start = stop = step = None
+    experiment = root.find("ssd:DefaultExperiment", NS)
+    if experiment is not None:
+        start = _float(experiment.get("startTime"), label, "DefaultExperiment startTime")
+        stop = _float(experiment.get("stopTime"), label, "DefaultExperiment stopTime")
+        for algorithm in experiment.findall(
+                f"ssd:Annotations/ssc:Annotation[@type='{OSP_ANNOTATION}']/osp:Algorithm/osp:FixedStepAlgorithm", NS):
+            step = _float(algorithm.get("baseStepSize"), label, "osp:FixedStepAlgorithm baseStepSize")
+    return SystemStructure(
+        name=system.get("name") or root.get("name"),
+        file=Path(label),
+        components=tuple(components),
+        connections=tuple(connections),
+        start_time=start,
+        stop_time=stop,
+        step_size=step,
+    )
+
+
+def _component(element, base: Path, label: Path, archive: Path | None) -> Component:
+    name = element.get("name")
+    kind = element.get("type", FMU_MIME)
+    if kind != FMU_MIME:
+        raise CosimError(f"{label}: component '{name}' has type {kind}; only FMUs ({FMU_MIME}) are supported")
+    if element.get("implementation", "any") not in ("any", "CoSimulation"):
+        raise CosimError(f"{label}: component '{name}' asks for implementation {element.get('implementation')}; "
+                         f"only co-simulation is supported")
+    source = element.get("source")
+    connectors = []
+    for c in element.findall("ssd:Connectors/ssd:Connector", NS):
+        type_name = None
+        for t in _TYPES:
+            if c.find(f"ssc:{t}", NS) is not None:
+                type_name = t
+        connectors.append(Connector(c.get("name"), c.get("kind"), type_name))
+    step = None
+    for hint in element.findall(f"ssd:Annotations/ssc:Annotation[@type='{OSP_ANNOTATION}']/osp:StepSizeHint", NS):
+        step = _float(hint.get("value"), label, f"component '{name}' osp:StepSizeHint")
+    return Component(
+        name=name,
+        source=source,
+        fmu_path=_resolve_source(source, base, label, archive, name),
+        connectors=tuple(connectors),
+        parameters=tuple(_bindings(element, base, label)),
+        step_size=step,
+    )
+
+
+def _resolve_source(source: str, base: Path, label: Path, archive: Path | None, name: str) -> Path:
+    """Resolve a component's ``source`` URI: relative to the SSD; for an archive, a path that is not inside it is
+    looked up beside the archive (``.ssp`` files that reference FMUs instead of holding them)."""
+    uri = urlparse(source)
+    if uri.scheme == "file":
+        return Path(unquote(uri.path))
+    if uri.scheme and len(uri.scheme) > 1:
+        raise CosimError(f"{label}: component '{name}': source '{source}' is not a file")
+    rel = unquote(source)
+    candidate = (base / rel).resolve()
+    if archive is not None and not candidate.exists():
+        beside = (archive.parent / rel).resolve()
+        if beside.exists():
+            return beside
+    return candidate
+
+
+def _bindings(element, base: Path, label: Path) -> list[ParameterValue]:
+    from lxml import etree
+
+    values: list[ParameterValue] = []
+    for binding in element.findall("ssd:ParameterBindings/ssd:ParameterBinding", NS):
+        owner = element.get("name")
+        if binding.find("ssd:ParameterMapping", NS) is not None:
+            raise CosimError(f"{label}: '{owner}': parameter mappings are not supported")
+        kind = binding.get("type", "application/x-ssp-parameter-set")
+        if kind != "application/x-ssp-parameter-set":
+            raise CosimError(f"{label}: '{owner}': parameter binding of type {kind} is not supported")
+        prefix = binding.get("prefix", "")
+        source = binding.get("source")
+        if source is not None:
+            if binding.get("sourceBase", "SSD") != "SSD":
+                raise CosimError(f"{label}: '{owner}': parameter binding with sourceBase "
+                                 f"{binding.get('sourceBase')} is not supported")
+            ssv = base / unquote(source)
+            origin = f"{label}:{source}"
+            if not ssv.is_file():
+                raise CosimError(f"{origin}: parameter file not found")
+            try:
+                set_element = etree.parse(str(ssv)).getroot()
+            except etree.XMLSyntaxError as exc:
+                raise CosimError(f"{origin}: malformed parameter file: {exc}") from None
+        else:
+            origin = str(label)
+            set_element = binding.find("ssd:ParameterValues/ssv:ParameterSet", NS)
+            if set_element is None:
+                continue
+        if set_element.tag != f"{{{NS['ssv']}}}ParameterSet":
+            raise CosimError(f"{origin}: '{owner}': parameter binding holds no ssv:ParameterSet")
+        for parameter in set_element.findall("ssv:Parameters/ssv:Parameter", NS):
+            values.append(_parameter(parameter, prefix, origin, owner))
+    return values
+
+
+def _parameter(parameter, prefix: str, origin: str, owner: str) -> ParameterValue:
+    name = parameter.get("name")
+    if name is None:
+        raise CosimError(f"{origin}: '{owner}': a parameter without a name")
+    if prefix and name.startswith(prefix):
+        name = name[len(prefix):]
+    for t in _TYPES:
+        v = parameter.find(f"ssv:{t}", NS)
+        if v is None:
+            continue
+        raw = v.get("value")
+        where = f"{origin}: '{owner}': parameter '{name}'"
+        if raw is None:
+            raise CosimError(f"{where} has no value")
+        if t == "Real":
+            value = _float(raw, origin, f"'{owner}': parameter '{name}'")
+        elif t in ("Integer",):
+            try:
+                value = int(raw)
+            except ValueError:
+                raise CosimError(f"{where}: '{raw}' is not an Integer") from None
+        elif t == "Boolean":
+            if raw not in ("true", "false", "1", "0"):
+                raise CosimError(f"{where}: '{raw}' is not a Boolean")
+            value = raw in ("true", "1")
+        elif t == "String":
+            value = raw
+        else:
+            raise CosimError(f"{where}: parameters of type {t} are not supported")
+        return ParameterValue(name, t, value, origin)
+    raise CosimError(f"{origin}: '{owner}': parameter '{name}' has no typed value")
+
+
+def _connection(conn, label: Path) -> Connection:
+    factor, offset = 1.0, 0.0
+    for child in conn:
+        local = child.tag.rsplit("}", 1)[-1]
+        if local == "LinearTransformation":
+            factor = _float(child.get("factor", "1"), label, "LinearTransformation factor")
+            offset = _float(child.get("offset", "0"), label, "LinearTransformation offset")
+        elif local not in ("ConnectionGeometry", "Annotations"):
+            raise CosimError(f"{label}: connection {conn.get('startElement')}.{conn.get('startConnector')} -> "
+                             f"{conn.get('endElement')}.{conn.get('endConnector')}: {local} is not supported")
+    return Connection(conn.get("startElement") or "", conn.get("startConnector"),
+                      conn.get("endElement") or "", conn.get("endConnector"), factor, offset)
+
+
+def _float(raw, label, what) -> float | None:
+    if raw is None:
+        return None
+    try:
+        return float(raw)
+    except ValueError:
+        raise CosimError(f"{label}: {what} '{raw}' is not a number") from None
