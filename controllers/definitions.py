@@ -208,10 +208,12 @@ def pi_system(kp: float, ki: float) -> control.StateSpace:
     return control.ss([[0.0]], [[1.0]], [[ki]], [[kp]])
 
 
-_SIGN_KPE2 = ("K = -(printed or PI): dmB = Kpe2(s) (Pe2 - Pe2_ref), since dPe2/dmB < 0 (spec §6)")
-_SIGN_KVDC = ("K = -(printed or PI): ddeltaE = Kvdc(s) (Vdc - Vdc_ref), since Kcde < 0 (spec §6; Fig. 12 read "
-              "literally is destabilising)")
-_SIGN_DAMP = "K = +Kd with e = 0 - dw, i.e. dmB = -Kd(s) dw, since Kpb < 0 (spec §6; +Kd dw is unstable)"
+_SIGN_KPE2 = ("K = -(printed Kpe2 or PI): dmB = Kpe2(s) (Pe2 - Pe2_ref), the stabilising sign since dPe2/dmB < 0 "
+              "at the operating point")
+_SIGN_KVDC = ("K = -(printed Kvdc or PI): ddeltaE = Kvdc(s) (Vdc - Vdc_ref), the stabilising sign since "
+              "d(dVdc/dt)/d(deltaE) = Kcde < 0 (the paper's Fig. 12 read literally is destabilising)")
+_SIGN_DAMP = ("K = +Kd with e = 0 - dw, i.e. dmB = -Kd(s) dw, the damping sign since dPe/dmB = Kpb < 0 "
+              "(dmB = +Kd dw is unstable)")
 
 
 def damping_controller(set_name: str) -> Controller:

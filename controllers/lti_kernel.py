@@ -25,6 +25,10 @@ import numpy as np
 
 #: Largest order for which the straight-line (generated) per-step code is used.
 MAX_UNROLLED_ORDER = 16
+#: Step lengths equal to within this relative difference share one discretisation. A master that computes its
+#: communication points as t0 + k h hands steps that differ from h in the last bits; their state difference is
+#: of the order of this tolerance times the state increment, far below any tolerance of interest.
+STEP_MATCH_RTOL = 1e-12
 
 
 def zoh_discretise(A, B, h: float) -> tuple[np.ndarray, np.ndarray]:
@@ -120,8 +124,16 @@ class LtiKernel:
     # ---- per-step path ----------------------------------------------------------------------------------------
     def step(self, u, h: float) -> None:
         """Advance the state by ``h`` seconds with the input held at ``u`` (zero-order hold)."""
-        step = self._steppers.get(h) or self._stepper(h)
+        step = self._steppers.get(h)
+        if step is None:
+            step = self._matching_stepper(h)
         self._x = step(self._x, u)
+
+    def _matching_stepper(self, h: float) -> Callable:
+        for known, step in self._steppers.items():
+            if abs(h - known) <= STEP_MATCH_RTOL * known:
+                return step
+        return self._stepper(h)
 
     def output(self, u):
         """Output ``C x + D u`` for the current state and the input ``u`` (direct feed-through included)."""

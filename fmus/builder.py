@@ -1,0 +1,151 @@
+"""Build every FMU (pythonfmu), its cross-check data and one SSP file per controller set; skip what is up to date.
+
+``build(out_dir, sets=("published", "pi"))`` writes into ``out_dir``:
+
+* ``upfc_plant.fmu``, ``upfc_damping.fmu``, ``upfc_<set>_kpe2.fmu``, ``upfc_<set>_kvdc.fmu``;
+* ``<fmu>_in.csv``, ``<fmu>_ref.csv``, ``<fmu>_ref.opt`` beside each FMU (fmi-cross-check layout);
+* ``<set>.ssp`` per set;
+* ``build-manifest.json``: the fingerprint of each output, so a second call rebuilds only what changed.
+
+Each FMU bundles in ``resources/``: its slave script, the shared FMI face (``upfc_fmu_base.py``), and either a
+renamed copy of ``plant/`` (``upfc_physics``) or the LTI kernel (``upfc_lti_kernel.py``) with the controller
+face, so it runs on any host with Python, NumPy and SciPy, without upfc-cosim installed.
+"""
+from __future__ import annotations
+
+import hashlib
+import json
+import shutil
+import sys
+import tempfile
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from . import components as comp
+from .ssp import DEFAULT_SCENARIO, SspScenario, system_structure, write_ssp
+
+#: Bump when the builder's output format changes (invalidates every fingerprint).
+BUILDER_VERSION = "1"
+MANIFEST = "build-manifest.json"
+DEFAULT_SETS = ("published", "pi")
+
+
+@dataclass
+class BuildResult:
+    """What a build produced (paths) and what it had to redo."""
+
+    out_dir: Path
+    fmus: dict[str, Path] = field(default_factory=dict)
+    ssp: dict[str, Path] = field(default_factory=dict)
+    built: list[str] = field(default_factory=list)
+    skipped: list[str] = field(default_factory=list)
+
+
+def default_sets() -> tuple[str, ...]:
+    """published and pi, plus mu once its design file exists."""
+    from controllers.definitions import available_sets
+
+    return tuple(s for s in available_sets())
+
+
+def _stage(component: comp.Component, stage: Path) -> tuple[Path, list[Path]]:
+    """Lay out the slave script and its bundled files in ``stage``; returns (script, project files)."""
+    script = stage / f"{component.name}.py"
+    script.write_text(component.script)
+    files = []
+    for name, src in component.bundle:
+        dst = stage / name
+        if src.is_dir():
+            shutil.copytree(src, dst, ignore=shutil.ignore_patterns("__pycache__", "*.pyc"))
+        else:
+            shutil.copy2(src, dst)
+        files.append(dst)
+    return script, files
+
+
+def _build_fmu(component: comp.Component, out_dir: Path) -> Path:
+    """Run pythonfmu's builder for one component, leaving the caller's sys.path and sys.modules as they were."""
+    from pythonfmu import FmuBuilder
+
+    saved_path = list(sys.path)
+    saved_modules = set(sys.modules)
+    try:
+        with tempfile.TemporaryDirectory(prefix=f"{component.name}_") as tmp:
+            script, files = _stage(component, Path(tmp))
+            dest = out_dir / f"{component.name}.fmu"
+            partial = out_dir / f"{component.name}.partial.fmu"  # never leave a half-written FMU under its name
+            FmuBuilder.build_FMU(script, dest=partial, project_files=files, canGetAndSetFMUstate=True,
+                                 canSerializeFMUstate=True)
+            partial.replace(dest)
+            return dest
+    finally:
+        sys.path[:] = saved_path
+        for name in set(sys.modules) - saved_modules:
+            mod = sys.modules.get(name)
+            if name.startswith(("upfc_", "pythonfmu_")) or (getattr(mod, "__file__", None) or "").startswith(
+                    tempfile.gettempdir()):
+                sys.modules.pop(name, None)
+
+
+def _load_manifest(out_dir: Path) -> dict:
+    try:
+        return json.loads((out_dir / MANIFEST).read_text())
+    except (OSError, ValueError):
+        return {}
+
+
+def build(out_dir: Path | str, sets=None, force: bool = False, scenario: SspScenario = DEFAULT_SCENARIO,
+          log=None) -> BuildResult:
+    """Build the FMUs, cross-check data and SSP files of ``sets`` into ``out_dir``; skip up-to-date outputs.
+
+    ``sets`` defaults to every available set (``published``, ``pi``, and ``mu`` once designed). ``force``
+    rebuilds everything. ``log`` (callable taking a str) reports progress.
+    """
+    from .crosscheck import reference_for, write_cross_check
+
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    sets = tuple(default_sets() if sets is None else sets)
+    say = log or (lambda msg: None)
+    components = comp.components_for(sets)  # raises UserInputError for an unknown / unavailable set
+    manifest = {} if force else _load_manifest(out_dir)
+    result = BuildResult(out_dir)
+    for name, component in components.items():
+        fp = component.fingerprint(BUILDER_VERSION)
+        fmu = out_dir / f"{name}.fmu"
+        ref_files = [out_dir / f"{name}{suffix}" for suffix in ("_in.csv", "_ref.csv", "_ref.opt")]
+        if manifest.get(name) == fp and fmu.is_file() and all(p.is_file() for p in ref_files):
+            result.skipped.append(name)
+        else:
+            say(f"building {fmu.name}")
+            _build_fmu(component, out_dir)
+            write_cross_check(out_dir, name, *reference_for(component))
+            manifest[name] = fp
+            result.built.append(name)
+        result.fmus[name] = fmu
+    for set_name in sets:
+        ssp = out_dir / f"{set_name}.ssp"
+        key = json.dumps([system_structure(set_name, scenario).decode(),
+                          [manifest[n] for n in sorted(set(comp.set_fmu_names(set_name).values()))]])
+        fp = hashlib.sha256(key.encode()).hexdigest()
+        if manifest.get(f"ssp:{set_name}") == fp and ssp.is_file():
+            result.skipped.append(ssp.name)
+        else:
+            say(f"writing {ssp.name}")
+            write_ssp(ssp, set_name, out_dir, scenario)
+            manifest[f"ssp:{set_name}"] = fp
+            result.built.append(ssp.name)
+        result.ssp[set_name] = ssp
+    (out_dir / MANIFEST).write_text(json.dumps(manifest, indent=1, sort_keys=True))
+    return result
+
+
+def is_up_to_date(out_dir: Path | str, sets=None) -> bool:
+    """True when ``build(out_dir, sets)`` would skip everything (for 'build if missing or stale')."""
+    out_dir = Path(out_dir)
+    sets = tuple(default_sets() if sets is None else sets)
+    manifest = _load_manifest(out_dir)
+    for name, component in comp.components_for(sets).items():
+        if manifest.get(name) != component.fingerprint(BUILDER_VERSION) or not (out_dir / f"{name}.fmu").is_file():
+            return False
+    return all((out_dir / f"{s}.ssp").is_file() and f"ssp:{s}" in manifest for s in sets)

@@ -1,0 +1,271 @@
+"""Common FMI face of the upfc-cosim slaves (bundled into every FMU's resources; needs only pythonfmu's own files).
+
+What it adds to :class:`pythonfmu.Fmi2Slave`:
+
+* variables with units and honest dependencies, and a *complete* modelDescription: ``UnitDefinitions``,
+  ``ModelStructure/Outputs`` with ``dependencies`` (direct feed-through) and ``InitialUnknowns`` (pythonfmu 0.7
+  writes none, so its FMUs fail ``fmpy validate``);
+* errors that never cross the FMI boundary: pythonfmu turns any Python exception into ``fmi2Fatal`` *and releases
+  the Python instance*, after which further calls on it are unsafe. So a slave never raises: a rejected parameter
+  or a failed step is logged with status Error and the reason, outputs read NaN, and every ``fmi2DoStep`` answers
+  ``fmi2Discard`` (pythonfmu's status for ``do_step`` returning False) with ``fmi2Terminated`` set;
+* ``fmi2GetFMUstate`` / ``fmi2SetFMUstate`` (and their serialisation) of the *whole* internal state: subclasses
+  return every integrator state, the time and the inputs from :meth:`internal_state`, not only the registered
+  variables (pythonfmu's default would silently drop an unregistered integrator state on rollback).
+"""
+from __future__ import annotations
+
+import math
+from xml.etree.ElementTree import Element, SubElement
+
+from pythonfmu import Boolean, Fmi2Causality, Fmi2Initial, Fmi2Slave, Fmi2Variability, Integer, Real, String
+from pythonfmu.enums import Fmi2Status
+
+#: Unit definitions used by the slaves (FMI 2.0 BaseUnit exponents; "pu" is dimensionless per unit).
+UNIT_DEFINITIONS = {
+    "pu": {},
+    "rad": {"rad": "1"},
+    "deg": {"rad": "1", "factor": repr(math.pi / 180.0)},
+    "s": {"s": "1"},
+    "Hz": {"s": "-1"},
+}
+
+#: Events closer than this to a communication point (s) are treated as at that point.
+EVENT_TOLERANCE = 1e-10
+
+_NAN = float("nan")
+
+
+class _UnitReal(Real):
+    """A Real variable that writes its unit into the modelDescription."""
+
+    def __init__(self, name: str, unit: str | None = None, **kwargs):
+        super().__init__(name, **kwargs)
+        self.unit = unit
+
+    def to_xml(self) -> Element:
+        node = super().to_xml()
+        if self.unit:
+            node.find("Real").set("unit", self.unit)
+        return node
+
+
+class UpfcSlave(Fmi2Slave):
+    """Base of every upfc-cosim slave: declare variables with :meth:`parameter`, :meth:`input`, :meth:`output`.
+
+    Subclasses implement :meth:`configure` (build the model from the parameters; raise on a bad parameter),
+    :meth:`advance` (one communication step), :meth:`internal_state` / :meth:`restore_internal_state`.
+    """
+
+    author = "upfc-cosim"
+    license = "MIT"
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        self._failure: str | None = None
+        self._configured = False
+        self._frozen = False  # parameters are fixed once initialisation is over: no need to re-check them
+        self._config_key = None
+        self._output_deps: dict[str, tuple[str, ...]] = {}
+        self._initial_deps: dict[str, tuple[str, ...] | None] = {}
+        self._parameter_names: list[str] = []
+        self._input_names: list[str] = []
+        self.time = 0.0
+
+    # ---- declarations -------------------------------------------------------------------------------------------
+    def parameter(self, name: str, value, unit: str | None, description: str) -> None:
+        """A fixed parameter (causality parameter, initial exact); Real when ``value`` is a float."""
+        setattr(self, name, value)
+        kw = dict(causality=Fmi2Causality.parameter, variability=Fmi2Variability.fixed, initial=Fmi2Initial.exact,
+                  description=description)
+        if isinstance(value, bool):
+            var = Boolean(name, **kw)
+        elif isinstance(value, int):
+            var = Integer(name, **kw)
+        elif isinstance(value, str):
+            var = String(name, **kw)
+        else:
+            var = _UnitReal(name, unit=unit, **kw)
+        self.register_variable(var)
+        self._parameter_names.append(name)
+
+    def input(self, name: str, unit: str, description: str, start: float = 0.0) -> None:
+        """A continuous Real input; setting it invalidates the output cache (outputs follow inputs at once)."""
+        setattr(self, name, start)
+
+        def setter(value, name=name):
+            setattr(self, name, value)
+            self.inputs_changed()
+
+        self.register_variable(_UnitReal(name, unit=unit, causality=Fmi2Causality.input,
+                                         variability=Fmi2Variability.continuous, description=description,
+                                         setter=setter))
+        self._input_names.append(name)
+
+    def output(self, name: str, unit: str, description: str, getter, depends_on=(), initial_depends_on=None) -> None:
+        """A continuous Real output computed when read. ``depends_on``: the inputs it depends on algebraically
+        (its direct feed-through; empty when it is a function of the state only). ``initial_depends_on``: the
+        knowns it depends on at initialisation (None: all of them)."""
+        def safe_getter():
+            if self._failure is not None:
+                return _NAN
+            try:
+                return getter()
+            except Exception as exc:  # never let an exception reach pythonfmu's C++ layer
+                self.fail(f"cannot compute output {name}: {exc}")
+                return _NAN
+
+        self.register_variable(_UnitReal(name, unit=unit, causality=Fmi2Causality.output,
+                                         variability=Fmi2Variability.continuous, initial=Fmi2Initial.calculated,
+                                         description=description, getter=safe_getter))
+        self._output_deps[name] = tuple(depends_on)
+        self._initial_deps[name] = None if initial_depends_on is None else tuple(initial_depends_on)
+
+    # ---- hooks for subclasses -----------------------------------------------------------------------------------
+    def configure(self) -> None:
+        """Build the model from the current parameter values; raise with a readable message if impossible."""
+
+    def advance(self, t: float, h: float) -> None:
+        """Advance the internal state from t to t + h with the inputs held."""
+        raise NotImplementedError
+
+    def internal_state(self) -> dict:
+        """Every piece of internal state not held in registered variables (JSON-serialisable)."""
+        return {}
+
+    def restore_internal_state(self, state: dict) -> None:
+        pass
+
+    def inputs_changed(self) -> None:
+        """Called whenever an input is set (invalidate output caches here)."""
+
+    # ---- failure handling ---------------------------------------------------------------------------------------
+    def fail(self, reason: str) -> None:
+        """Put the instance in the failed state: logged with status Error, outputs NaN, doStep discards."""
+        if self._failure is None:
+            self._failure = reason
+            self.log(f"{self.instance_name}: {reason}", Fmi2Status.error)
+
+    def _parameter_values(self) -> tuple:
+        return tuple(getattr(self, n) for n in self._parameter_names)
+
+    def ensure_configured(self) -> bool:
+        """(Re)build the model if the parameters changed since the last build; False if that failed."""
+        if self._failure is not None:
+            return False
+        if self._frozen:
+            return True
+        key = self._parameter_values()
+        if not self._configured or key != self._config_key:
+            try:
+                self.configure()
+            except Exception as exc:
+                self.fail(f"rejected parameters: {exc}")
+                return False
+            self._configured, self._config_key = True, key
+        return True
+
+    # ---- FMI calls ----------------------------------------------------------------------------------------------
+    def setup_experiment(self, start_time, stop_time=None, tolerance=None):
+        try:
+            self.time = float(start_time)
+        except Exception as exc:
+            self.fail(f"setup_experiment: {exc}")
+
+    def exit_initialization_mode(self):
+        if self.ensure_configured():
+            try:
+                self.start(self.time)
+            except Exception as exc:
+                self.fail(f"initialisation failed: {exc}")
+        self._frozen = self._configured
+
+    def start(self, t0: float) -> None:
+        """Called once at the end of initialisation (state to its initial value at t0)."""
+
+    def do_step(self, current_time, step_size):
+        if self._failure is not None:
+            self.log(f"{self.instance_name}: doStep refused, the instance failed earlier: {self._failure}",
+                     Fmi2Status.error)
+            return False
+        if not (isinstance(step_size, (int, float)) and math.isfinite(step_size) and step_size > 0.0):
+            self.log(f"{self.instance_name}: doStep at t={current_time!r}: communication step {step_size!r} s "
+                     "rejected, expected a finite positive number", Fmi2Status.error)
+            return False
+        if not math.isfinite(current_time):
+            self.log(f"{self.instance_name}: doStep: current time {current_time!r} is not finite", Fmi2Status.error)
+            return False
+        try:
+            self.advance(float(current_time), float(step_size))
+        except Exception as exc:
+            self.fail(f"doStep at t={current_time!r} s, h={step_size!r} s failed: {exc}")
+            return False
+        self.time = float(current_time) + float(step_size)
+        return True
+
+    # ---- FMU state ----------------------------------------------------------------------------------------------
+    def _get_fmu_state(self):
+        try:
+            return {
+                "parameters": {n: getattr(self, n) for n in self._parameter_names},
+                "inputs": {n: getattr(self, n) for n in self._input_names},
+                "time": self.time,
+                "failure": self._failure,
+                "configured": self._configured,
+                "frozen": self._frozen,
+                "internal": self.internal_state() if self._configured else None,
+            }
+        except Exception as exc:
+            self.fail(f"get FMU state failed: {exc}")
+            return {"failure": self._failure}
+
+    def _set_fmu_state(self, state):
+        try:
+            if "parameters" not in state:
+                raise ValueError("not an FMU state of this model")
+            for name, value in state["parameters"].items():
+                setattr(self, name, value)
+            for name, value in state["inputs"].items():
+                setattr(self, name, value)
+            self.time = state["time"]
+            self._failure = state["failure"]
+            self._frozen = False
+            if state["configured"] and self._failure is None:
+                if self.ensure_configured():
+                    self.restore_internal_state(state["internal"])
+            self._frozen = state["frozen"] and self._configured
+            self.inputs_changed()
+        except Exception as exc:
+            self.fail(f"set FMU state failed: {exc}")
+
+    # ---- modelDescription ---------------------------------------------------------------------------------------
+    def to_xml(self, model_options=dict()) -> Element:
+        root = super().to_xml(model_options)
+        index = {v.name: i + 1 for i, v in enumerate(self.vars.values())}
+        used = sorted({v.unit for v in self.vars.values() if isinstance(v, _UnitReal) and v.unit})
+        if used:
+            units = Element("UnitDefinitions")
+            for name in used:
+                unit = SubElement(units, "Unit", name=name)
+                base = dict(UNIT_DEFINITIONS[name])
+                if base:
+                    SubElement(unit, "BaseUnit", base)
+            pos = [i for i, child in enumerate(root) if child.tag == "CoSimulation"][0] + 1
+            root.insert(pos, units)
+        structure = root.find("ModelStructure")
+        for child in list(structure):
+            structure.remove(child)
+        outputs = SubElement(structure, "Outputs")
+        initial = SubElement(structure, "InitialUnknowns")
+        knowns = self._parameter_names + self._input_names
+        for var in self.vars.values():
+            if var.causality != Fmi2Causality.output:
+                continue
+            deps = " ".join(str(i) for i in sorted(index[n] for n in self._output_deps[var.name]))
+            SubElement(outputs, "Unknown", index=str(index[var.name]), dependencies=deps)
+            init_deps = self._initial_deps[var.name]
+            attrs = {"index": str(index[var.name])}
+            if init_deps is not None:
+                attrs["dependencies"] = " ".join(str(i) for i in sorted(index[n] for n in init_deps if n in knowns))
+            SubElement(initial, "Unknown", attrs)
+        return root
