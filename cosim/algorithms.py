@@ -53,18 +53,23 @@ class Algorithm:
         return self.sims
 
     def initialize(self) -> None:
-        """Make the coupling consistent at t0: sweep set-inputs / get-outputs until the bus stops changing."""
+        """Read the outputs at t0 and pass them to the inputs; then, unless ``initial_sweeps`` is 0, sweep
+        set-inputs / get-outputs until the bus stops changing, so that algebraic loops through direct
+        feed-through start consistent. (libcosim does the single pass only: ``initial_sweeps=0`` matches it.)"""
         ex, t0 = self.ex, self.clock(0)
         ex.read_all(t0)
+        for sim in self.order():
+            ex.push(sim)
+        if self.initial_sweeps == 0:
+            return
         bus = ex.bus
         previous = bus.tobytes()
         for sweep in range(self.initial_sweeps):
             for sim in self.order():
-                ex.push(sim)
-            for sim in self.order():
                 _call(sim.set_inputs, sim, "fmi2SetReal", t0)
                 _call(sim.get_outputs, sim, "fmi2GetReal", t0)
                 ex.check_finite(sim, t0)
+                ex.push(sim)
             now = bus.tobytes()
             if now == previous:
                 return

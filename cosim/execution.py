@@ -17,10 +17,11 @@ observers' (:mod:`cosim.observers`); what is injected before the start is the ma
 from __future__ import annotations
 
 import array
-import atexit
 import ctypes
 import math
+import os
 import shutil
+import sys
 import tempfile
 from dataclasses import dataclass
 from functools import partial
@@ -33,28 +34,76 @@ from cosim.structure import System, coerce_value
 STATUS = ("OK", "warning", "discard", "error", "fatal", "pending")
 _ERROR = 1  # statuses above fmi2Warning are failures
 
-_extract_root: Path | None = None
 _extracted: dict[tuple[str, int, int], Path] = {}
 
 
+def _cache_root() -> Path:
+    base = os.environ.get("UPFC_COSIM_CACHE") or os.path.join(tempfile.gettempdir(), f"upfc-cosim-{os.getuid()}")
+    return Path(base) / "fmus"
+
+
 def _unzip(fmu_path: Path) -> Path:
-    """Extract an FMU once per process (keyed by path, size and mtime) into a private temporary folder."""
-    global _extract_root
+    """The FMU's extracted folder, from a cache keyed by the archive's content (extracted once, reused by later
+    processes).
+
+    The folder is never deleted while the process runs: removing the files of a loaded pythonfmu FMU at exit
+    made the interpreter abort in its exit handlers about one run in ten here ('corrupted double-linked list').
+    """
+    import hashlib
+
     from fmpy import extract
 
     st = fmu_path.stat()
     key = (str(fmu_path.resolve()), st.st_size, st.st_mtime_ns)
-    if key not in _extracted:
-        if _extract_root is None:
-            _extract_root = Path(tempfile.mkdtemp(prefix="upfc-cosim-fmu-"))
-            atexit.register(shutil.rmtree, _extract_root, True)
-        target = Path(tempfile.mkdtemp(prefix=fmu_path.stem + "-", dir=_extract_root))
+    if key in _extracted:
+        return _extracted[key]
+    digest = hashlib.sha256(fmu_path.read_bytes()).hexdigest()[:20]
+    target = _cache_root() / f"{fmu_path.stem}-{digest}"
+    if not (target / "modelDescription.xml").is_file():
+        target.parent.mkdir(parents=True, exist_ok=True)
+        tmp = Path(tempfile.mkdtemp(prefix=f".{fmu_path.stem}-", dir=target.parent))
         try:
-            extract(str(fmu_path), str(target))
+            extract(str(fmu_path), str(tmp))
+            try:
+                tmp.rename(target)
+            except OSError:  # another process won the race: use its copy
+                shutil.rmtree(tmp, True)
         except Exception as exc:
+            shutil.rmtree(tmp, True)
             raise CosimError(f"{fmu_path}: cannot extract FMU: {' '.join(str(exc).split())}") from None
-        _extracted[key] = target
-    return _extracted[key]
+    _extracted[key] = target
+    return target
+
+
+def _donate_pythonfmu_module_reference(interface, unzip_dir: Path) -> None:
+    """Work around PythonFMU 0.7.0 releasing a reference it does not own in ``fmi2Instantiate``.
+
+    Its ``findClass`` ends with ``Py_DECREF`` of the dict it got from ``PyModule_GetDict`` (a borrowed
+    reference), so every instantiation takes one reference from the slave module's ``__dict__``. A generated
+    slave module that defines no functions holds its dict only through the module, so the dict is freed during
+    the first instantiation and the interpreter later crashes in the garbage collector (measured here: segfaults
+    in ``gc.collect`` after get/free-FMU-state loops; ``sys.getrefcount(module.__dict__)`` drops by one per
+    instantiation). So, before each instantiation, import the slave module as pythonfmu will (from the FMU's
+    resources) and give its dict the one reference pythonfmu is about to take.
+    """
+    if not (interface.generation_tool or "").startswith("PythonFMU 0.7.0"):
+        return
+    resources = unzip_dir / "resources"
+    try:
+        module_name = (resources / "slavemodule.txt").read_text().strip()
+    except OSError:
+        return
+    module = sys.modules.get(module_name)
+    if module is None:
+        import importlib
+
+        if str(resources) not in sys.path:
+            sys.path.insert(0, str(resources))  # pythonfmu puts it there too
+        try:
+            module = importlib.import_module(module_name)
+        except Exception:
+            return  # pythonfmu will fail to import it as well, and say so
+    ctypes.pythonapi.Py_IncRef(ctypes.py_object(module.__dict__))
 
 
 class _LogSink:
@@ -63,7 +112,7 @@ class _LogSink:
     def __init__(self):
         self.messages: list[tuple[int, str]] = []
 
-    def __call__(self, env, instance, status, category, message):
+    def add(self, status: int, message: bytes | None) -> None:
         text = message.decode("utf-8", "replace") if message else ""
         self.messages.append((int(status), " ".join(text.split())))
         del self.messages[:-20]
@@ -75,6 +124,29 @@ class _LogSink:
         return None
 
 
+_SINKS: dict[int, _LogSink] = {}
+_LOGGER = None
+
+
+def _logger():
+    """One FMI logger callback for the whole process, alive until exit, dispatching on componentEnvironment.
+
+    It takes the message as written and does not use FMPy's variadic-formatting proxy, which keeps a single
+    process-wide target (the last one registered) and would route every FMU's messages to one instance's sink.
+    """
+    global _LOGGER
+    if _LOGGER is None:
+        from fmpy.fmi2 import fmi2CallbackLoggerTYPE
+
+        def dispatch(env, instance, status, category, message):
+            sink = _SINKS.get(env or 0)
+            if sink is not None:
+                sink.add(status, message)
+
+        _LOGGER = fmi2CallbackLoggerTYPE(dispatch)
+    return _LOGGER
+
+
 class Simulator:
     """One FMU instance (a slot): FMPy ``FMU2Slave`` for the life cycle plus raw entry points for the hot path.
 
@@ -84,8 +156,8 @@ class Simulator:
     """
 
     def __init__(self, name: str, system: System):
-        from fmpy.fmi2 import FMU2Slave, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE, \
-            fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE
+        from fmpy.fmi2 import FMU2Slave, fmi2CallbackFunctions, fmi2CallbackAllocateMemoryTYPE, \
+            fmi2CallbackFreeMemoryTYPE
         from fmpy import calloc, free
 
         self.name = name
@@ -101,19 +173,17 @@ class Simulator:
             raise CosimError(f"{system.file}: {self.label}: cannot load the FMU: {' '.join(str(exc).split())}") \
                 from None
         self.log = _LogSink()
+        key = id(self.log)
+        _SINKS[key] = self.log
+        self._sink_key = key
         callbacks = fmi2CallbackFunctions()
-        callbacks.logger = fmi2CallbackLoggerTYPE(self.log)
+        callbacks.logger = _logger()
         callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
         callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
-        try:
-            from fmpy.logging import addLoggerProxy
-
-            addLoggerProxy(ctypes.byref(callbacks))
-        except Exception:
-            pass
+        callbacks.componentEnvironment = key
         self._callbacks = callbacks
         # Fresh function objects without argtypes: ctypes then passes our preallocated objects unconverted.
-        lib = ctypes.CDLL(self.fmu.dll._name)
+        lib = ctypes.CDLL(self.fmu.dll._name, handle=self.fmu.dll._handle)  # same library, fresh function objects
         self._lib = lib
         self._fn = {name: getattr(lib, name) for name in (
             "fmi2SetReal", "fmi2GetReal", "fmi2SetInteger", "fmi2GetInteger", "fmi2SetBoolean", "fmi2GetBoolean",
@@ -125,8 +195,9 @@ class Simulator:
 
     # ---- life cycle -------------------------------------------------------------------------------------------
     def _instantiate(self) -> None:
+        _donate_pythonfmu_module_reference(self.interface, Path(self.fmu.unzipDirectory))
         try:
-            self.fmu.instantiate(callbacks=self._callbacks, loggingOn=False)
+            self.fmu.instantiate(callbacks=self._callbacks, loggingOn=True)
         except Exception as exc:
             raise CosimError(self._message("fmi2Instantiate", detail=str(exc))) from None
         self.c = ctypes.c_void_p(self.fmu.component)
@@ -180,10 +251,7 @@ class Simulator:
         except Exception:
             pass
         self.state = "new"
-        try:
-            self.fmu.freeLibrary()
-        except Exception:
-            pass
+        _SINKS.pop(self._sink_key, None)
 
     def _checked(self, function: str, call) -> None:
         try:

@@ -48,6 +48,7 @@ class FmuInterface:
     can_be_instantiated_only_once: bool
     feedthrough: Mapping[str, frozenset[str]]
     default_step: float | None = None
+    generation_tool: str | None = None
 
     def has_feedthrough(self) -> bool:
         """True if any output depends directly on any input."""
@@ -104,6 +105,7 @@ def read_interface(fmu_path: str | Path) -> FmuInterface:
         can_be_instantiated_only_once=bool(cs.canBeInstantiatedOnlyOncePerProcess),
         feedthrough=MappingProxyType(feedthrough),
         default_step=default_step,
+        generation_tool=md.generationTool,
     )
 
 
