@@ -206,7 +206,8 @@ def _finite_or_none(x):
     return float(x) if math.isfinite(x) else None
 
 
-def _signal(signals: Mapping[str, np.ndarray], name: str) -> np.ndarray:
+def get_signal(signals: Mapping[str, np.ndarray], name: str) -> np.ndarray:
+    """Signal ``name`` (e.g. ``dPe2``) from results keyed ``plant.<name>`` (results.csv columns) or bare names."""
     for key in (f"plant.{name}", name):
         if key in signals:
             return np.asarray(signals[key], dtype=float)
@@ -231,8 +232,8 @@ def summarize(time, signals: Mapping[str, np.ndarray], scenario) -> dict:
     """
     case = _case(scenario)
     t0, step = case.event_time, case.pe2_ref_step
-    t, dpe2 = _arrays(time, _signal(signals, "dPe2"))
-    dvdc, dw = _signal(signals, "dVdc"), _signal(signals, "dw")
+    t, dpe2 = _arrays(time, get_signal(signals, "dPe2"))
+    dvdc, dw = get_signal(signals, "dVdc"), get_signal(signals, "dw")
     _arrays(t, dvdc), _arrays(t, dw)
     error = pe2_error(t, dpe2, t0, step)
     verdict = stability(t, {"dPe2": dpe2, "dVdc": dvdc, "dw": dw}, t0)
@@ -260,7 +261,7 @@ def compare(time, signals: Mapping[str, np.ndarray], ref_time, ref_signals: Mapp
     inside = (t >= rt[0] - 1e-12) & (t <= rt[-1] + 1e-12)
     out = {}
     for name in SIGNALS:
-        y, ry = _signal(signals, name), _signal(ref_signals, name)
+        y, ry = get_signal(signals, name), get_signal(ref_signals, name)
         err = float(np.max(np.abs(y[inside] - np.interp(t[inside], rt, ry))))
         scale = float(np.max(np.abs(ry)))
         out[name] = {

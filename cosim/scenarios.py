@@ -88,6 +88,13 @@ class Case:
         return f"{what}, {self.load} loading"
 
     @property
+    def short_title(self) -> str:
+        """What tells this case from the others of its scenario, e.g. ``heavy loading`` or ``12 ms, heavy loading``."""
+        if self.fault_duration > 0:
+            return f"{self.fault_duration * 1e3:g} ms, {self.load} loading"
+        return f"{self.load} loading"
+
+    @property
     def clearing_time(self) -> float | None:
         """Time the fault is cleared (s), or None without a fault."""
         return self.event_time + self.fault_duration if self.fault_duration > 0 else None

@@ -35,6 +35,7 @@ def test_steps_and_timing():
     assert (pe2.pe2_ref_step, pe2.pm_step, pe2.fault_duration) == (0.1, 0.0, 0.0)
     assert (pm.pe2_ref_step, pm.pm_step, pm.fault_duration) == (0.0, 0.1, 0.0)
     assert (fault.pe2_ref_step, fault.pm_step, fault.fault_duration) == (0.0, 0.0, 0.012)
+    assert fault.short_title == "12 ms, heavy loading" and pe2.short_title == "heavy loading"
     assert fault.clearing_time == pytest.approx(1.012) and pe2.clearing_time is None
     # recovery (|dw| < 1e-4 within 10 s of clearing) fits inside every fault run
     assert all(c.stop_time - c.clearing_time >= 10.0 for c in scenarios.cases("fault"))

@@ -1,0 +1,70 @@
+"""Paper-layout figures: files exist, axes carry units, one set solid and the other dashed."""
+import numpy as np
+import pytest
+
+from cosim import plots
+from cosim.errors import CosimError
+from cosim.scenarios import cases, get_case
+
+
+def synthetic(tau, zeta=0.3, n=4001):
+    t = np.linspace(0.0, 4.0, n)
+    s = np.clip(t - 1.0, 0, None)
+    osc = 1e-4 * np.exp(-zeta * 8 * s) * np.sin(8 * s)
+    return t, {"plant.dPe2": 0.1 * (1 - np.exp(-s / tau)), "plant.dVdc": -3e-3 * osc / 1e-4 * 1e-1, "plant.dw": osc}
+
+
+RUNS = {"mu": synthetic(0.3), "pi": synthetic(0.8)}
+
+
+def test_case_figure_layout():
+    case = get_case("pe2-step@nominal")
+    fig = plots.case_figure(RUNS, plots.case_title(case))
+    axes = fig.axes
+    assert [ax.get_ylabel() for ax in axes] == ["ΔPe2 (pu)", "ΔVdc (pu)", "Δω (pu)"]
+    assert axes[-1].get_xlabel() == "time (s)"
+    for ax in axes:
+        assert [line.get_linestyle() for line in ax.get_lines()] == ["-", "--"]
+    legend = [t.get_text() for t in axes[0].get_legend().get_texts()]
+    assert legend == ["μ-based (redesigned)", "classical PI (GA-tuned)"]
+    assert fig._suptitle.get_text() == "Fig. 13: 0.1 pu step in Pe2 reference, nominal loading"
+    # the data drawn are the runs' own samples
+    np.testing.assert_array_equal(axes[2].get_lines()[1].get_ydata(), RUNS["pi"][1]["plant.dw"])
+
+
+def test_plot_case_writes_png(tmp_path):
+    path = plots.plot_case(RUNS, tmp_path / "fig" / "pe2.png", case=get_case("pe2-step@heavy"))
+    assert path.exists() and path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert path.stat().st_size > 10_000  # a real raster with three axes, not an empty canvas
+
+
+def test_grid_figure_has_a_column_per_loading(tmp_path):
+    columns = [(c.short_title, RUNS) for c in cases("pm-step")]
+    fig = plots.grid_figure(columns, "Fig. 16: speed deviation", signals=("dw",))
+    assert len(fig.axes) == 3
+    assert [ax.get_title() for ax in fig.axes] == ["nominal loading", "heavy loading", "very-heavy loading"]
+    assert all(ax.get_ylabel() == "Δω (pu)" and ax.get_xlabel() == "time (s)" for ax in fig.axes)
+    assert all(len(ax.get_lines()) == 2 for ax in fig.axes)
+    full = plots.grid_figure(columns, "all", signals=plots.PAPER_SIGNALS)
+    assert len(full.axes) == 9
+    assert plots.plot_grid(columns, tmp_path / "grid.png", "g").exists()
+
+
+def test_more_sets_and_diverged_runs():
+    t, sig = synthetic(0.5)
+    bad = dict(sig, **{"plant.dw": np.where(t > 3, np.inf, sig["plant.dw"])})
+    runs = {"mu": (t, sig), "pi": (t, sig), "kpe2=pi,kvdc=published,damping=off": (t, bad)}
+    fig = plots.case_figure(runs, "three sets")
+    lines = fig.axes[2].get_lines()
+    assert [line.get_linestyle() for line in lines] == ["-", "--", ":"]
+    assert lines[2].get_label() == "kpe2=pi,kvdc=published,damping=off"
+    assert np.isnan(lines[2].get_ydata()[-1])
+
+
+def test_plot_errors():
+    with pytest.raises(CosimError, match="cannot plot Vt"):
+        plots.case_figure(RUNS, "x", signals=("Vt",))
+    with pytest.raises(CosimError, match="no runs"):
+        plots.case_figure({}, "x")
+    with pytest.raises(CosimError, match="plant.dVdc"):
+        plots.case_figure({"mu": (RUNS["mu"][0], {"dPe2": RUNS["mu"][0]})}, "x", signals=("dVdc",))
