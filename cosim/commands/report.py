@@ -1,12 +1,191 @@
-"""`upfc-cosim report` (not implemented yet)."""
+"""`upfc-cosim report [--out DIR] [--set SPEC ...] [--quick] [--stop T]`: every scenario for every set, one report.
+
+:func:`build_report` does the work against an injected callable, so it runs with any engine::
+
+    run_case(case: cosim.scenarios.Case, spec: cosim.setspec.SetSpec) -> (time, signals)
+
+``time`` is a 1-D array (s) from 0 to ``case.stop_time``; ``signals`` maps at least ``plant.dPe2``,
+``plant.dVdc`` and ``plant.dw`` (pu deviations, results.csv column names) to arrays sampled at ``time``. It sets
+the case up through the FMU parameters ``case.fmu_parameters()`` (skipping slots the spec switches off), runs on
+``case.model``, and raises :class:`cosim.errors.CosimError` for a set that is not available. An optional
+``reference(case, spec)`` with the same signature gives the monolithic solution for the accuracy table.
+
+Wiring (one place): the command takes ``run_case``, and if present ``run_reference`` and ``paper_rows() ->
+[cosim.report.PaperRow]``, from the module ``cosim.runner`` (:data:`RUNNER_MODULE`), written with the master.
+"""
 from __future__ import annotations
 
+import importlib
+import importlib.util
+import math
+import sys
+import time
+from pathlib import Path
+from typing import Callable, Mapping, Sequence
+
+import numpy as np
+
 from cosim.errors import CosimError
+from cosim.metrics import summarize
+from cosim.progress import Progress, format_duration
+from cosim.report import LoopRecord, PaperRow, ReportInputs, RunRecord, write_report
+from cosim.scenarios import SCENARIO_NAMES, Case, cases, get_case
+from cosim.setspec import SETS, SLOTS, SetSpec, parse_set_specs
+
+RunCase = Callable[[Case, SetSpec], tuple]
+
+RUNNER_MODULE = "cosim.runner"
+
+DEFAULT_SETS = ("pi", "published")
+"""Sets of the report when no ``--set`` is given (the first drawn solid); ``mu`` goes first once it is designed."""
+
+LOOP_CASES = ("pe2-step@nominal", "pm-step@nominal")
+"""Cases of the loop-at-a-time table: the Pe2 step exercises Kpe2, the Pm step disturbs every loop."""
+
+QUICK_STOP = 6.0
+"""Stop time (s) of the reduced grid (``--quick``): 5 s after the disturbance."""
 
 
 def add_arguments(parser) -> None:
-    pass
+    parser.add_argument("--out", default="runs/report", metavar="DIR", help="folder for report.md and its PNGs")
+    parser.add_argument("--set", action="append", metavar="SPEC", dest="set",
+                        help=f"controller set or slot mix, repeatable (default: {' '.join(DEFAULT_SETS)}); "
+                             "e.g. pi or kpe2=pi,kvdc=published,damping=off")
+    parser.add_argument("--quick", action="store_true",
+                        help=f"reduced grid: one case per scenario at nominal loading, stopped at {QUICK_STOP:g} s")
+    parser.add_argument("--stop", type=float, metavar="T", help="stop time of every run (s)")
+    parser.add_argument("--no-loops", action="store_true", help="skip the loop-at-a-time table")
+    parser.add_argument("--no-reference", action="store_true", help="skip the monolithic reference runs")
+
+
+def report_grid(quick: bool = False, stop_time: float | None = None) -> list[Case]:
+    """Cases of the report: all of the catalogue, or (``quick``) the first nominal case of each scenario."""
+    if quick:
+        chosen = [cases(name, "nominal")[0] for name in SCENARIO_NAMES]
+        stop_time = QUICK_STOP if stop_time is None else stop_time
+    else:
+        chosen = list(cases())
+    return [c.with_stop_time(stop_time) for c in chosen] if stop_time is not None else chosen
+
+
+def loop_configurations(set_label: str) -> list[tuple[str, SetSpec]]:
+    """The loop-at-a-time rows for one set: open loop, each loop alone, then all together."""
+    return [("none (open loop)", SetSpec.uniform(None))] + [
+        (f"{slot} only", SetSpec.single_loop(slot, set_label)) for slot in SLOTS
+    ] + [("all", SetSpec.uniform(set_label))]
+
+
+def _checked(result, case: Case, spec: SetSpec) -> tuple[np.ndarray, dict]:
+    try:
+        t, signals = result
+    except (TypeError, ValueError):
+        raise CosimError(f"run_case({case.label}, {spec.label}) must return (time, signals)") from None
+    return np.asarray(t, dtype=float), {k: np.asarray(v, dtype=float) for k, v in dict(signals).items()}
+
+
+class _Runs:
+    """Runs each (case, spec) once, timed and summarised, whichever table asks first."""
+
+    def __init__(self, run_case: RunCase, progress: Progress):
+        self.run_case, self.progress = run_case, progress
+        self.done: dict[tuple[Case, SetSpec], RunRecord] = {}
+
+    def get(self, case: Case, spec: SetSpec, reference: RunCase | None = None) -> RunRecord:
+        key = (case, spec)
+        if key not in self.done:
+            with self.progress.item(f"{case.label}, set {spec.label}"):
+                started = time.perf_counter()
+                t, signals = _checked(self.run_case(case, spec), case, spec)
+                wall = time.perf_counter() - started
+            record = RunRecord(case, spec.label, t, signals, summarize(t, signals, case), wall)
+            if reference is not None:
+                with self.progress.item(f"{case.label}, set {spec.label}, monolithic reference"):
+                    started = time.perf_counter()
+                    record.reference = _checked(reference(case, spec), case, spec)
+                    record.reference_wall_s = time.perf_counter() - started
+            self.done[key] = record
+        return self.done[key]
+
+
+def build_report(
+    out_dir,
+    run_case: RunCase,
+    *,
+    sets: Sequence[SetSpec],
+    cases: Sequence[Case],
+    loop_cases: Sequence[Case] | None = None,
+    reference: RunCase | None = None,
+    paper_rows: Sequence[PaperRow] = (),
+    progress: Progress | None = None,
+    progress_stream=None,
+    command: str = "upfc-cosim report",
+) -> Path:
+    """Run every case for every set (and the loop-at-a-time table), then write the report; returns report.md.
+
+    ``loop_cases`` defaults to :data:`LOOP_CASES` (with the grid's stop time); loop rows are made for every set
+    given as one plain name (not for slot mixes). The progress line goes to ``progress_stream`` (stderr by default)
+    unless a ``progress`` is given.
+    """
+    started = time.perf_counter()
+    sets, cases = list(sets), list(cases)
+    if not sets or not cases:
+        raise CosimError("the report needs at least one set and one case")
+    if loop_cases is None:
+        stop = cases[0].stop_time
+        loop_cases = [get_case(label).with_stop_time(stop) for label in LOOP_CASES]
+    plain = [s.label for s in sets if s.label in SETS]
+    main_keys = {(c, s) for c in cases for s in sets}
+    loop_keys = {(c, spec) for label in plain for c in loop_cases for _, spec in loop_configurations(label)}
+    total = len(main_keys) * (2 if reference else 1) + len(loop_keys - main_keys)
+    progress = progress or Progress(total, "report", stream=progress_stream)
+    runs = _Runs(run_case, progress)
+
+    main = [runs.get(case, spec, reference) for case in cases for spec in sets]
+    main_wall = time.perf_counter() - started
+    loops = []
+    for label in plain:
+        for case in loop_cases:
+            for closed, spec in loop_configurations(label):
+                record = runs.get(case, spec)
+                loops.append(LoopRecord(label, closed, spec.label, case.label, record.summary))
+    progress.note(f"runs finished in {format_duration(time.perf_counter() - started)}; writing the report")
+    timing = {
+        "scenario grid: co-simulation and reference runs (s)": main_wall,
+        "loop-at-a-time runs (s)": time.perf_counter() - started - main_wall,
+    }
+    path = write_report(
+        out_dir,
+        ReportInputs(runs=main, loops=loops, paper_rows=list(paper_rows), command=command, timing=timing),
+    )
+    progress.close()
+    return path
+
+
+def _wired_runner():
+    """``run_case``, ``run_reference`` (or None) and ``paper_rows`` (or None) from :data:`RUNNER_MODULE`."""
+    if importlib.util.find_spec(RUNNER_MODULE) is None:
+        raise CosimError(f"'upfc-cosim report' needs the co-simulation runner ({RUNNER_MODULE}.run_case), "
+                         "which this installation does not have yet")
+    module = importlib.import_module(RUNNER_MODULE)
+    return module.run_case, getattr(module, "run_reference", None), getattr(module, "paper_rows", None)
 
 
 def run(args) -> int:
-    raise CosimError("'upfc-cosim report' is not implemented yet")
+    specs = parse_set_specs(args.set, default=DEFAULT_SETS)
+    if args.stop is not None and not (math.isfinite(args.stop) and args.stop > 0):
+        raise CosimError(f"--stop must be a positive time in s, got {args.stop:g}")
+    grid = report_grid(args.quick, args.stop)
+    run_case, run_reference, paper_rows = _wired_runner()
+    command = "upfc-cosim report " + " ".join(sys.argv[2:]) if sys.argv[1:2] == ["report"] else "upfc-cosim report"
+    path = build_report(
+        args.out,
+        run_case,
+        sets=specs,
+        cases=grid,
+        loop_cases=[] if args.no_loops else None,
+        reference=None if args.no_reference else run_reference,
+        paper_rows=paper_rows() if paper_rows else (),
+        command=command.strip(),
+    )
+    print(path)
+    return 0
