@@ -206,7 +206,7 @@ def paper_axes_rows(runs: Sequence[RunRecord]) -> tuple[list[str], list[list]]:
                 cell = "not finite"
             else:
                 low, high = float(np.min(seg)), float(np.max(seg))
-                cell = f"{fmt(low, 3)} … {fmt(high, 3)}" + ("" if lo <= low and high <= hi else " *outside*")
+                cell = f"{fmt(low)} … {fmt(high)}" + ("" if lo <= low and high <= hi else " *outside*")
             row = table.setdefault((r.case.label, signal), [paper["figure"], r.case.label, plots.Y_LABELS[signal],
                                                             f"{fmt(float(lo))} … {fmt(float(hi))}"] + [None] * len(labels))
             row[4 + labels.index(r.set_label)] = cell
