@@ -161,7 +161,7 @@ def test_paper_axes_rows_flag_peaks_outside():
     assert header == ["paper figure", "case", "signal", "paper's axis range", "pi", "x100"]
     by_signal = {r[2]: r for r in rows}
     assert by_signal["ΔPe2 (pu)"][:4] == ["Fig. 13", "pe2-step@nominal", "ΔPe2 (pu)", "0 … 0.12"]
-    assert by_signal["ΔPe2 (pu)"][4] == "0 … 0.0998"  # 0.1 (1 - exp(-5 / 0.8)) at the end of the 5 s run
+    assert by_signal["ΔPe2 (pu)"][4] == "0 … 0.09981"  # 0.1 (1 - exp(-5 / 0.8)) at the end of the 5 s run
     assert by_signal["ΔVdc (pu)"][4] == "0 … 3.68e-04"  # 1e-3 s e^-s peaks at 1e-3/e, inside -2.5e-3 … 1e-3
     # dw of zeta 0.5 peaks near 4.7e-5, inside -2.5e-4 … 5e-5; a hundred times that is not
     assert not by_signal["Δω (pu)"][4].endswith("*outside*") and by_signal["Δω (pu)"][5].endswith("*outside*")
