@@ -269,3 +269,23 @@ def compare(time, signals: Mapping[str, np.ndarray], ref_time, ref_signals: Mapp
             "relative": _finite_or_none(err / scale) if scale > 0 else None,
         }
     return out
+
+
+def summary_document(case, per_set: Mapping[str, Mapping], algorithm: str, step: float) -> dict:
+    """The whole ``summary.json`` (docs/interface.md): ``{<set>: summarize(...), ...}`` plus ``scenario``,
+    ``load``, ``algorithm``, ``step`` (s), and ``case`` (the case label, which tells the fault durations apart).
+
+    Raises :class:`CosimError` if a set label collides with one of those keys or an entry lacks a summary key.
+    """
+    meta = {"scenario": case.scenario, "load": case.load, "case": case.label, "algorithm": algorithm,
+            "step": float(step)}
+    document = {}
+    for label, summary in per_set.items():
+        if label in meta:
+            raise CosimError(f"set label {label!r} collides with a summary.json key")
+        missing = [k for k in SUMMARY_KEYS if k not in summary]
+        if missing:
+            raise CosimError(f"summary of set {label!r} lacks {', '.join(missing)}")
+        document[label] = {k: _finite_or_none(summary[k]) for k in SUMMARY_KEYS}
+    document.update(meta)
+    return document

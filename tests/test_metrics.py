@@ -238,3 +238,18 @@ def test_compare_against_reference(t):
     assert acc["dPe2"]["max_abs_error"] == pytest.approx(1e-5, rel=1e-6)
     assert acc["dPe2"]["relative"] == pytest.approx(1e-4, rel=1e-3)
     assert acc["dVdc"]["max_abs_error"] < 1e-12
+
+
+def test_summary_document_is_the_interface_json(t):
+    case = get_case("fault-15ms@nominal")
+    s = np.clip(t - T0, 0.0, None)
+    entry = metrics.summarize(t, {"dPe2": 0 * t, "dVdc": 0 * t, "dw": 1e-3 * np.exp(-s) * np.sin(8 * s)}, case)
+    doc = metrics.summary_document(case, {"pi": entry, "mu": dict(entry, ITAE_dw=math.nan)}, "gauss-seidel", 1e-3)
+    assert doc["scenario"] == "fault" and doc["load"] == "nominal" and doc["case"] == "fault-15ms@nominal"
+    assert doc["algorithm"] == "gauss-seidel" and doc["step"] == 1e-3
+    assert doc["pi"] == entry and doc["mu"]["ITAE_dw"] is None
+    assert json.loads(json.dumps(doc, allow_nan=False)) == doc
+    with pytest.raises(CosimError, match="collides"):
+        metrics.summary_document(case, {"load": entry}, "jacobi", 1e-3)
+    with pytest.raises(CosimError, match="lacks stable"):
+        metrics.summary_document(case, {"pi": {k: 0.0 for k in metrics.SUMMARY_KEYS[:-1]}}, "jacobi", 1e-3)
