@@ -16,7 +16,8 @@ Definitions (t0 = the disturbance instant; only samples with t >= t0 enter the i
   scenarios without a reference step (there is nothing to overshoot; IAE and ITAE then measure the deviation).
 * Peak ``|dVdc|``, peak ``|dw|`` (pu) over the whole record (a deviation before t0 means a wrong initial point and
   is not hidden); ``ITAE_dw = int_t0^T (t - t0) |dw| dt`` (pu s^2).
-* ``stable``: see :func:`stability`.
+* ``stable``: finite, and no growth seen both in the tail's envelope and in the modes identified from the free
+  response after the last event; see :func:`stability`.
 
 Non-finite results are reported as ``None`` (JSON ``null``), never as NaN or Infinity.
 """
@@ -51,7 +52,7 @@ TAIL_FRACTION = 0.4
 GROWTH_TOLERANCE = 1e-3
 """Largest relative growth of the envelope between the two tail windows still judged not growing."""
 
-SETTLED_FLOOR_REL = 1e-6
+SETTLED_FLOOR_REL = 1e-3
 SETTLED_FLOOR_ABS = 1e-9
 """A tail whose envelope is below ``SETTLED_FLOOR_ABS + SETTLED_FLOOR_REL * peak`` (pu) counts as settled."""
 
@@ -143,11 +144,19 @@ def recovery_time(time, dw, t_clear: float, threshold: float = 1e-4) -> float | 
 
 @dataclass(frozen=True)
 class Stability:
-    """Verdict of :func:`stability`; ``growth`` is the envelope ratio late/early per signal (None if settled)."""
+    """Verdict of :func:`stability`.
+
+    ``growth``: envelope ratio late/early of the tail per signal (None if settled, inf if not finite);
+    ``growing_modes``: identified modes growing faster than :data:`GROWTH_RATE_TOLERANCE` (1/s, complex), only
+    computed when an envelope grows; ``slowest_mode``: the identified mode with the largest real part (1/s), or None
+    when no identification was needed.
+    """
 
     stable: bool
     reason: str
     growth: Mapping[str, float | None]
+    growing_modes: tuple = ()
+    slowest_mode: complex | None = None
 
     def __bool__(self) -> bool:
         return self.stable
@@ -158,9 +167,10 @@ def envelope_growth(time, y, t0: float, tail_fraction: float = TAIL_FRACTION) ->
 
     The tail is the last ``tail_fraction`` of the record after ``t0``, cut into an early and a late window of equal
     duration; each window's envelope is ``max |y - median(tail)|``. A decaying response gives a ratio below 1, a
-    growing one above 1 (for oscillations, as long as a window spans at least half a period). The tail counts as
-    settled when its envelope is below ``SETTLED_FLOOR_ABS + SETTLED_FLOOR_REL * max|y|`` (pu). Raises
-    :class:`CosimError` if a window holds fewer than two samples.
+    growing one above 1 -- for oscillations whose period is short beside a window. A slow mode (period or time
+    constant comparable to the record) can give any ratio; :func:`stability` settles those by identification.
+    The tail counts as settled when its envelope is below ``SETTLED_FLOOR_ABS + SETTLED_FLOOR_REL * max|y|`` (pu).
+    Raises :class:`CosimError` if a window holds fewer than two samples.
     """
     t, v = _after(*_arrays(time, y), t0)
     if not np.all(np.isfinite(v)):
@@ -180,13 +190,93 @@ def envelope_growth(time, y, t0: float, tail_fraction: float = TAIL_FRACTION) ->
     return env_late / env_early if env_early > 0 else math.inf
 
 
-def stability(time, signals: Mapping[str, np.ndarray], t0: float) -> Stability:
-    """Judge a run stable: every signal finite, and every tail settled or with an envelope not growing.
+MODAL_BINS = 400
+"""Samples the identification works on (bin averages of the record; averaging keeps every mode's e^(lambda t))."""
 
-    "Not growing" means the late window's envelope is at most ``1 + GROWTH_TOLERANCE`` times the early one's
-    (:func:`envelope_growth`). A decaying oscillation is stable, a growing one unstable. A finite record cannot
-    tell a marginal response (an undamped oscillation, an integrator's ramp) from a very slow decay: those sit at
-    the boundary and are judged by the tolerance; the ratios are returned so a report can show them.
+MODAL_REL_TOL = 1e-7
+MODAL_MAX_ORDER = 40
+"""Model order: singular values of the data matrix above ``MODAL_REL_TOL`` times the largest, at most this many."""
+
+MODAL_MIN_SHARE = 0.1
+"""A growing mode counts if, at the end of the record, it makes at least this share of the tail's envelope."""
+
+MODAL_SKIP = 0.1
+"""Share of the record after the last event left out of the identification (the most nonlinear part)."""
+
+GROWTH_RATE_TOLERANCE = 1e-3
+"""Largest real part (1/s) of an identified mode still judged not growing: e^(15 s * 1e-3) = 1.015 over a run."""
+
+
+def identified_modes(time, y, t_start: float):
+    """Modes of a free response after ``t_start``: ``(lambda (1/s, complex), amplitude at the end (pu))``.
+
+    Matrix-pencil identification (Hua & Sarkar 1990): the signal is resampled uniformly, bin-averaged to
+    :data:`MODAL_BINS` samples (which keeps each mode's e^(lambda t)), differenced (which removes the constant
+    final value); the Hankel matrix's pencil gives the poles z = e^(lambda dt), a least-squares fit their
+    amplitudes, reported as each mode's contribution to ``y`` at the last sample (pu). ``None`` if fewer than 64
+    samples follow ``t_start``.
+    """
+    t, v = _arrays(time, y)
+    keep = t >= t_start
+    if np.count_nonzero(keep) < 64:
+        return None
+    ts = t[keep]
+    step = float(np.median(np.diff(ts)))
+    n_fine = int((ts[-1] - ts[0]) / step + 1e-9) + 1
+    per_bin = max(1, n_fine // MODAL_BINS)
+    n_bins = n_fine // per_bin
+    if n_bins < 32:
+        return None
+    grid = ts[0] + step * np.arange(n_bins * per_bin)
+    d = np.diff(np.interp(grid, ts, v[keep]).reshape(n_bins, per_bin).mean(axis=1))
+    scale = float(np.max(np.abs(d)))
+    if scale == 0:
+        return np.array([], dtype=complex), np.array([])
+    d = d / scale
+    n = d.size
+    rows = n // 3
+    hankel = np.lib.stride_tricks.sliding_window_view(d, n - rows + 1)
+    u, sv, vt = np.linalg.svd(hankel[:, :-1], full_matrices=False)
+    order = int(min(MODAL_MAX_ORDER, np.count_nonzero(sv > MODAL_REL_TOL * sv[0])))
+    pencil = (u[:, :order].T @ hankel[:, 1:] @ vt[:order].T) / sv[:order]
+    z = np.linalg.eigvals(pencil).astype(complex)
+    z = z[(np.abs(z) > 1e-12) & (np.abs(z - 1) > 1e-12)]
+    coef, *_ = np.linalg.lstsq(z[None, :] ** np.arange(n)[:, None], d, rcond=None)
+    # d_k = c z^k  <=>  y_k = c z^k / (z - 1) + constant: the mode's part of y at the last bin, carried on to
+    # the last sample (a bin mean equals the value at the bin's centre to (lambda dt)^2 / 24)
+    lam = np.log(z) / (step * per_bin)
+    beyond = ts[-1] - grid[-per_bin:].mean()
+    amplitude = scale * np.abs(coef) / np.abs(z - 1) * np.abs(z) ** n * np.exp(lam.real * beyond)
+    return lam, amplitude
+
+
+def _tail_envelope(time, y, t0: float) -> float:
+    t, v = _after(*_arrays(time, y), t0)
+    tail = t >= t[-1] - 0.5 * TAIL_FRACTION * (t[-1] - t0)
+    return float(np.max(np.abs(v[tail] - np.median(v[t >= t[-1] - TAIL_FRACTION * (t[-1] - t0)]))))
+
+
+def _fmt_mode(lam: complex) -> str:
+    return f"{lam.real:+.3g}{lam.imag:+.3g}j 1/s"
+
+
+def stability(time, signals: Mapping[str, np.ndarray], t0: float, t_last: float | None = None) -> Stability:
+    """Judge a run stable: every signal finite, and no growth that both a signal's envelope and its modes show.
+
+    1. Every signal finite, else unstable.
+    2. Envelope test (:func:`envelope_growth`): a signal whose tail has settled (below 1e-3 of its peak) or whose
+       envelope grows by at most ``GROWTH_TOLERANCE`` between the two tail windows is not growing. If none grows:
+       stable.
+    3. A rising envelope may be real growth or the look of a slow mode (periods of 15-25 s occur here, longer
+       than a window). Each rising signal's free response after the last event ``t_last`` (default ``t0``; the
+       fault clearing) is identified (:func:`identified_modes`): unstable if a mode with real part above
+       :data:`GROWTH_RATE_TOLERANCE` makes at least :data:`MODAL_MIN_SHARE` of that signal's tail envelope at
+       the end of the record; otherwise stable (a slow transient). If the record is too short to identify, the
+       envelope decides.
+
+    Both tests must see growth, because each alone errs: the envelope on slow modes, the identification on
+    nonlinear responses and on numerical noise. A marginal response (undamped, or a mode slower than ~1e-3 1/s)
+    is at the boundary of both; growth that stays below 1e-3 of a signal's peak within the run is not seen.
     """
     growth: dict[str, float | None] = {}
     for name, y in signals.items():
@@ -194,10 +284,32 @@ def stability(time, signals: Mapping[str, np.ndarray], t0: float) -> Stability:
             return Stability(False, f"{name} is not finite", {**growth, name: math.inf})
         growth[name] = envelope_growth(time, y, t0)
     growing = [n for n, g in growth.items() if g is not None and g > 1.0 + GROWTH_TOLERANCE]
-    if growing:
-        detail = ", ".join(f"{n} x{growth[n]:.4g}" for n in growing)
-        return Stability(False, f"envelope growing over the tail: {detail}", growth)
-    return Stability(True, "finite, envelope decaying or settled", growth)
+    if not growing:
+        return Stability(True, "finite, envelope decaying or settled", growth)
+    detail = ", ".join(f"{n} x{growth[n]:.4g}" for n in growing)
+    t_last = t0 if t_last is None else t_last
+    t_end = float(np.asarray(time, dtype=float)[-1])
+    t_fit = t_last + MODAL_SKIP * (t_end - t_last)
+    rising, slowest = [], None
+    for name in growing:
+        modes = identified_modes(time, signals[name], t_fit)
+        if modes is None:
+            return Stability(False, f"envelope growing over the tail ({detail}); record too short to identify modes",
+                             growth)
+        lam, amplitude = modes
+        share = amplitude / max(_tail_envelope(time, signals[name], t0), 1e-300)
+        significant = lam[share >= MODAL_MIN_SHARE]
+        if significant.size:
+            top = complex(significant[np.argmax(significant.real)])
+            slowest = top if slowest is None or top.real > slowest.real else slowest
+        rising += [complex(x) for x in significant if x.real > GROWTH_RATE_TOLERANCE]
+    if rising:
+        rising.sort(key=lambda x: -x.real)
+        return Stability(False, f"envelope growing over the tail ({detail}) and a growing mode at "
+                                f"{_fmt_mode(rising[0])}", growth, tuple(rising), slowest)
+    slow = f" (slowest {_fmt_mode(slowest)})" if slowest is not None else ""
+    return Stability(True, f"envelope not decaying over the tail ({detail}), but its modes decay{slow}: "
+                           "a slow transient", growth, (), slowest)
 
 
 def _finite_or_none(x):
@@ -236,7 +348,7 @@ def summarize(time, signals: Mapping[str, np.ndarray], scenario) -> dict:
     dvdc, dw = get_signal(signals, "dVdc"), get_signal(signals, "dw")
     _arrays(t, dvdc), _arrays(t, dw)
     error = pe2_error(t, dpe2, t0, step)
-    verdict = stability(t, {"dPe2": dpe2, "dVdc": dvdc, "dw": dw}, t0)
+    verdict = stability(t, {"dPe2": dpe2, "dVdc": dvdc, "dw": dw}, t0, case.clearing_time or t0)
     values = {
         "IAE_Pe2": iae(t, error, t0),
         "ITAE_Pe2": itae(t, error, t0),

@@ -288,9 +288,11 @@ DEFINITIONS = """\
   "—" if it never does within the run (e.g. no integral action on Pe2 after a Pm step).
 - Overshoot: beyond the reference, in % of the step; "—" without a reference step.
 - max |ΔVdc|, max |Δω| over the whole record.
-- Stable: every signal finite and, over the last 40 % of the run after t0, the late half's envelope not larger
-  than the early half's (growth ≤ 0.1 %) or below 1e-6 of its peak. A finite run cannot tell a marginal response
-  from a very slow decay.
+- Stable: every signal finite, and no signal both with a tail envelope that grows (the last 20 % of the run after
+  t0 against the 20 % before, by more than 0.1 %, unless below 1e-3 of its peak) and with a growing mode
+  (real part > 1e-3 1/s, at least 10 % of that tail) identified by matrix pencil from the response after the
+  last event. Slow modes (periods of 15-25 s here) make the envelope alone unreliable, nonlinear drifts the
+  identification alone. A finite run cannot tell a marginal response from a very slow decay.
 """
 
 
@@ -333,7 +335,9 @@ def write_report(out_dir, inputs: ReportInputs) -> Path:
 
     doc.heading("Loop at a time")
     if inputs.loops:
-        doc.paragraph("Each loop closed alone (the other controller slots switched off), then all together.")
+        doc.paragraph("Each loop closed alone (the other controller slots switched off), then all together. "
+                      "The Pe2 reference lives in the kpe2 controller: with kpe2 off, the Pe2-step case is not "
+                      "disturbed at all (its rows show the undisturbed plant); the Pm step disturbs every loop.")
         doc.table(LOOP_HEADER, loop_rows(inputs.loops))
     else:
         doc.paragraph("Not run.")

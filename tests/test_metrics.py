@@ -174,6 +174,47 @@ def test_non_finite_is_unstable_and_settled_is_stable(t):
     assert settled.stable and settled.growth == {"dw": None, "dVdc": None}
 
 
+def test_slow_stable_mode_is_not_mistaken_for_growth(t):
+    # The PI set at heavy loading has a mode at -0.056 +- 0.267j 1/s: a 23.5 s period, longer than the record.
+    # Its tail windows can show a rising envelope; the identified modes show it decays.
+    s = np.clip(t - T0, 0.0, None)
+    y = 4e-4 * np.exp(-0.056 * s) * np.sin(0.267 * s + 1.8) * (t >= T0) + oscillation(t, -0.9)
+    assert metrics.envelope_growth(t, y, T0) > 4  # the tail windows see the slow swing rising
+    verdict = metrics.stability(t, {"dVdc": y}, T0)
+    assert verdict.stable and "slow transient" in verdict.reason
+    assert verdict.slowest_mode == pytest.approx(complex(-0.056, 0.267), abs=1e-4)
+
+
+def test_slow_growing_mode_is_unstable(t):
+    # The printed Kvdc alone at heavy loading: +0.0187 +- 5.69j 1/s, under a decaying transient.
+    s = np.clip(t - T0, 0.0, None)
+    y = 1e-4 * np.exp(0.0187 * s) * np.sin(5.69 * s) + 5e-4 * np.exp(-0.5 * s)
+    verdict = metrics.stability(t, {"dw": y}, T0)
+    assert not verdict.stable and "growing mode" in verdict.reason
+    assert verdict.growing_modes[0].real == pytest.approx(0.0187, rel=1e-3)
+    assert abs(verdict.growing_modes[0].imag) == pytest.approx(5.69, rel=1e-4)
+
+
+def test_identified_modes_of_a_known_sum(t):
+    s = np.clip(t - T0 - 0.5, 0.0, None)
+    signals = {"a": 0.3 + 0.1 * np.exp(-0.2 * s) - 0.05 * np.exp(-0.8 * s) * np.cos(3.0 * s),
+               "b": 2e-3 * np.exp(-0.2 * s) + 1e-3 * np.exp(-0.8 * s) * np.sin(3.0 * s)}
+    for name, y in signals.items():
+        lam, amplitude = metrics.identified_modes(t, y, T0 + 0.5)
+        big = sorted(lam[amplitude > 1e-9], key=lambda x: (x.real, x.imag))
+        np.testing.assert_allclose(big, [complex(-0.8, -3.0), complex(-0.8, 3.0), complex(-0.2, 0.0)], atol=1e-6)
+        # the modes' parts at the end of the record (t = 16 s, s = 14.5 s): |0.1 e^(-0.2 s)| for the real one
+        real = amplitude[np.argmin(np.abs(lam - complex(-0.2, 0)))]
+        assert real == pytest.approx((0.1 if name == "a" else 2e-3) * math.exp(-0.2 * 14.5), rel=1e-5)
+    assert metrics.identified_modes(t[:50], t[:50], 0.0) is None
+
+
+def test_growth_of_a_short_record_is_judged_by_the_envelope():
+    t = np.linspace(0.0, 1.0, 60)
+    verdict = metrics.stability(t, {"dw": np.exp(3 * t) * np.sin(40 * t)}, 0.1)
+    assert not verdict.stable and "too short" in verdict.reason
+
+
 # ---- summarize -------------------------------------------------------------------------------------------------
 
 

@@ -10,8 +10,10 @@ the case up through the FMU parameters ``case.fmu_parameters()`` (skipping slots
 ``case.model``, and raises :class:`cosim.errors.CosimError` for a set that is not available. An optional
 ``reference(case, spec)`` with the same signature gives the monolithic solution for the accuracy table.
 
-Wiring (one place): the command takes ``run_case``, and if present ``run_reference`` and ``paper_rows() ->
-[cosim.report.PaperRow]``, from the module ``cosim.runner`` (:data:`RUNNER_MODULE`), written with the master.
+Engines: ``--engine cosim`` (default) takes ``run_case``, and if present ``run_reference`` and ``paper_rows() ->
+[cosim.report.PaperRow]``, from the module ``cosim.runner`` (:data:`RUNNER_MODULE`), written with the master;
+the monolithic solution (:func:`monolithic_run_case`) is then the reference of the accuracy table.
+``--engine monolithic`` runs everything on the monolithic reference itself (no FMUs, no accuracy table).
 """
 from __future__ import annotations
 
@@ -29,7 +31,7 @@ from cosim.errors import CosimError
 from cosim.metrics import summarize
 from cosim.progress import Progress, format_duration
 from cosim.report import LoopRecord, PaperRow, ReportInputs, RunRecord, write_report
-from cosim.scenarios import SCENARIO_NAMES, Case, cases, get_case
+from cosim.scenarios import SCENARIO_NAMES, SCENARIOS, Case, cases, get_case
 from cosim.setspec import SETS, SLOTS, SetSpec, parse_set_specs
 
 RunCase = Callable[[Case, SetSpec], tuple]
@@ -54,18 +56,32 @@ def add_arguments(parser) -> None:
     parser.add_argument("--quick", action="store_true",
                         help=f"reduced grid: one case per scenario at nominal loading, stopped at {QUICK_STOP:g} s")
     parser.add_argument("--stop", type=float, metavar="T", help="stop time of every run (s)")
+    parser.add_argument("--engine", choices=("cosim", "monolithic"), default="cosim",
+                        help="co-simulate the FMUs (default) or solve each closed loop monolithically")
+    parser.add_argument("--model", choices=("nonlinear", "linear"),
+                        help="plant model of the step scenarios (default: each case's, nonlinear); "
+                             "the fault always runs on the nonlinear plant")
+    parser.add_argument("--step", type=float, default=1e-3, metavar="S",
+                        help="output (and monolithic sampling) step in s (default 1e-3)")
     parser.add_argument("--no-loops", action="store_true", help="skip the loop-at-a-time table")
     parser.add_argument("--no-reference", action="store_true", help="skip the monolithic reference runs")
 
 
-def report_grid(quick: bool = False, stop_time: float | None = None) -> list[Case]:
-    """Cases of the report: all of the catalogue, or (``quick``) the first nominal case of each scenario."""
+def report_grid(quick: bool = False, stop_time: float | None = None, model: str | None = None) -> list[Case]:
+    """Cases of the report: all of the catalogue, or (``quick``) the first nominal case of each scenario.
+
+    ``model`` puts every case that allows it on that plant model (the fault stays nonlinear).
+    """
     if quick:
         chosen = [cases(name, "nominal")[0] for name in SCENARIO_NAMES]
         stop_time = QUICK_STOP if stop_time is None else stop_time
     else:
         chosen = list(cases())
-    return [c.with_stop_time(stop_time) for c in chosen] if stop_time is not None else chosen
+    if stop_time is not None:
+        chosen = [c.with_stop_time(stop_time) for c in chosen]
+    if model is not None:
+        chosen = [c.with_model(model) if model in SCENARIOS[c.scenario].models else c for c in chosen]
+    return chosen
 
 
 def loop_configurations(set_label: str) -> list[tuple[str, SetSpec]]:
@@ -131,8 +147,10 @@ def build_report(
     if not sets or not cases:
         raise CosimError("the report needs at least one set and one case")
     if loop_cases is None:
-        stop = cases[0].stop_time
-        loop_cases = [get_case(label).with_stop_time(stop) for label in LOOP_CASES]
+        first = cases[0]
+        loop_cases = [get_case(label).with_stop_time(first.stop_time) for label in LOOP_CASES]
+        loop_cases = [c.with_model(first.model) if first.model in SCENARIOS[c.scenario].models else c
+                      for c in loop_cases]
     plain = [s.label for s in sets if s.label in SETS]
     main_keys = {(c, s) for c in cases for s in sets}
     loop_keys = {(c, spec) for label in plain for c in loop_cases for _, spec in loop_configurations(label)}
@@ -161,6 +179,59 @@ def build_report(
     return path
 
 
+def monolithic_run_case(case: Case, spec: SetSpec, step: float = 1e-3) -> tuple:
+    """The case solved as one model (``cosim.monolithic``) with the controllers ``spec`` names; ``(time, signals)``.
+
+    Parameters of a slot that is switched off are dropped, as a master drops them for an absent FMU instance.
+    """
+    from controllers.definitions import controller_set
+    from cosim.monolithic import simulate
+
+    sources = spec.sources()
+    sets = {name: controller_set(name) for name in spec.sets_used}
+    slots = {slot: (sets[src][slot] if src else None) for slot, src in sources.items()}
+    parameters = {k: v for k, v in case.fmu_parameters().items()
+                  if k.split(".")[0] == "plant" or sources.get(k.split(".")[0])}
+    run = simulate(slots, parameters, stop=case.stop_time, step=step, model=case.model)
+    return run.time, run.signals
+
+
+PRINTED_NOMINAL = {"Vtd": 0.396, "Vtq": 0.953, "Id": 0.4317, "Iq": 0.6601}
+"""Stator quantities the paper prints at the nominal point (its "Ed, Eq" are Vtd, Vtq; spec §1)."""
+
+
+def plant_paper_rows() -> list[PaperRow]:
+    """The paper's printed nominal operating point and damping design beside the reconstructed plant's."""
+    import math as m
+
+    from controllers.definitions import controller_set
+    from cosim.monolithic import _controllers, closed_loop_matrices, plant_setup
+    from plant import PlantParams, operating_point
+    from plant.linear import electromechanical_mode
+
+    op = operating_point(PlantParams(), load="nominal")
+    rows = []
+    for name, printed in PRINTED_NOMINAL.items():
+        ours = getattr(op, name)
+        digits = len(repr(printed).split(".")[1])
+        rows.append(PaperRow(f"{name} at nominal loading (pu)", f"{printed}", f"{ours:.{digits + 2}f}",
+                             "agrees" if abs(ours - printed) <= 0.5 * 10 ** -digits else "**differs**"))
+    for name, printed, tolerance in (("delta", 51.61, 0.25), ("deltaE", 26.9, 0.25)):
+        ours = m.degrees(getattr(op, name))
+        verdict = "agrees" if abs(ours - printed) <= 0.05 else (
+            "within about 0.2° (the table's reactances; spec §5)" if abs(ours - printed) <= tolerance else "**differs**")
+        rows.append(PaperRow(f"{'δ' if name == 'delta' else 'δE'} at nominal loading (deg)", f"{printed}",
+                             f"{ours:.2f}", verdict))
+    p, opp, _ = plant_setup({"plant.load": 0})
+    a_cl, *_ = closed_loop_matrices(p, opp, _controllers({"damping": controller_set("pi")["damping"]}, {}))
+    mode = electromechanical_mode(a_cl)
+    zeta = mode["damping_ratio"]
+    rows.append(PaperRow("EM damping ratio with the damping controller, nominal", "0.5 (design value)",
+                         f"{zeta:.3f} at {mode['frequency_hz']:.3f} Hz",
+                         "agrees" if abs(zeta - 0.5) <= 0.02 else "**differs**"))
+    return rows
+
+
 def _wired_runner():
     """``run_case``, ``run_reference`` (or None) and ``paper_rows`` (or None) from :data:`RUNNER_MODULE`."""
     if importlib.util.find_spec(RUNNER_MODULE) is None:
@@ -174,8 +245,19 @@ def run(args) -> int:
     specs = parse_set_specs(args.set, default=DEFAULT_SETS)
     if args.stop is not None and not (math.isfinite(args.stop) and args.stop > 0):
         raise CosimError(f"--stop must be a positive time in s, got {args.stop:g}")
-    grid = report_grid(args.quick, args.stop)
-    run_case, run_reference, paper_rows = _wired_runner()
+    if not (math.isfinite(args.step) and args.step > 0):
+        raise CosimError(f"--step must be a positive time in s, got {args.step:g}")
+    grid = report_grid(args.quick, args.stop, args.model)
+
+    def monolithic(case, spec):
+        return monolithic_run_case(case, spec, args.step)
+
+    if args.engine == "monolithic":
+        run_case, run_reference, paper_rows = monolithic, None, plant_paper_rows
+    else:
+        run_case, run_reference, paper_rows = _wired_runner()
+        run_reference = run_reference or monolithic
+        paper_rows = paper_rows or plant_paper_rows
     command = "upfc-cosim report " + " ".join(sys.argv[2:]) if sys.argv[1:2] == ["report"] else "upfc-cosim report"
     path = build_report(
         args.out,
