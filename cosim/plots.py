@@ -58,7 +58,7 @@ def _check(signals: Sequence[str]) -> None:
         raise CosimError(f"cannot plot {', '.join(unknown)}; signals: {', '.join(Y_LABELS)}")
 
 
-def _draw(ax, runs: Runs, signal: str) -> None:
+def _draw(ax, runs: Runs, signal: str, window: tuple[float, float] | None = None) -> None:
     if not runs:
         raise CosimError("nothing to plot: no runs given")
     for index, (label, (time, signals)) in enumerate(runs.items()):
@@ -69,6 +69,22 @@ def _draw(ax, runs: Runs, signal: str) -> None:
     ax.ticklabel_format(axis="y", style="sci", scilimits=(-2, 3), useMathText=True)
     ax.grid(True, linewidth=0.4, alpha=0.5)
     ax.margins(x=0)
+    if window is not None:
+        ax.set_xlim(*window)
+        _autoscale_y(ax, window)
+
+
+def _autoscale_y(ax, window: tuple[float, float]) -> None:
+    """Fit the y-axis to the data inside the time window (matplotlib scales to all data)."""
+    lo, hi = np.inf, -np.inf
+    for line in ax.get_lines():
+        x, y = np.asarray(line.get_xdata(), float), np.asarray(line.get_ydata(), float)
+        seg = y[(x >= window[0]) & (x <= window[1]) & np.isfinite(y)]
+        if seg.size:
+            lo, hi = min(lo, seg.min()), max(hi, seg.max())
+    if np.isfinite(lo) and np.isfinite(hi):
+        pad = 0.05 * (hi - lo) if hi > lo else max(abs(hi), 1e-12) * 0.05
+        ax.set_ylim(lo - pad, hi + pad)
 
 
 def _new_figure(width: float, height: float) -> Figure:
@@ -77,33 +93,41 @@ def _new_figure(width: float, height: float) -> Figure:
     return fig
 
 
-def case_figure(runs: Runs, title: str, signals: Sequence[str] = PAPER_SIGNALS) -> Figure:
-    """One case: ``signals`` stacked top to bottom on a shared time axis, every run on each axis."""
+def case_figure(runs: Runs, title: str, signals: Sequence[str] = PAPER_SIGNALS,
+                window: tuple[float, float] | None = None) -> Figure:
+    """One case: ``signals`` stacked top to bottom on a shared time axis, every run on each axis.
+
+    ``window`` (s) limits the time axis, e.g. to the paper's plotted window; default: the whole record.
+    """
     _check(signals)
     fig = _new_figure(7.0, 1.0 + 2.1 * len(signals))
     axes = np.atleast_1d(fig.subplots(len(signals), 1, sharex=True, squeeze=False)[:, 0])
     for ax, signal in zip(axes, signals):
-        _draw(ax, runs, signal)
+        _draw(ax, runs, signal, window)
     axes[-1].set_xlabel(X_LABEL)
     axes[0].legend(loc="best", fontsize="small")
     fig.suptitle(title)
     return fig
 
 
-def grid_figure(columns: Sequence[tuple[str, Runs]], title: str, signals: Sequence[str] = PAPER_SIGNALS) -> Figure:
+def grid_figure(columns: Sequence[tuple[str, Runs]], title: str, signals: Sequence[str] = PAPER_SIGNALS,
+                windows: Sequence[tuple[float, float] | None] | None = None) -> Figure:
     """Several cases side by side (e.g. the three loadings of Fig. 16): one column per case, one row per signal.
 
-    ``columns`` is a sequence of ``(column title, runs)``. Every column is drawn with the same set styles, so the
-    legend (on the first axis) holds for all.
+    ``columns`` is a sequence of ``(column title, runs)``; ``windows`` optionally one time window (s) per column.
+    Every column is drawn with the same set styles, so the legend (on the first axis) holds for all.
     """
     _check(signals)
     if not columns:
         raise CosimError("nothing to plot: no columns given")
     fig = _new_figure(1.0 + 4.0 * len(columns), 1.0 + 2.0 * len(signals))
     grid = fig.subplots(len(signals), len(columns), sharex="col", squeeze=False)
+    windows = list(windows) if windows is not None else [None] * len(columns)
+    if len(windows) != len(columns):
+        raise CosimError(f"{len(windows)} time windows for {len(columns)} columns")
     for j, (heading, runs) in enumerate(columns):
         for i, signal in enumerate(signals):
-            _draw(grid[i, j], runs, signal)
+            _draw(grid[i, j], runs, signal, windows[j])
         grid[0, j].set_title(textwrap.fill(heading, 48), fontsize="medium")
         grid[-1, j].set_xlabel(X_LABEL)
     grid[0, 0].legend(loc="best", fontsize="small")
@@ -119,21 +143,29 @@ def save(fig: Figure, path) -> Path:
     return path
 
 
+def paper_window(case) -> tuple[float, float] | None:
+    """The paper's plotted time window for a case, in simulation time: (0, disturbance + window) (s)."""
+    paper = getattr(case, "paper", None) or {}
+    return (0.0, case.event_time + paper["window_s"]) if "window_s" in paper else None
+
+
 def case_title(case) -> str:
     """Title for a :class:`cosim.scenarios.Case`: its paper figure and description."""
     figure = f"{case.figure}: " if getattr(case, "figure", "") else ""
     return f"{figure}{case.title}"
 
 
-def plot_case(runs: Runs, path, case=None, title: str | None = None, signals: Sequence[str] = PAPER_SIGNALS) -> Path:
+def plot_case(runs: Runs, path, case=None, title: str | None = None, signals: Sequence[str] = PAPER_SIGNALS,
+              window: tuple[float, float] | None = None) -> Path:
     """Save :func:`case_figure` as PNG; the title defaults to the case's (see :func:`case_title`)."""
     if title is None:
         if case is None:
             raise CosimError("plot_case needs a case or a title")
         title = case_title(case)
-    return save(case_figure(runs, title, signals), path)
+    return save(case_figure(runs, title, signals, window), path)
 
 
-def plot_grid(columns: Sequence[tuple[str, Runs]], path, title: str, signals: Sequence[str] = PAPER_SIGNALS) -> Path:
+def plot_grid(columns: Sequence[tuple[str, Runs]], path, title: str, signals: Sequence[str] = PAPER_SIGNALS,
+              windows: Sequence[tuple[float, float] | None] | None = None) -> Path:
     """Save :func:`grid_figure` as PNG and return its path."""
-    return save(grid_figure(columns, title, signals), path)
+    return save(grid_figure(columns, title, signals, windows), path)

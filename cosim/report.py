@@ -233,7 +233,7 @@ def tracking_findings(runs: Sequence[RunRecord], set_label: str = "published") -
 
 
 def timing_rows(runs: Sequence[RunRecord]) -> list[list]:
-    """Wall-clock time per controller set: runs, total and mean per run (co-simulation and reference)."""
+    """Wall-clock time per controller set: runs, total and mean per run (the engine's and the reference's)."""
     rows = []
     for label in dict.fromkeys(r.set_label for r in runs):
         mine = [r for r in runs if r.set_label == label]
@@ -244,7 +244,7 @@ def timing_rows(runs: Sequence[RunRecord]) -> list[list]:
     return rows
 
 
-TIMING_HEADER = ["set", "runs", "co-simulation total (s)", "per run (s)", "monolithic reference total (s)"]
+TIMING_HEADER = ["set", "runs", "runs total (s)", "per run (s)", "reference runs total (s)"]
 
 
 # ---- figures -----------------------------------------------------------------------------------------------------
@@ -268,12 +268,13 @@ def write_figures(out_dir: Path, runs: Sequence[RunRecord]) -> list[tuple[str, s
             rows = " and ".join(plots.Y_LABELS[s].split(" (")[0] for s in GRID_SCENARIOS[scenario])
             caption = f"{info.figures}: {info.description}; {rows}" if info else scenario
             name = f"{scenario}.png"
-            plots.plot_grid(columns, out_dir / name, caption, signals=GRID_SCENARIOS[scenario])
+            windows = [plots.paper_window(case) for case, _ in by_case.values()]
+            plots.plot_grid(columns, out_dir / name, caption, signals=GRID_SCENARIOS[scenario], windows=windows)
             figures.append((name, caption))
         else:
             for case, sets in by_case.values():
                 name = f"{case.label.replace('@', '-')}.png"
-                plots.plot_case(sets, out_dir / name, case=case)
+                plots.plot_case(sets, out_dir / name, case=case, window=plots.paper_window(case))
                 figures.append((name, plots.case_title(case)))
     return figures
 

@@ -68,3 +68,17 @@ def test_plot_errors():
         plots.case_figure({}, "x")
     with pytest.raises(CosimError, match="plant.dVdc"):
         plots.case_figure({"mu": (RUNS["mu"][0], {"dPe2": RUNS["mu"][0]})}, "x", signals=("dVdc",))
+
+
+def test_paper_window_limits_the_time_axis_and_fits_y():
+    case = get_case("fault-12ms@heavy")
+    assert plots.paper_window(case) == (0.0, 6.0)  # Fig. 17 (c) shows 5 s after the fault
+    t = np.linspace(0.0, 16.0, 16001)
+    y = np.where(t > 10, 1.0, 1e-3 * np.sin(t))  # a jump outside the window must not set the scale
+    runs = {"pi": (t, {"dPe2": y, "dVdc": y, "dw": y})}
+    fig = plots.grid_figure([("12 ms", runs)], "w", signals=("dw",), windows=[plots.paper_window(case)])
+    ax = fig.axes[0]
+    assert ax.get_xlim() == (0.0, 6.0)
+    assert -1.2e-3 < ax.get_ylim()[0] < -0.9e-3 and 0.9e-3 < ax.get_ylim()[1] < 1.2e-3
+    with pytest.raises(CosimError, match="2 time windows for 1 columns"):
+        plots.grid_figure([("12 ms", runs)], "w", windows=[None, None])

@@ -199,13 +199,30 @@ def test_command_runs_through_the_wired_runner(tmp_path, monkeypatch, capsys):
     module.__spec__ = importlib.machinery.ModuleSpec(command.RUNNER_MODULE, None)
     module.run_case = plant
     monkeypatch.setitem(__import__("sys").modules, command.RUNNER_MODULE, module)
-    code = command.run(parse(["--quick", "--stop", "3", "--no-loops", "--set", "kpe2=pi,kvdc=pi,damping=off",
+    code = command.run(parse(["--quick", "--stop", "3", "--no-loops", "--no-reference",
+                              "--set", "kpe2=pi,kvdc=pi,damping=off",
                               "--out", str(tmp_path / "r")]))
     assert code == 0
     assert (tmp_path / "r" / "report.md").exists()
     assert capsys.readouterr().out.strip() == str(tmp_path / "r" / "report.md")
     assert set(plant.calls) == {(c, "pi,damping=off") for c in ("pe2-step@nominal", "pm-step@nominal",
                                                                  "fault-10ms@nominal")}
+    assert "| Vtd at nominal loading (pu) | 0.396 |" in (tmp_path / "r" / "report.md").read_text()
+
+
+def test_reduced_report_on_the_monolithic_engine(tmp_path, capsys):
+    # The real closed loop (no FMU): the CI's reduced grid, damping loop only, linear plant for the steps.
+    code = command.run(parse(["--engine", "monolithic", "--quick", "--model", "linear", "--stop", "4",
+                              "--no-loops", "--set", "off,damping=pi", "--out", str(tmp_path / "m")]))
+    assert code == 0
+    text = (tmp_path / "m" / "report.md").read_text()
+    rows = table_after(text, "## Performance indices")
+    assert [(r[0], r[1], r[-1]) for r in rows] == [
+        ("pe2-step@nominal", "off,damping=pi", "yes"), ("pm-step@nominal", "off,damping=pi", "yes"),
+        ("fault-10ms@nominal", "off,damping=pi", "yes")]
+    assert float(rows[0][2]) == pytest.approx(0.1 * 3.0, rel=1e-6)  # no kpe2: the error stays 0.1 pu for 3 s
+    assert "| EM damping ratio with the damping controller, nominal | 0.5 (design value) | 0.499" in text
+    assert all((tmp_path / "m" / n).exists() for n in ("pe2-step-nominal.png", "pm-step.png", "fault.png"))
 
 
 def test_command_mistakes_are_cosim_errors():

@@ -168,7 +168,7 @@ def build_report(
                 loops.append(LoopRecord(label, closed, spec.label, case.label, record.summary))
     progress.note(f"runs finished in {format_duration(time.perf_counter() - started)}; writing the report")
     timing = {
-        "scenario grid: co-simulation and reference runs (s)": main_wall,
+        "scenario grid: runs and reference runs (s)": main_wall,
         "loop-at-a-time runs (s)": time.perf_counter() - started - main_wall,
     }
     path = write_report(
