@@ -70,6 +70,8 @@ def _draw(ax, runs: Runs, signal: str, window: tuple[float, float] | None = None
     ax.grid(True, linewidth=0.4, alpha=0.5)
     ax.margins(x=0)
     if window is not None:
+        t_max = max(float(np.asarray(time, dtype=float)[-1]) for time, _ in runs.values())
+        window = (window[0], min(window[1], t_max))  # a shorter run than the paper's window: up to its end
         ax.set_xlim(*window)
         _autoscale_y(ax, window)
 

@@ -80,5 +80,7 @@ def test_paper_window_limits_the_time_axis_and_fits_y():
     ax = fig.axes[0]
     assert ax.get_xlim() == (0.0, 6.0)
     assert -1.2e-3 < ax.get_ylim()[0] < -0.9e-3 and 0.9e-3 < ax.get_ylim()[1] < 1.2e-3
+    short = {"pi": (t[:4001], {"dw": y[:4001]})}
+    assert plots.case_figure(short, "s", signals=("dw",), window=(0.0, 6.0)).axes[0].get_xlim() == (0.0, 4.0)
     with pytest.raises(CosimError, match="2 time windows for 1 columns"):
         plots.grid_figure([("12 ms", runs)], "w", windows=[None, None])
