@@ -32,9 +32,7 @@ def ab13dd(A, B, C, D, tol=1e-10):
 
     n, m, p = A.shape[0], B.shape[1], C.shape[0]
     gpeak, fpeak = slycot.ab13dd("C", "I", "N", "D", n, m, p, A, np.eye(n), B, C, D, tol)
-    g = gpeak[0] / gpeak[1] if gpeak[1] != 0 else np.inf
-    f = fpeak[0] / fpeak[1] if fpeak[1] != 0 else np.inf
-    return float(g), float(f)
+    return float(gpeak), float(fpeak)
 
 
 def sleep(seconds):

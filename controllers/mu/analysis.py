@@ -13,7 +13,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.optimize import minimize_scalar
 
 from .guard import guarded
 from .lti import Lti, freqresp
@@ -133,28 +132,22 @@ def mu_analysis(M: Lti, blocks: BlockStructure, omega=None, lower: bool = True, 
     w = analysis_grid(M) if omega is None else np.asarray(omega, dtype=float)
     F = freqresp(M, w)
     mu, db = mu_upper_stack(F, blocks)
-    # refine the highest local maxima
+    # refine the highest local maxima: two rounds of a 9-point local grid between the neighbours (one batched
+    # ab13md call each)
     order = np.argsort(-mu)
-    done = 0
+    peaks = [i for i in order if 0 < i < w.size - 1 and mu[i] >= mu[i - 1] and mu[i] >= mu[i + 1] and w[i - 1] > 0]
     extra_w, extra_mu, extra_d = [], [], []
-    for i in order:
-        if done >= refine:
-            break
-        if 0 < i < w.size - 1 and mu[i] >= mu[i - 1] and mu[i] >= mu[i + 1] and w[i - 1] > 0:
-            cache = {}
-
-            def f(lw):
-                mu1, d1 = mu_upper_stack(freqresp(M, [np.exp(lw)]), blocks)
-                cache[lw] = (mu1[0], d1[0])
-                return -mu1[0]
-
-            minimize_scalar(f, bounds=(np.log(w[i - 1]), np.log(w[i + 1])), method="bounded",
-                            options={"xatol": 1e-4, "maxiter": 25})
-            for lw, (m1, d1) in cache.items():
-                extra_w.append(np.exp(lw))
-                extra_mu.append(m1)
-                extra_d.append(d1)
-            done += 1
+    for i in peaks[:refine]:
+        lo, hi = np.log(w[i - 1]), np.log(w[i + 1])
+        for _ in range(2):
+            lw = np.linspace(lo, hi, 11)[1:-1]
+            m1, d1 = mu_upper_stack(freqresp(M, np.exp(lw)), blocks)
+            extra_w.extend(np.exp(lw))
+            extra_mu.extend(m1)
+            extra_d.extend(d1)
+            j = int(np.argmax(m1))
+            step = lw[1] - lw[0]
+            lo, hi = lw[j] - step, lw[j] + step
     if extra_w:
         w = np.concatenate([w, extra_w])
         mu = np.concatenate([mu, extra_mu])

@@ -66,20 +66,25 @@ def scale_plant(P: Lti, D: Lti, Dinv: Lti, nmeas: int, ncon: int) -> Lti:
 
 
 def fit_dscales(ana: MuAnalysis, blocks: BlockStructure, max_order: int, slack: float, M: Lti,
-                weight_power: float = 1.0, weight_floor: float = 0.05, refine: bool = False):
+                weight_power: float = 2.0, weight_floor: float = 0.01, refine: bool = False, previous=None,
+                min_order: int = 0):
     """Fit the analysis's D(ω) per block (:func:`.dfit.fit_closed_loop`); return (fits, orders, fitted peak σ̄).
 
-    Orders 0, 1, … ``max_order`` are tried; the first whose fitted peak is within ``slack`` of μ̄ wins, else the
-    best. Weights (μ̄(ω)/max μ̄)^``weight_power``, floored at ``weight_floor``, favour the frequencies near the peak.
+    Orders ``min_order`` … ``max_order`` are tried in turn; the first whose fitted peak is within ``slack`` of μ̄
+    wins, else the best. Weights (μ̄(ω)/max μ̄)^``weight_power``, floored at ``weight_floor``, favour the frequencies near the peak.
     """
     w = ana.omega
     wt = np.maximum((ana.upper / ana.peak_upper) ** weight_power, weight_floor)
     F = freqresp(M, w)
     target = ana.peak_upper * (1 + slack)
     best = None
-    for order in range(max_order + 1):
-        fits, sig = fit_closed_loop(w, F, blocks, ana.upper, ana.dscales, order, wt, refine=refine)
+    for order in range(min(min_order, max_order), max_order + 1):
+        starts = previous.get(order) if previous else None
+        fits, sig, thetas = fit_closed_loop(w, F, blocks, ana.upper, ana.dscales, order, wt, refine=refine,
+                                            starts=starts)
         peak = float(np.max(sig))
+        if previous is not None:
+            previous[order] = thetas
         if best is None or peak < best[2] * (1 - 1e-4):
             best = (fits, (order,) * (blocks.nblocks - 1), peak)
         if peak <= target:
@@ -90,7 +95,7 @@ def fit_dscales(ana: MuAnalysis, blocks: BlockStructure, max_order: int, slack: 
 def dk_iteration(P: Lti, nmeas: int, ncon: int, blocks: BlockStructure, omega, max_iter: int = 10,
                  max_fit_order: int = 4, fit_slack: float = 0.01, stall_iters: int = 3, stall_rtol: float = 1e-3,
                  target: float | None = None, kstep_rtol: float = 1e-3, log=None, fit_options=None,
-                 kstep_backoff: float = 0.0) -> DkResult:
+                 kstep_backoff: float = 0.0, min_fit_order: int = 0) -> DkResult:
     """Run D–K iteration on the generalized plant ``P`` (inputs [w, u], outputs [z, y]).
 
     ``blocks`` partitions z and w (z = M w with w = Δ z). ``omega`` (rad/s) is the base analysis grid.
@@ -108,12 +113,13 @@ def dk_iteration(P: Lti, nmeas: int, ncon: int, blocks: BlockStructure, omega, m
     stall = 0
     Ps, K_prev, gamma_max = P, None, None
     orders = ()
+    warm = {}     # fit parameters per order from the previous iteration (D changes slowly between iterations)
     for it in range(1, max_iter + 1):
         t0 = time.perf_counter()
         note = ""
         try:
             ks = hinf_synthesis(Ps, nmeas, ncon, gamma_max=gamma_max, rtol=kstep_rtol, check=it == 1,
-                                 backoff=kstep_backoff)
+                                 backoff=kstep_backoff, incumbent=K_prev if gamma_max is not None else None)
         except SynthesisError as exc:
             if result is None:
                 raise
@@ -132,7 +138,10 @@ def dk_iteration(P: Lti, nmeas: int, ncon: int, blocks: BlockStructure, omega, m
         stall = 0 if improved else stall + 1
         done = it == max_iter or stall >= stall_iters or (target is not None and ana.peak_upper <= target)
         if not done:
-            fits, orders, _ = fit_dscales(ana, blocks, max_fit_order, fit_slack, cl, **(fit_options or {}))
+            # orders below the previous choice minus one are rarely enough: start the search there
+            fits, orders, _ = fit_dscales(ana, blocks, max_fit_order, fit_slack, cl, previous=warm,
+                                          min_order=max(min_fit_order, (orders[0] if orders else 0) - 1),
+                                          **(fit_options or {}))
             D, Dinv = scaling_systems(fits, blocks.sizes)
             Ps = scale_plant(P, D, Dinv, nmeas, ncon)
             # the current K on the newly scaled plant: a verified, finite starting γ

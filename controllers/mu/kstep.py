@@ -137,7 +137,7 @@ def _candidate(P0: Lti, P: Lti, nmeas: int, ncon: int, gamma: float, timeout: fl
 
 def hinf_synthesis(P: Lti, nmeas: int, ncon: int, gamma_max: float | None = None, rtol: float = 1e-3,
                    gamma_min: float = 0.0, timeout: float = 10.0, max_calls: int = 60,
-                   check: bool = True, backoff: float = 0.0) -> KStepResult:
+                   check: bool = True, backoff: float = 0.0, incumbent: Lti | None = None) -> KStepResult:
     """Verified (near-)optimal H∞ controller for ``P`` (inputs [w, u], outputs [z, y]).
 
     ``gamma_max``: a γ known to be achievable (e.g. the norm a previous controller reaches on this plant); if not
@@ -175,6 +175,13 @@ def hinf_synthesis(P: Lti, nmeas: int, ncon: int, gamma_max: float | None = None
         r = attempt(hi * (1 + 1e-9))
         if not isinstance(r, str):
             best, hi = r, min(hi, r[2])
+        elif incumbent is not None:
+            cl = lft_lower(P, incumbent, nmeas, ncon)
+            g, _ = hinf_norm(cl, timeout=timeout)
+            if not np.isfinite(g):
+                raise SynthesisError("the incumbent controller does not stabilise the plant")
+            best, hi = (incumbent, cl, g), g
+            tried.append((g, "incumbent"))
         else:
             # the given γ is not reproduced by sb10fd: search upwards
             g = hi

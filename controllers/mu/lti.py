@@ -180,10 +180,20 @@ def feedback_negative(G: Lti, K: Lti) -> Lti:
 
 
 def freqresp(g: Lti, omega) -> np.ndarray:
-    """Frequency response G(jω) as a complex array of shape (len(omega), nout, nin)."""
+    """Frequency response G(jω) as a complex array of shape (len(omega), nout, nin).
+
+    Uses the eigendecomposition of A when its eigenvector matrix is well conditioned (cond < 1e4: then
+    G(jω) = C·V·(jω − Λ)⁻¹·V⁻¹·B + D costs O(n) per frequency), else Hessenberg form and one solve per frequency.
+    """
     omega = np.atleast_1d(np.asarray(omega, dtype=float))
     if g.n == 0:
         return np.broadcast_to(g.D.astype(complex), (omega.size,) + g.D.shape).copy()
+    lam, V = np.linalg.eig(g.A)
+    if np.linalg.cond(V) < 1e4:
+        CV = g.C @ V
+        ViB = np.linalg.solve(V, g.B.astype(complex))
+        s = 1j * omega[:, None] - lam[None, :]
+        return np.einsum("pk,wk,km->wpm", CV, 1.0 / s, ViB) + g.D[None]
     # A Hessenberg form keeps the repeated solves accurate when A mixes very slow and very fast poles.
     H, Q = la.hessenberg(g.A, calc_q=True)
     Bq, Cq = Q.T @ g.B, g.C @ Q

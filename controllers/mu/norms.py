@@ -50,7 +50,11 @@ def peak_sweep(sys: Lti, omega=None, refine: int = 3) -> tuple[float, float]:
 
 
 def hinf_norm(sys: Lti, timeout: float = 10.0) -> tuple[float, float]:
-    """(‖G‖∞, peak frequency in rad/s) of a stable system; ``inf`` if it is unstable."""
+    """(‖G‖∞, peak frequency in rad/s) of a stable system; ``inf`` if it is unstable.
+
+    slycot's ab13dd gives the norm; a sweep over a coarse log grid plus the poles' frequencies checks it, and if
+    the sweep finds more, the sweep's refined peak is returned instead.
+    """
     if not sys.is_stable():
         return float("inf"), float("nan")
     if sys.n == 0:
@@ -59,7 +63,10 @@ def hinf_norm(sys: Lti, timeout: float = 10.0) -> tuple[float, float]:
         g, f = guarded("ab13dd", sys.A, sys.B, sys.C, sys.D, timeout=timeout)
     except SynthesisError:
         g, f = 0.0, float("nan")
-    gs, fs = peak_sweep(sys)
-    if gs > g:
-        return gs, fs
+    w = sweep_grid(sys, points=60)
+    s = sigma_max(freqresp(sys, w))
+    if s.max() > g * (1 + 1e-6):
+        gs, fs = peak_sweep(sys, sweep_grid(sys))
+        if gs > g:
+            return gs, fs
     return g, f
