@@ -178,6 +178,27 @@ def _log_sigma_and_grad(F: np.ndarray, blocks, logd: np.ndarray):
     return np.log(s[:, 0]), g
 
 
+def curvature_weights(F, blocks, dscales, step: float = 0.1) -> np.ndarray:
+    """How much σ̄(D·F·D⁻¹) rises when block b's scale moves from its optimum by a factor e^{±step}: the
+    second difference, per frequency and block (nw, nblocks − 1). Where it is small, a D-fit error costs little."""
+    logd = np.log(dscales)
+    base = np.log(np.linalg.svd(_scale(F, blocks, logd), compute_uv=False)[:, 0])
+    out = np.empty((F.shape[0], blocks.nblocks - 1))
+    for b in range(blocks.nblocks - 1):
+        vals = []
+        for sgn in (1.0, -1.0):
+            ld = logd.copy()
+            ld[:, b] += sgn * step
+            vals.append(np.log(np.linalg.svd(_scale(F, blocks, ld), compute_uv=False)[:, 0]))
+        out[:, b] = np.maximum(vals[0] + vals[1] - 2 * base, 0.0) / step ** 2
+    return out
+
+
+def _scale(F, blocks, logd):
+    d = np.exp(blocks.expand(logd))
+    return d[:, :, None] * F / d[:, None, :]
+
+
 def fit_closed_loop(omega, F, blocks, mu, dscales, order: int, weight=None, refine: bool = False,
                     max_nfev: int = 30, starts=None):
     """Fit every block's D-scale (the last block's is 1) for the closed-loop response ``F`` (nw, n, n).
@@ -188,12 +209,15 @@ def fit_closed_loop(omega, F, blocks, mu, dscales, order: int, weight=None, refi
     not unique). Returns (fits, fitted σ̄ per frequency, parameter vectors per block).
     """
     w = np.asarray(omega, dtype=float)
-    wt = np.ones_like(w) if weight is None else np.asarray(weight, dtype=float)
     nb = blocks.nblocks - 1
+    wt = np.ones((w.size, max(nb, 1))) if weight is None else np.asarray(weight, dtype=float)
+    if wt.ndim == 1:
+        wt = np.repeat(wt[:, None], max(nb, 1), axis=1)
     thetas = []
     for b in range(nb):
-        _, _, th = fit_magnitude(w, dscales[:, b], order, wt, starts=(starts[b],) if starts else ())
+        _, _, th = fit_magnitude(w, dscales[:, b], order, wt[:, b], starts=(starts[b],) if starts else ())
         thetas.append(th)
+    wt = wt.mean(axis=1)
     logmu = np.log(mu)
     sw = np.sqrt(wt)
     npar = thetas[0].size if thetas else 0

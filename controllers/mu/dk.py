@@ -19,7 +19,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .analysis import MuAnalysis, mu_analysis, scaled_sigma
-from .dfit import fit_closed_loop, scaling_systems
+from .dfit import curvature_weights, fit_closed_loop, scaling_systems
 from .errors import SynthesisError
 from .kstep import check_assumptions, hinf_synthesis
 from .lti import Lti, append, freqresp, lft_lower, series, static
@@ -67,7 +67,7 @@ def scale_plant(P: Lti, D: Lti, Dinv: Lti, nmeas: int, ncon: int) -> Lti:
 
 def fit_dscales(ana: MuAnalysis, blocks: BlockStructure, max_order: int, slack: float, M: Lti,
                 weight_power: float = 2.0, weight_floor: float = 0.01, refine: bool = False, previous=None,
-                min_order: int = 0):
+                min_order: int = 0, weighting: str = "mu"):
     """Fit the analysis's D(ω) per block (:func:`.dfit.fit_closed_loop`); return (fits, orders, fitted peak σ̄).
 
     Orders ``min_order`` … ``max_order`` are tried in turn; the first whose fitted peak is within ``slack`` of μ̄
@@ -76,6 +76,10 @@ def fit_dscales(ana: MuAnalysis, blocks: BlockStructure, max_order: int, slack: 
     w = ana.omega
     wt = np.maximum((ana.upper / ana.peak_upper) ** weight_power, weight_floor)
     F = freqresp(M, w)
+    if weighting == "curvature":
+        cw = curvature_weights(F, blocks, ana.dscales)
+        cw = cw / np.maximum(cw.max(axis=0, keepdims=True), 1e-300)
+        wt = np.maximum(cw * wt[:, None], weight_floor)
     target = ana.peak_upper * (1 + slack)
     best = None
     for order in range(min(min_order, max_order), max_order + 1):

@@ -141,3 +141,27 @@ def design_problem(lin, loop: str, weights: LoopWeights | None = None, other: Lt
     """(generalized plant, nmeas=1, ncon=1, blocks) of ``loop`` at the linearisation ``lin``."""
     w = PAPER_WEIGHTS[loop] if weights is None else weights
     return generalized_plant(loop_plant(lin, loop, other), w), 1, 1, BLOCKS
+
+
+def closed_loop(lin, kpe2: Lti | None, kvdc: Lti | None) -> Lti:
+    """The whole linear loop (damping closed, each given controller closed with u = K·(r − y)):
+    inputs [r_Pe2, r_Vdc] (pu), outputs [ΔPe2, ΔVdc] (pu). A missing controller leaves its loop open."""
+    G2 = plant_with_damping(lin)                  # inputs [δE, mB], outputs [Pe2, Vdc]
+    # generalized plant: inputs [r_pe2, r_vdc, u_mB, u_δE]; outputs [Pe2, Vdc, e_pe2, e_vdc]
+    Bu = G2.B[:, [1, 0]]
+    Du = G2.D[:, [1, 0]]
+    n = G2.n
+    B = np.hstack([np.zeros((n, 2)), Bu])
+    C = np.vstack([G2.C, -G2.C])
+    D = np.block([[np.zeros((2, 2)), Du], [np.eye(2), -Du]])
+    P = Lti(G2.A, B, C, D)
+    parts = [kpe2 if kpe2 is not None else static([[0.0]]), kvdc if kvdc is not None else static([[0.0]])]
+    return lft_lower(P, append(*parts), 2, 2)
+
+
+def electromechanical_damping(cl: Lti) -> tuple[float, float]:
+    """(damping ratio, frequency Hz) of the closed-loop mode with the largest share in Δδ, Δω (states 0, 1)."""
+    from plant import electromechanical_mode
+
+    em = electromechanical_mode(cl.A)
+    return float(em["damping_ratio"]), float(em["frequency_hz"])
