@@ -38,6 +38,9 @@ PAPER_ORDERS = {"pe2": 3, "vdc": 5}
 PAPER_MU = {"pe2": 0.935, "vdc": 0.995}
 #: Analysis / design grid (rad/s): the Pe2 weight's pole sits at 4e-5 rad/s, so the grid starts at 1e-7.
 GRID = np.logspace(-7, 4, 166)
+#: D-fit weighting of the UPFC loops: (μ̄/max μ̄)² alone. The curvature weighting that the textbook problem needs
+#: reached a lower full-order μ̄ for Kvdc (0.985 against 0.989) but a controller that only reduced to order 7.
+FIT_WEIGHTING = "mu"
 SLOW_POLE = 1e-9     # poles with Re λ > −SLOW_POLE (integrators) are kept exactly by the reductions
 
 
@@ -165,7 +168,7 @@ def design_loop(lin, loop: str, max_iter: int = 12, target_order: int | None = N
     P, nmeas, ncon, blocks = upfc.design_problem(lin, loop)
     log(f"{loop}: D-K iteration ({P.n} plant states, blocks {list(blocks.sizes)})")
     dk = dk_iteration(P, nmeas, ncon, blocks, GRID, max_iter=max_iter, max_fit_order=4, fit_slack=1e-3,
-                      stall_iters=3, log=lambda it: log(
+                      stall_iters=3, fit_options={"weighting": FIT_WEIGHTING}, log=lambda it: log(
                           f"  iter {it.iteration:2d}: gamma {it.gamma:9.4f}  mu {it.mu_upper:8.4f}  "
                           f"(lower {it.mu_lower:.4f}) at {it.peak_omega:.3g} rad/s  K order {it.controller_order:2d}"
                           f"  D-fit orders {list(it.fit_orders)}  {it.seconds:5.2f} s {it.note}"))

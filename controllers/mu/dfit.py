@@ -125,6 +125,11 @@ def fit_magnitude(omega, mag, order: int, weight=None, starts=()) -> tuple[Lti, 
     return _to_system(theta, order), float(err), theta
 
 
+def fit_system(theta, order: int) -> Lti:
+    """The SISO system of a fit's parameter vector θ (see the module docstring for the parametrisation)."""
+    return _to_system(np.asarray(theta, dtype=float), order)
+
+
 def _to_system(theta: np.ndarray, order: int) -> Lti:
     k, secs, first = _unpack(theta, order)
     parts = [static([[k]])]

@@ -5,9 +5,11 @@ Iteration i (i = 1 with D = I):
             controller reaches on the newly scaled plant — a finite γ known to be achievable.
   analysis  μ̄_i(ω) of the *unscaled* closed loop F_l(P, K_i) on the grid (plus closed-loop pole frequencies,
             refined peaks) and its optimal D(ω).
-  D-step    fit each block's D(ω) with stable minimum-phase rational functions (:mod:`.dfit`); the order is the
-            lowest up to ``max_fit_order`` whose fitted scaling keeps the grid's peak σ̄(D·M·D⁻¹) within
-            ``fit_slack`` of μ̄_i, else the best order tried.
+  D-step    fit each block's D(ω) with stable minimum-phase rational functions (:mod:`.dfit`), weighted by how
+            much σ̄(D·M·D⁻¹) rises when that block's D leaves its optimum (the curvature) times (μ̄(ω)/max μ̄)²;
+            the order is the lowest from ``min_fit_order`` (or the previous choice − 1) up to ``max_fit_order``
+            whose fitted scaling keeps the grid's peak σ̄(D·M·D⁻¹) within ``fit_slack`` of μ̄_i, else the best
+            order tried. The previous iteration's fit warm-starts the next.
 Every iteration is logged (γ, μ̄, orders, seconds); the controller with the lowest μ̄ is kept; a failed
 K-step keeps the previous controller and ends the iteration.
 """
@@ -38,12 +40,14 @@ class DkIterationLog:
     fit_orders: tuple
     seconds: float
     note: str = ""
+    fit_params: list = field(default_factory=list)   # θ of each block's D-fit (see dfit), for the next K-step
 
     def as_dict(self) -> dict:
         return {"iteration": self.iteration, "gamma": self.gamma, "mu_upper": self.mu_upper,
                 "mu_lower": self.mu_lower, "peak_omega_rad_s": self.peak_omega,
                 "controller_order": self.controller_order, "fit_orders": list(self.fit_orders),
-                "seconds": self.seconds, "note": self.note}
+                "seconds": self.seconds, "note": self.note,
+                "fit_params": [np.asarray(t).tolist() for t in self.fit_params]}
 
 
 @dataclass
@@ -67,8 +71,9 @@ def scale_plant(P: Lti, D: Lti, Dinv: Lti, nmeas: int, ncon: int) -> Lti:
 
 def fit_dscales(ana: MuAnalysis, blocks: BlockStructure, max_order: int, slack: float, M: Lti,
                 weight_power: float = 2.0, weight_floor: float = 0.01, refine: bool = False, previous=None,
-                min_order: int = 0, weighting: str = "mu"):
-    """Fit the analysis's D(ω) per block (:func:`.dfit.fit_closed_loop`); return (fits, orders, fitted peak σ̄).
+                min_order: int = 0, weighting: str = "curvature"):
+    """Fit the analysis's D(ω) per block (:func:`.dfit.fit_closed_loop`); return (fits, orders, fitted peak σ̄,
+    parameter vectors).
 
     Orders ``min_order`` … ``max_order`` are tried in turn; the first whose fitted peak is within ``slack`` of μ̄
     wins, else the best. Weights (μ̄(ω)/max μ̄)^``weight_power``, floored at ``weight_floor``, favour the frequencies near the peak.
@@ -90,7 +95,7 @@ def fit_dscales(ana: MuAnalysis, blocks: BlockStructure, max_order: int, slack: 
         if previous is not None:
             previous[order] = thetas
         if best is None or peak < best[2] * (1 - 1e-4):
-            best = (fits, (order,) * (blocks.nblocks - 1), peak)
+            best = (fits, (order,) * (blocks.nblocks - 1), peak, thetas)
         if peak <= target:
             break
     return best
@@ -143,7 +148,7 @@ def dk_iteration(P: Lti, nmeas: int, ncon: int, blocks: BlockStructure, omega, m
         done = it == max_iter or stall >= stall_iters or (target is not None and ana.peak_upper <= target)
         if not done:
             # orders below the previous choice minus one are rarely enough: start the search there
-            fits, orders, _ = fit_dscales(ana, blocks, max_fit_order, fit_slack, cl, previous=warm,
+            fits, orders, _, thetas = fit_dscales(ana, blocks, max_fit_order, fit_slack, cl, previous=warm,
                                           min_order=max(min_fit_order, (orders[0] if orders else 0) - 1),
                                           **(fit_options or {}))
             D, Dinv = scaling_systems(fits, blocks.sizes)
@@ -154,7 +159,8 @@ def dk_iteration(P: Lti, nmeas: int, ncon: int, blocks: BlockStructure, omega, m
                 gamma_max = None
                 note = "scaled loop of the previous K not stable; γ searched from 1"
         logs.append(DkIterationLog(it, ks.gamma, ana.peak_upper, ana.peak_lower, ana.peak_omega, K.n,
-                                   orders if not done else (), time.perf_counter() - t0, note))
+                                   orders if not done else (), time.perf_counter() - t0, note,
+                                   [] if done else [np.asarray(t) for t in thetas]))
         if log:
             log(logs[-1])
         K_prev = K

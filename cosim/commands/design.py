@@ -1,12 +1,67 @@
-"""`upfc-cosim design` (not implemented yet)."""
+"""`upfc-cosim design`: μ-synthesis (D–K iteration), reduction and μ-analysis of Kpe2 and Kvdc.
+
+Writes the designed controllers and their μ bounds as JSON (the format ``controllers/designs/mu.json`` ships in,
+which ``upfc-cosim build`` turns into the ``mu`` set's FMUs). Prints every D–K iteration and a summary table.
+"""
 from __future__ import annotations
+
+import sys
+from pathlib import Path
 
 from cosim.errors import CosimError
 
+DEFAULT_OUT = Path("runs") / "design" / "mu.json"
+
 
 def add_arguments(parser) -> None:
-    pass
+    parser.add_argument("--loop", choices=("pe2", "vdc", "all"), default="all",
+                        help="which loop to design (default: all; the build needs both)")
+    parser.add_argument("--out", type=Path, default=DEFAULT_OUT,
+                        help=f"JSON file to write (default: {DEFAULT_OUT}; the shipped design is "
+                             "controllers/designs/mu.json)")
+    parser.add_argument("--P", type=float, default=None, help="design-point active power (pu, default 1.0)")
+    parser.add_argument("--Q", type=float, default=None, help="design-point reactive power (pu, default 0.2)")
+    parser.add_argument("--Vt", type=float, default=None, help="design-point terminal voltage (pu, default 1.032)")
+    parser.add_argument("--max-iter", type=int, default=12, help="D-K iterations per loop at most (default 12)")
+    parser.add_argument("--tune-seconds", type=float, default=15.0,
+                        help="time limit of the fixed-order tuning of a reduced controller (0 disables)")
+    parser.add_argument("--quiet", action="store_true", help="print only the summary")
 
 
 def run(args) -> int:
-    raise CosimError("'upfc-cosim design' is not implemented yet")
+    from controllers.mu import design as mu_design
+    from controllers.mu.errors import SynthesisError
+    from plant.errors import UserInputError
+
+    if args.max_iter < 1:
+        raise UserInputError(f"--max-iter {args.max_iter}: expected at least 1")
+    point = dict(mu_design.DESIGN_POINT)
+    for key in ("P", "Q", "Vt"):
+        if getattr(args, key) is not None:
+            point[key] = float(getattr(args, key))
+    loops = ("pe2", "vdc") if args.loop == "all" else (args.loop,)
+    log = (lambda *a: None) if args.quiet else (lambda msg: print(msg, flush=True))
+    log(f"design point P = {point['P']:g} pu, Q = {point['Q']:g} pu, Vt = {point['Vt']:g} pu; "
+        f"weights of the paper (spec §7); Delta = three 1x1 complex blocks (eq. 34)")
+    try:
+        result = mu_design.design(point=point, loops=loops, max_iter=args.max_iter, log=log,
+                                  tune_seconds=args.tune_seconds)
+    except SynthesisError as exc:
+        raise CosimError(f"synthesis failed: {exc}") from None
+    try:
+        path = mu_design.write(result, args.out)
+    except OSError as exc:
+        raise CosimError(f"cannot write {args.out}: {exc}") from None
+    print(f"\n{'loop':6s} {'full order':>10s} {'mu full':>9s} {'order':>6s} {'mu reduced':>11s} {'paper mu':>9s}  reduction")
+    for loop in loops:
+        d = result.loops[loop]
+        print(f"{loop:6s} {d.full.n:10d} {d.mu_full.peak_upper:9.4f} {d.reduced.n:6d} {d.mu_reduced.peak_upper:11.4f} "
+              f"{mu_design.PAPER_MU[loop]:9.3f}  {d.reduction}")
+    st = result.checks.get("stability_reduced")
+    if st:
+        bad = [k for k, v in st.items() if not v["stable"]]
+        print("whole loop (reduced set, damping closed): "
+              + ("stable at " + ", ".join(st) if not bad else "UNSTABLE at " + ", ".join(bad)))
+    print(f"wrote {path} in {result.seconds:.1f} s")
+    sys.stdout.flush()
+    return 0
