@@ -120,6 +120,25 @@ def set_stability(kpe2: Lti, kvdc: Lti, params=None) -> dict:
     return out
 
 
+def robustness_table(kpe2: Lti, kvdc: Lti, params=None) -> dict:
+    """μ̄ of each loop (its own design problem: paper's weights, loop plant re-linearised) at every check point,
+    with the other loop open (the design assumption) and closed (the decentralised set as it runs)."""
+    from plant import PlantParams, linearise, operating_point
+
+    p = params or PlantParams()
+    out = {}
+    for name, kw in [("design point", dict(DESIGN_POINT))] + check_points(p):
+        lin = linearise(p, operating_point(p, **kw))
+        row = {}
+        for loop, K, other in (("pe2", kpe2, kvdc), ("vdc", kvdc, kpe2)):
+            for tag, o in (("other open", None), ("other closed", other)):
+                P, *_ = upfc.design_problem(lin, loop, other=o)
+                ana = _mu(P, K)
+                row[f"{loop}, {tag}"] = ana.peak_upper if ana else float("inf")
+        out[name] = row
+    return out
+
+
 def _mu(P: Lti, K: Lti) -> MuAnalysis | None:
     cl = lft_lower(P, K, 1, 1)
     if not cl.is_stable():
@@ -127,7 +146,7 @@ def _mu(P: Lti, K: Lti) -> MuAnalysis | None:
     return mu_analysis(cl, upfc.BLOCKS, omega=np.unique(np.concatenate([GRID, analysis_grid(cl, GRID[0], GRID[-1], 0)])))
 
 
-def reduce_loop(P: Lti, K: Lti, full: MuAnalysis, target: int, accept, log=print, tune_seconds: float = 15.0):
+def reduce_loop(P: Lti, K: Lti, full: MuAnalysis, target: int, accept, log=print, tune_seconds: float = 120.0):
     """Lowest order ≥ ``target`` whose reduced controller has μ̄ < 1 and passes ``accept(K)`` (the whole-loop
     check). Returns (K_r, its analysis, method, candidates)."""
     candidates = []
@@ -162,7 +181,7 @@ def reduce_loop(P: Lti, K: Lti, full: MuAnalysis, target: int, accept, log=print
 
 
 def design_loop(lin, loop: str, max_iter: int = 12, target_order: int | None = None, accept=lambda K: True,
-                log=print, tune_seconds: float = 15.0) -> LoopDesign:
+                log=print, tune_seconds: float = 120.0) -> LoopDesign:
     """D–K design and reduction of one loop (other loop open)."""
     t0 = time.perf_counter()
     P, nmeas, ncon, blocks = upfc.design_problem(lin, loop)
@@ -183,7 +202,7 @@ def design_loop(lin, loop: str, max_iter: int = 12, target_order: int | None = N
 
 
 def design(params=None, point: dict | None = None, loops=upfc.LOOPS, max_iter: int = 12, log=print,
-           tune_seconds: float = 15.0) -> Design:
+           tune_seconds: float = 120.0, robustness: bool = False) -> Design:
     """Design both loops at ``point`` (default :data:`DESIGN_POINT`) and check the whole set."""
     t0 = time.perf_counter()
     point = dict(DESIGN_POINT if point is None else point)
@@ -204,6 +223,8 @@ def design(params=None, point: dict | None = None, loops=upfc.LOOPS, max_iter: i
     if "pe2" in done and "vdc" in done:
         checks["stability_reduced"] = set_stability(done["pe2"].reduced, done["vdc"].reduced, params)
         checks["stability_full"] = set_stability(done["pe2"].full, done["vdc"].full, params)
+        if robustness:
+            checks["mu_table_reduced"] = robustness_table(done["pe2"].reduced, done["vdc"].reduced, params)
     return Design(point, done, checks, time.perf_counter() - t0)
 
 

@@ -99,11 +99,13 @@ class _ModalController:
 
 
 def tune_fixed_order(P: Lti, K0: Lti, blocks: BlockStructure, omega, dscales=None, rounds: int = 3,
-                     maxiter: int = 200, time_limit: float = 20.0, stab_margin: float = 1e-9):
+                     maxiter: int = 100, time_limit: float = 120.0, stab_margin: float = 1e-9):
     """Locally improve a SISO controller ``K0`` for μ on the generalized plant ``P``.
 
-    ``dscales`` (nw, nblocks): starting D(ω) on ``omega`` (e.g. the full controller's). Returns (controller,
-    its μ analysis on ``omega``); ``K0`` itself if nothing better is found.
+    ``dscales`` (nw, nblocks): starting D(ω) on ``omega`` (e.g. the full controller's). The work is bounded by
+    ``rounds`` × 2 L-BFGS runs of at most ``maxiter`` iterations, so the result does not depend on the machine's
+    speed; ``time_limit`` (s) is only a safety stop. Returns (controller, its μ analysis on ``omega``); ``K0``
+    itself if nothing better is found.
     """
     t0 = time.perf_counter()
     w = np.asarray(omega, dtype=float)

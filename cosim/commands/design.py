@@ -23,8 +23,10 @@ def add_arguments(parser) -> None:
     parser.add_argument("--Q", type=float, default=None, help="design-point reactive power (pu, default 0.2)")
     parser.add_argument("--Vt", type=float, default=None, help="design-point terminal voltage (pu, default 1.032)")
     parser.add_argument("--max-iter", type=int, default=12, help="D-K iterations per loop at most (default 12)")
-    parser.add_argument("--tune-seconds", type=float, default=15.0,
-                        help="time limit of the fixed-order tuning of a reduced controller (0 disables)")
+    parser.add_argument("--tune-seconds", type=float, default=120.0,
+                        help="safety time limit of the fixed-order tuning of a reduced controller (0 disables tuning)")
+    parser.add_argument("--robustness", action="store_true",
+                        help="also tabulate mu of each loop at every loading and corner, other loop open/closed")
     parser.add_argument("--quiet", action="store_true", help="print only the summary")
 
 
@@ -45,7 +47,7 @@ def run(args) -> int:
         f"weights of the paper (spec §7); Delta = three 1x1 complex blocks (eq. 34)")
     try:
         result = mu_design.design(point=point, loops=loops, max_iter=args.max_iter, log=log,
-                                  tune_seconds=args.tune_seconds)
+                                  tune_seconds=args.tune_seconds, robustness=args.robustness)
     except SynthesisError as exc:
         raise CosimError(f"synthesis failed: {exc}") from None
     try:
@@ -62,6 +64,12 @@ def run(args) -> int:
         bad = [k for k, v in st.items() if not v["stable"]]
         print("whole loop (reduced set, damping closed): "
               + ("stable at " + ", ".join(st) if not bad else "UNSTABLE at " + ", ".join(bad)))
+    table = result.checks.get("mu_table_reduced")
+    if table:
+        cols = list(next(iter(table.values())))
+        print("\nmu of the reduced controllers, loop by loop:\n" + f"{'point':14s}" + "".join(f"{c:>20s}" for c in cols))
+        for name, row in table.items():
+            print(f"{name:14s}" + "".join(f"{row[c]:20.4f}" for c in cols))
     print(f"wrote {path} in {result.seconds:.1f} s")
     sys.stdout.flush()
     return 0
