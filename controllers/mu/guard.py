@@ -100,9 +100,24 @@ class GuardedWorker:
         with self._lock:
             self._kill()
 
+    def cpu_seconds(self) -> float:
+        """CPU time (user + system, s) the current worker process has used (0 if none; Linux /proc)."""
+        if self._proc is None:
+            return 0.0
+        try:
+            fields = Path(f"/proc/{self._proc.pid}/stat").read_text().rsplit(")", 1)[1].split()
+            return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+        except (OSError, ValueError, IndexError):
+            return 0.0
+
 
 _WORKER = GuardedWorker()
 atexit.register(_WORKER.close)
+
+
+def worker_cpu_seconds() -> float:
+    """CPU seconds used so far by the shared worker (for benchmarks)."""
+    return _WORKER.cpu_seconds()
 
 
 def guarded(name: str, *args, timeout: float = 10.0, **kwargs):
