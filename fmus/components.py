@@ -97,6 +97,7 @@ def controller_script(name: str, ctrl, set_label: str) -> str:
         '"""',
         "from pythonfmu import DefaultExperiment",
         "from upfc_controller_slave import ControllerSlave",
+        "from upfc_fmu_base import pin_module_globals",
         "",
         "",
         f"class {class_name}(ControllerSlave):",
@@ -104,6 +105,9 @@ def controller_script(name: str, ctrl, set_label: str) -> str:
         "",
         "    default_experiment = DefaultExperiment(start_time=0.0, stop_time=5.0, step_size=1e-3)",
         f"    SPEC = {spec!r}",
+        "",
+        "",
+        "pin_module_globals(globals())  # pythonfmu 0.7 releases a borrowed reference to this dict per instance",
         "",
     ]
     return "\n".join(lines)

@@ -35,6 +35,20 @@ EVENT_TOLERANCE = 1e-10
 
 _NAN = float("nan")
 
+_PINNED_GLOBALS: list = []
+
+
+def pin_module_globals(namespace: dict) -> None:
+    """Work around a reference-count bug of pythonfmu 0.7's loader: call at the end of every slave script.
+
+    On every ``fmi2Instantiate`` pythonfmu imports the slave module, executes the script again in the module's
+    globals and then ``Py_DECREF``s that dict although it holds only a *borrowed* reference. A script that defines
+    no function of its own (ours subclass a bundled base) keeps no other reference to its globals, so the second
+    instantiation in a process frees the module dict and crashes the host (segmentation fault). Each execution of
+    the script calls this once, adding the one reference pythonfmu will take away.
+    """
+    _PINNED_GLOBALS.append(namespace)
+
 
 class _UnitReal(Real):
     """A Real variable that writes its unit into the modelDescription."""

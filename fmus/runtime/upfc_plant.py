@@ -17,7 +17,7 @@ import dataclasses
 import math
 
 from pythonfmu import DefaultExperiment
-from upfc_fmu_base import EVENT_TOLERANCE, UpfcSlave
+from upfc_fmu_base import EVENT_TOLERANCE, UpfcSlave, pin_module_globals
 from upfc_physics import LOADINGS, LinearPlantModel, PlantModel, PlantParams, operating_point
 from upfc_physics.stepper import PlantStepper, Scenario
 
@@ -182,3 +182,6 @@ class UpfcPlant(UpfcSlave):
     def restore_internal_state(self, state: dict) -> None:
         self.stepper.set_state((state["t"], state["x"]))
         self._cache = None
+
+
+pin_module_globals(globals())  # pythonfmu 0.7 releases a borrowed reference to this dict per instance

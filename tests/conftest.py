@@ -1,0 +1,131 @@
+"""Shared fixtures: the FMUs built once per test session, and a thin FMI 2.0 driver over FMPy's FMU2Slave.
+
+``built_fmus`` (session scope) builds every FMU, its cross-check data and the SSP files of the published and pi
+sets into a temporary folder and returns that folder (a :class:`pathlib.Path`). Set ``UPFC_FMU_DIR`` to build
+into (and reuse) a fixed folder across sessions; the builder skips what is up to date.
+
+``open_fmu(name, instance=...)`` instantiates ``<built_fmus>/<name>.fmu`` with FMI logging on and returns an
+:class:`FmuInstance`; every instance is freed at the end of the test.
+"""
+from __future__ import annotations
+
+import os
+import shutil
+from ctypes import byref
+from pathlib import Path
+
+import pytest
+
+BUILT_SETS = ("published", "pi")
+
+
+@pytest.fixture(scope="session")
+def built_fmus(tmp_path_factory) -> Path:
+    """Folder with every FMU, cross-check data and ``published.ssp`` / ``pi.ssp`` (built once per session)."""
+    from fmus.builder import build
+
+    fixed = os.environ.get("UPFC_FMU_DIR")
+    out = Path(fixed) if fixed else tmp_path_factory.mktemp("fmus")
+    build(out, sets=BUILT_SETS)
+    return out
+
+
+@pytest.fixture(scope="session")
+def _extracted(built_fmus, tmp_path_factory):
+    """FMU name -> (model description, unzip directory), extracted once per session."""
+    from fmpy import extract, read_model_description
+
+    cache = {}
+    root = tmp_path_factory.mktemp("unzipped")
+
+    def get(name):
+        if name not in cache:
+            path = built_fmus / f"{name}.fmu"
+            cache[name] = (read_model_description(str(path)), extract(str(path), unzipdir=str(root / name)))
+        return cache[name]
+
+    yield get
+    shutil.rmtree(root, ignore_errors=True)
+
+
+class FmuInstance:
+    """One FMI 2.0 co-simulation instance with name-based access and captured log messages."""
+
+    def __init__(self, model_description, unzip_dir, instance_name):
+        from fmpy.fmi2 import FMU2Slave, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE
+        from fmpy.fmi2 import fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE
+        from fmpy.fmi1 import calloc, free
+
+        self.md = model_description
+        self.vars = {v.name: v for v in model_description.modelVariables}
+        self.messages: list[tuple[int, str]] = []
+
+        def logger(env, name, status, category, message):
+            self.messages.append((status, message.decode(errors="replace") if message else ""))
+
+        self._logger = fmi2CallbackLoggerTYPE(logger)
+        callbacks = fmi2CallbackFunctions()
+        callbacks.logger = self._logger
+        callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+        callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+        self._callbacks = callbacks
+        self.fmu = FMU2Slave(guid=model_description.guid, unzipDirectory=unzip_dir,
+                             modelIdentifier=model_description.coSimulation.modelIdentifier,
+                             instanceName=instance_name)
+        self.fmu.instantiate(callbacks=callbacks, loggingOn=True)
+        self.time = 0.0
+        self._freed = False
+
+    def set(self, **values):
+        for name, value in values.items():
+            v = self.vars[name]
+            setter = {"Real": self.fmu.setReal, "Integer": self.fmu.setInteger, "Boolean": self.fmu.setBoolean,
+                      "String": self.fmu.setString}[v.type]
+            setter([v.valueReference], [value])
+
+    def get(self, *names):
+        out = []
+        for name in names:
+            v = self.vars[name]
+            getter = {"Real": self.fmu.getReal, "Integer": self.fmu.getInteger,
+                      "Boolean": self.fmu.getBoolean}[v.type]
+            out.append(getter([v.valueReference])[0])
+        return out if len(out) != 1 else out[0]
+
+    def initialize(self, start_time=0.0, **parameters):
+        self.fmu.setupExperiment(startTime=start_time)
+        self.set(**parameters)
+        self.fmu.enterInitializationMode()
+        self.fmu.exitInitializationMode()
+        self.time = start_time
+
+    def step(self, h):
+        self.fmu.doStep(currentCommunicationPoint=self.time, communicationStepSize=h)
+        self.time += h
+
+    def errors(self):
+        return [m for s, m in self.messages if s >= 3]
+
+    def free(self):
+        if not self._freed:
+            self._freed = True
+            self.fmu.freeInstance()
+
+
+@pytest.fixture
+def open_fmu(_extracted):
+    """Factory: ``open_fmu(name, instance="x")`` -> FmuInstance, freed after the test."""
+    opened = []
+
+    def factory(name, instance=None):
+        md, unzip = _extracted(name)
+        inst = FmuInstance(md, unzip, instance or name)
+        opened.append(inst)
+        return inst
+
+    yield factory
+    for inst in opened:
+        try:
+            inst.free()
+        except Exception:
+            pass
