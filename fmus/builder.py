@@ -125,8 +125,10 @@ def build(out_dir: Path | str, sets=None, force: bool = False, scenario: SspScen
         result.fmus[name] = fmu
     for set_name in sets:
         ssp = out_dir / f"{set_name}.ssp"
+        # the SSP archive embeds the FMU files themselves: key it on their bytes (a rebuild has a new GUID)
         key = json.dumps([system_structure(set_name, scenario).decode(),
-                          [manifest[n] for n in sorted(set(comp.set_fmu_names(set_name).values()))]])
+                          [hashlib.sha256((out_dir / f"{n}.fmu").read_bytes()).hexdigest()
+                           for n in sorted(set(comp.set_fmu_names(set_name).values()))]])
         fp = hashlib.sha256(key.encode()).hexdigest()
         if manifest.get(f"ssp:{set_name}") == fp and ssp.is_file():
             result.skipped.append(ssp.name)

@@ -79,8 +79,13 @@ def run_cross_check(fmu: Path) -> tuple[np.ndarray, np.ndarray, dict]:
 def check_cross_check(fmu: Path) -> tuple[bool, str]:
     from fmpy.cross_check import validate_result
 
+    import warnings
+
     result, reference, opts = run_cross_check(fmu)
-    problem = validate_result(result=result, reference=reference, t_start=opts["StartTime"], t_stop=opts["StopTime"])
+    with warnings.catch_warnings():  # FMPy 0.3.32 imports a deprecated scipy.ndimage namespace here
+        warnings.simplefilter("ignore", DeprecationWarning)
+        problem = validate_result(result=result, reference=reference, t_start=opts["StartTime"],
+                                  t_stop=opts["StopTime"])
     if problem:
         return False, f"FMPy cross-check band: {problem}"
     if len(result) != len(reference) or not np.array_equal(result["time"], reference["time"]):

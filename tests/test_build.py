@@ -1,0 +1,104 @@
+"""The builder: outputs up to date are skipped, stale ones rebuilt; SSP files carry the scenario; the mu set."""
+import json
+import shutil
+import zipfile
+
+import pytest
+from fmpy import read_model_description
+from fmpy.ssp.ssd import read_ssd
+
+from cosim.cli import main
+from fmus import builder
+from fmus.ssp import DEFAULT_SCENARIO
+
+
+def test_second_build_skips_everything(built_fmus, tmp_path):
+    out = tmp_path / "copy"
+    shutil.copytree(built_fmus, out)
+    result = builder.build(out, sets=("published", "pi"))
+    assert result.built == [] and len(result.skipped) == 8
+    assert builder.is_up_to_date(out, sets=("published", "pi"))
+
+
+def test_missing_or_stale_fmu_is_rebuilt_alone(built_fmus, tmp_path):
+    out = tmp_path / "copy"
+    shutil.copytree(built_fmus, out)
+    (out / "upfc_pi_kvdc.fmu").unlink()
+    manifest = json.loads((out / builder.MANIFEST).read_text())
+    manifest["upfc_damping"] = "stale"
+    (out / builder.MANIFEST).write_text(json.dumps(manifest))
+    assert not builder.is_up_to_date(out, sets=("pi",))
+    result = builder.build(out, sets=("published", "pi"))
+    assert sorted(result.built) == ["pi.ssp", "published.ssp", "upfc_damping", "upfc_pi_kvdc"]
+    assert read_model_description(str(out / "upfc_pi_kvdc.fmu")).modelName == "upfc_pi_kvdc"
+
+
+@pytest.mark.parametrize("set_name", ["published", "pi"])
+def test_ssp_carries_the_scenario_as_parameter_bindings(built_fmus, set_name):
+    ssp = built_fmus / f"{set_name}.ssp"
+    ssd = read_ssd(str(ssp), validate=True)  # validates against the SSP 1.0 schema
+    comps = {c.name: c for c in ssd.system.elements}
+    assert set(comps) == {"plant", "kpe2", "kvdc", "damping"}
+    assert comps["kpe2"].source == f"resources/upfc_{set_name}_kpe2.fmu"
+    values = {}
+    for name, comp in comps.items():
+        for binding in comp.parameterBindings:
+            for pset in binding.parameterValues:
+                for p in pset.parameters:
+                    values[(name, p.name)] = p.value
+    assert float(values[("kpe2", "ref_step_size")]) == DEFAULT_SCENARIO.parameters["kpe2"]["ref_step_size"] == 0.1
+    assert float(values[("kpe2", "ref_step_time")]) == 1.0 and int(values[("plant", "load")]) == 0
+    conns = {(c.startElement, c.startConnector, c.endElement, c.endConnector) for c in ssd.system.connections}
+    assert ("kpe2", "y", "plant", "dmB_kpe2") in conns and ("damping", "y", "plant", "dmB_damping") in conns
+    with zipfile.ZipFile(ssp) as zf:
+        assert f"resources/upfc_{set_name}_kvdc.fmu" in zf.namelist()
+
+
+def test_cli_build_and_validate(built_fmus, tmp_path, capsys):
+    out = tmp_path / "cli"
+    shutil.copytree(built_fmus, out)
+    assert main(["build", "--out", str(out), "--set", "pi", "--quiet"]) == 0
+    assert "up to date" in capsys.readouterr().out
+    assert main(["validate", str(out), "--no-libcosim"]) == 0
+    assert "0 checks failed" in capsys.readouterr().out
+
+
+def test_validate_detects_a_wrong_reference(built_fmus, tmp_path, capsys):
+    out = tmp_path / "bad"
+    out.mkdir()
+    for f in ("upfc_pi_kpe2.fmu", "upfc_pi_kpe2_in.csv", "upfc_pi_kpe2_ref.opt"):
+        shutil.copy(built_fmus / f, out / f)
+    lines = (built_fmus / "upfc_pi_kpe2_ref.csv").read_text().splitlines()
+    header, rows = lines[0], lines[1:]
+    t, y, r, e = rows[-1].split(",")
+    rows[-1] = ",".join([t, repr(float(y) * (1 + 1e-6)), r, e])  # inside FMPy's band, outside the tight check
+    (out / "upfc_pi_kpe2_ref.csv").write_text("\n".join([header, *rows]) + "\n")
+    assert main(["validate", str(out), "--no-libcosim"]) == 1
+    assert "FAIL cross-check" in capsys.readouterr().out
+
+
+def test_unknown_and_unavailable_sets_are_user_errors(tmp_path, monkeypatch, capsys):
+    from controllers import definitions
+
+    monkeypatch.setattr(definitions, "MU_DESIGN_FILE", tmp_path / "missing.json")
+    assert main(["build", "--out", str(tmp_path / "o"), "--set", "mu"]) == 2
+    assert "unavailable" in capsys.readouterr().err
+
+
+def test_mu_set_builds_from_its_design_file(tmp_path, monkeypatch):
+    from controllers import definitions
+    from fmus.validation import validate_dir
+
+    design = tmp_path / "mu.json"
+    design.write_text(json.dumps({
+        "kpe2": {"A": [[-2.0, 0.0], [1.0, 0.0]], "B": [[1.0], [0.0]], "C": [[-0.5, -3.0]], "D": [[-0.2]]},
+        "kvdc": {"A": [[0.0]], "B": [[1.0]], "C": [[-0.6]], "D": [[-0.4]]},
+    }))
+    monkeypatch.setattr(definitions, "MU_DESIGN_FILE", design)
+    assert "mu" in definitions.available_sets()
+    out = tmp_path / "mu"
+    result = builder.build(out, sets=("mu",))
+    assert set(result.fmus) == {"upfc_plant", "upfc_damping", "upfc_mu_kpe2", "upfc_mu_kvdc"}
+    assert (out / "mu.ssp").is_file()
+    report = validate_dir(out, libcosim=False)
+    assert report.ok, [c.line() for c in report.checks if not c.ok]
