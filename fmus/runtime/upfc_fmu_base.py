@@ -197,24 +197,56 @@ class UpfcSlave(Fmi2Slave):
     def start(self, t0: float) -> None:
         """Called once at the end of initialisation (state to its initial value at t0)."""
 
+    # ---- fast Real access (pythonfmu's generic get_real/set_real run an ABC isinstance per value) ----------------
+    def _real_tables(self):
+        getters, setters = {}, {}
+        for vr, var in self.vars.items():
+            if isinstance(var, Real):
+                getters[vr] = var.getter
+                if var.setter is not None:
+                    setters[vr] = var.setter
+        self._real_getters, self._real_setters = getters, setters
+        return getters, setters
+
+    def get_real(self, vrs):
+        try:
+            getters = self._real_getters
+        except AttributeError:
+            getters = self._real_tables()[0]
+        try:
+            return [float(getters[vr]()) for vr in vrs]
+        except KeyError:
+            return super().get_real(vrs)  # raises pythonfmu's own TypeError for a non-Real reference
+
+    def set_real(self, vrs, values):
+        try:
+            setters = self._real_setters
+        except AttributeError:
+            setters = self._real_tables()[1]
+        try:
+            for vr, value in zip(vrs, values):
+                setters[vr](value)
+        except KeyError:
+            super().set_real(vrs, values)
+
     def do_step(self, current_time, step_size):
         if self._failure is not None:
             self.log(f"{self.instance_name}: doStep refused, the instance failed earlier: {self._failure}",
                      Fmi2Status.error)
             return False
-        if not (isinstance(step_size, (int, float)) and math.isfinite(step_size) and step_size > 0.0):
+        if not 0.0 < step_size < math.inf:  # False for NaN too
             self.log(f"{self.instance_name}: doStep at t={current_time!r}: communication step {step_size!r} s "
                      "rejected, expected a finite positive number", Fmi2Status.error)
             return False
-        if not math.isfinite(current_time):
+        if not -math.inf < current_time < math.inf:
             self.log(f"{self.instance_name}: doStep: current time {current_time!r} is not finite", Fmi2Status.error)
             return False
         try:
-            self.advance(float(current_time), float(step_size))
+            self.advance(current_time, step_size)
         except Exception as exc:
             self.fail(f"doStep at t={current_time!r} s, h={step_size!r} s failed: {exc}")
             return False
-        self.time = float(current_time) + float(step_size)
+        self.time = current_time + step_size
         return True
 
     # ---- FMU state ----------------------------------------------------------------------------------------------
