@@ -2,6 +2,7 @@
 and SciPy, driven by a bare ctypes FMI host (no FMPy, no pythonfmu installed), reproduces FMPy's results."""
 import json
 import os
+import shutil
 import subprocess
 import sys
 import sysconfig
@@ -114,3 +115,91 @@ def test_fmu_runs_without_upfc_cosim_installed(built_fmus, clean_python, name, s
     for i, o in enumerate(outputs):  # the host's time points are k * 1e-3, FMPy's differ in the last bits
         assert np.allclose(got[:, i], ref[o], rtol=1e-12, atol=1e-15), o
     assert np.ptp(got[:, 0]) > 1e-6  # the scenario moved the output
+
+
+C_HOST = r"""
+/* Minimal non-Python FMI 2.0 co-simulation host: runs one FMU for N steps, prints one output. */
+#include <dlfcn.h>
+#include <stdarg.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+typedef void* fmi2Component;
+typedef struct {
+    void (*logger)(void*, const char*, int, const char*, const char*, ...);
+    void* (*allocateMemory)(size_t, size_t);
+    void (*freeMemory)(void*);
+    void* stepFinished;
+    void* componentEnvironment;
+} fmi2CallbackFunctions;
+
+static void logger(void* env, const char* inst, int status, const char* cat, const char* msg, ...) {
+    fprintf(stderr, "[%s %d] %s\n", inst, status, msg);
+}
+
+int main(int argc, char** argv) {
+    /* argv: so-path resource-uri guid vr-out n-steps vr-in value-in */
+    void* h = dlopen(argv[1], RTLD_NOW | RTLD_LOCAL);
+    if (!h) { fprintf(stderr, "dlopen: %s\n", dlerror()); return 3; }
+    fmi2Component (*inst)(const char*, int, const char*, const char*, const fmi2CallbackFunctions*, int, int) =
+        dlsym(h, "fmi2Instantiate");
+    int (*setup)(fmi2Component, int, double, double, int, double) = dlsym(h, "fmi2SetupExperiment");
+    int (*enter)(fmi2Component) = dlsym(h, "fmi2EnterInitializationMode");
+    int (*exit_)(fmi2Component) = dlsym(h, "fmi2ExitInitializationMode");
+    int (*step)(fmi2Component, double, double, int) = dlsym(h, "fmi2DoStep");
+    int (*get)(fmi2Component, const unsigned*, size_t, double*) = dlsym(h, "fmi2GetReal");
+    int (*set)(fmi2Component, const unsigned*, size_t, const double*) = dlsym(h, "fmi2SetReal");
+    void (*freei)(fmi2Component) = dlsym(h, "fmi2FreeInstance");
+    fmi2CallbackFunctions cb = {logger, calloc, free, NULL, NULL};
+    fmi2Component c = inst("chost", 1, argv[3], argv[2], &cb, 0, 1);
+    if (!c) { fprintf(stderr, "instantiate failed\n"); return 4; }
+    if (setup(c, 0, 0.0, 0.0, 0, 0.0) || enter(c) || exit_(c)) return 5;
+    unsigned vr = (unsigned)atoi(argv[4]);
+    int n = atoi(argv[5]);
+    double y = 0.0;
+    unsigned vr_in = (unsigned)atoi(argv[6]);
+    double u = atof(argv[7]);
+    if (set(c, &vr_in, 1, &u)) return 8;
+    for (int k = 0; k < n; ++k) {
+        if (step(c, k * 1e-3, 1e-3, 1)) return 6;
+    }
+    if (get(c, &vr, 1, &y)) return 7;
+    printf("%.17g\n", y);
+    freei(c);
+    return 0;
+}
+"""
+
+
+@pytest.mark.skipif(shutil.which("gcc") is None, reason="needs a C compiler")
+def test_fmu_runs_in_a_non_python_host(built_fmus, clean_python, tmp_path):
+    """A C host: without a preloaded libpython the FMU cannot load (the documented trap); with it, and with the
+    interpreter pointed at its stdlib and at NumPy/SciPy, the plant FMU gives FMPy's numbers."""
+    _, root = clean_python
+    (tmp_path / "host.c").write_text(C_HOST)
+    subprocess.run(["gcc", "-O1", "-o", str(tmp_path / "host"), str(tmp_path / "host.c"), "-ldl"], check=True)
+    unzip = tmp_path / "plant"
+    with zipfile.ZipFile(built_fmus / "upfc_plant.fmu") as zf:
+        zf.extractall(unzip)
+    from fmpy import read_model_description
+
+    md = read_model_description(str(built_fmus / "upfc_plant.fmu"))
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    args = [str(tmp_path / "host"), str(unzip / "binaries" / "linux64" / "upfc_plant.so"),
+            (unzip / "resources").as_uri(), md.guid, str(vr["Pe2"]), "200", str(vr["dmB_kpe2"]), "0.01"]
+    env = {k: v for k, v in os.environ.items() if not k.startswith(("PYTHON", "VIRTUAL_ENV", "LD_"))}
+    bare = subprocess.run(args, capture_output=True, text=True, env=env, timeout=60)
+    assert bare.returncode != 0 and "undefined symbol: _Py" in bare.stderr
+    libpython = Path(sysconfig.get_config_var("LIBDIR")) / sysconfig.get_config_var("INSTSONAME")
+    env.update(LD_PRELOAD=str(libpython), PYTHONHOME=sys.base_prefix, PYTHONPATH=str(root / "deps"),
+               PYTHONNOUSERSITE="1")
+    proc = subprocess.run(args, capture_output=True, text=True, env=env, timeout=120)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    inputs = np.array([(0.0, 0.01), (0.2, 0.01)], dtype=[("time", float), ("dmB_kpe2", float)])
+    ref = simulate_fmu(str(built_fmus / "upfc_plant.fmu"), stop_time=0.2, output_interval=1e-3, output=["Pe2"],
+                       input=inputs)
+    assert float(proc.stdout.strip()) == pytest.approx(ref["Pe2"][-1], rel=1e-12)
+    from plant import PlantParams, operating_point
+
+    assert abs(ref["Pe2"][-1] - operating_point(PlantParams()).Pe2) > 1e-3  # the input moved Pe2
