@@ -69,10 +69,10 @@ def _plant_reference(params, op, t_eval, Pm_step_time, Pm_step, u):
 
     x0 = np.array(op.x0)
     before, after = t_eval[t_eval < Pm_step_time], t_eval[t_eval >= Pm_step_time]
-    s1 = solve_ivp(rhs, (0.0, Pm_step_time), x0, method="DOP853", rtol=1e-12, atol=1e-14, t_eval=before)
-    s2 = solve_ivp(rhs, (Pm_step_time, t_eval[-1]), s1.y[:, -1] if len(before) else x0, method="DOP853",
-                   rtol=1e-12, atol=1e-14, t_eval=after)
-    X = np.hstack([s1.y, s2.y])
+    s1 = solve_ivp(rhs, (0.0, Pm_step_time), x0, method="DOP853", rtol=1e-12, atol=1e-14, dense_output=True)
+    s2 = solve_ivp(rhs, (Pm_step_time, t_eval[-1]), s1.y[:, -1], method="DOP853", rtol=1e-12, atol=1e-14,
+                   dense_output=True)
+    X = np.hstack([s1.sol(before), s2.sol(after)])
     outs = [model.outputs(tuple(X[:, i]), u, False) for i in range(X.shape[1])]
     return X, outs
 
@@ -81,20 +81,27 @@ def test_plant_fmu_pm_step_equals_solve_ivp(built_fmus):
     from plant import PlantParams, operating_point
 
     h, t_step, step = 1e-3, 0.5, 0.05
-    res = simulate_fmu(str(built_fmus / "upfc_plant.fmu"), stop_time=3.0, output_interval=h,
+    held = {"dmE": 0.002, "ddeltaE": -0.003, "dmB_kpe2": 0.004, "dmB_damping": -0.001, "ddeltaB": 0.002}
+    inputs = np.array([(0.0, *held.values()), (3.0, *held.values())],
+                      dtype=[("time", float)] + [(n, float) for n in held])
+    res = simulate_fmu(str(built_fmus / "upfc_plant.fmu"), stop_time=3.0, output_interval=h, input=inputs,
                        start_values={"pm_step_time": t_step, "pm_step_size": step},
                        output=["delta", "dw", "Eqp", "Efd", "Vdc", "Pe2", "Pe", "Vt"])
     params = PlantParams()
     op = operating_point(params, load="nominal")
-    X, outs = _plant_reference(params, op, res["time"], t_step, step, op.u0)
+    mE, dE, mB, dB = op.u0
+    u = (mE + held["dmE"], dE + held["ddeltaE"], mB + held["dmB_kpe2"] + held["dmB_damping"], dB + held["ddeltaB"])
+    X, outs = _plant_reference(params, op, res["time"], t_step, step, u)
     for i, name in enumerate(("delta", "dw", "Eqp", "Efd", "Vdc")):
         ref = X[i]
         dev = ref - op.x0[i]
         # relative to the signal's own excursion, not to its (large) absolute level
-        assert np.max(np.abs(res[name] - ref)) <= 1e-6 * np.max(np.abs(dev)), name
+        err = np.max(np.abs(res[name] - ref)) / np.max(np.abs(dev))
+        assert err <= 1e-6, (name, err)
     for name in ("Pe2", "Pe", "Vt"):
         ref = np.array([getattr(o, name) for o in outs])
-        assert np.max(np.abs(res[name] - ref)) <= 1e-6 * np.max(np.abs(ref - ref[0])), name
+        err = np.max(np.abs(res[name] - ref)) / np.max(np.abs(ref - ref[0]))
+        assert err <= 1e-6, (name, err)
     assert np.max(np.abs(res["dw"])) > 1e-4  # the step really moved the machine
 
 
