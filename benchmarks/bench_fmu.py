@@ -1,7 +1,8 @@
 """Per-step cost of each FMU through FMPy's FMU2Slave and through raw ctypes calls, beside the library alone.
 
 Run: PYTHONPATH=. python benchmarks/bench_fmu.py [BUILD_DIR]   (builds into BUILD_DIR, default build/fmus)
-One macro step = set the inputs, doStep, get the outputs; 1 ms steps. Prints microseconds per step and ratios.
+One macro step = set the inputs, doStep, get the outputs; 1 ms steps. Prints microseconds per step, the library
+alone (no FMI) and the ratio to a trivial pythonfmu FMU measured side by side (the floor of any pythonfmu FMU).
 """
 from __future__ import annotations
 
@@ -91,15 +92,44 @@ def fmu_step_us(path: Path, inputs, outputs, raw: bool) -> float:
     return us
 
 
+TRIVIAL = """
+from pythonfmu import Fmi2Causality, Fmi2Slave, Real
+
+
+class BenchTrivial(Fmi2Slave):
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        self.u, self.y = 0.0, 0.0
+        self.register_variable(Real("u", causality=Fmi2Causality.input, start=0.0))
+        self.register_variable(Real("y", causality=Fmi2Causality.output))
+
+    def do_step(self, t, h):
+        self.y = self.u
+        return True
+"""
+
+
+def trivial_fmu(folder: Path) -> Path:
+    """A pythonfmu FMU that does nothing: the floor of any pythonfmu FMU's per-step cost on this machine."""
+    from pythonfmu import FmuBuilder
+
+    script = folder / "bench_trivial.py"
+    script.write_text(TRIVIAL)
+    return FmuBuilder.build_FMU(script, dest=folder)
+
+
 def main() -> None:
     out = Path(sys.argv[1]) if len(sys.argv) > 1 else Path("build/fmus")
     build(out, sets=("published", "pi"))
-    print(f"{'FMU':22s} {'library us':>10s} {'ctypes us':>10s} {'FMU2Slave us':>12s} {'FMI overhead':>12s}")
+    with tempfile.TemporaryDirectory() as tmp:
+        floor = fmu_step_us(trivial_fmu(Path(tmp)), ["u"], ["y"], raw=True)
+    print(f"pythonfmu floor (trivial FMU, set u + doStep + get y through ctypes): {floor:.1f} us per step")
+    print(f"{'FMU':22s} {'library us':>10s} {'ctypes us':>10s} {'FMU2Slave us':>12s} {'ctypes/floor':>12s}")
     for name, (ins, outs) in CASES.items():
         lib = library_step_us(name)
         raw = fmu_step_us(out / f"{name}.fmu", ins, outs, raw=True)
         fm = fmu_step_us(out / f"{name}.fmu", ins, outs, raw=False)
-        print(f"{name:22s} {lib:10.1f} {raw:10.1f} {fm:12.1f} {raw / lib:11.1f}x")
+        print(f"{name:22s} {lib:10.1f} {raw:10.1f} {fm:12.1f} {raw / floor:11.1f}x")
 
 
 if __name__ == "__main__":
