@@ -35,9 +35,14 @@ def zoh_discretise(A, B, h: float) -> tuple[np.ndarray, np.ndarray]:
     """Return (Ad, Bd) of the exact ZOH discretisation of (A, B) over a step ``h`` (s)."""
     from scipy.linalg import expm
 
-    A = np.atleast_2d(np.asarray(A, dtype=float))
-    B = np.asarray(B, dtype=float).reshape(A.shape[0], -1)
-    n, m = B.shape
+    A = np.asarray(A, dtype=float)
+    n = A.shape[0] if A.size else 0
+    A = A.reshape(n, n)
+    B = np.asarray(B, dtype=float)
+    m = B.size // n if n else 0
+    if n == 0:
+        return np.zeros((0, 0)), np.zeros((0, m))
+    B = B.reshape(n, m)
     aug = np.zeros((n + m, n + m))
     aug[:n, :n] = A * h
     aug[:n, n:] = B * h
@@ -58,7 +63,8 @@ def _affine_function(name: str, M: np.ndarray, N: np.ndarray, n: int) -> Callabl
             terms.append(f"{float(N[i])!r} * u")
         rows.append(" + ".join(terms) if terms else "0.0")
     unpack = f"    ({args},) = x\n" if n else ""
-    src = f"def {name}(x, u):\n{unpack}    return ({', '.join(rows)},)\n"
+    body = f"({', '.join(rows)},)" if rows else "()"
+    src = f"def {name}(x, u):\n{unpack}    return {body}\n"
     namespace: dict = {}
     exec(compile(src, f"<lti_kernel.{name}>", "exec"), namespace)  # noqa: S102 - generated from floats only
     return namespace[name]
@@ -112,7 +118,7 @@ class LtiKernel:
                 raise ValueError(f"LtiKernel: step length must be a positive finite number of seconds, got {h!r}")
             Ad, Bd = zoh_discretise(self.A, self.B, float(h))
             if self._unrolled:
-                step = _affine_function("step", Ad, Bd[:, 0], self.n_states)
+                step = _affine_function("step", Ad, Bd[:, 0] if Bd.size else np.zeros(0), self.n_states)
             else:
                 def step(x, u, Ad=Ad, Bd=Bd):
                     return tuple((Ad @ np.asarray(x, dtype=float) + Bd @ np.atleast_1d(u)).tolist())

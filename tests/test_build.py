@@ -92,7 +92,7 @@ def test_mu_set_builds_from_its_design_file(tmp_path, monkeypatch):
     design = tmp_path / "mu.json"
     design.write_text(json.dumps({
         "kpe2": {"A": [[-2.0, 0.0], [1.0, 0.0]], "B": [[1.0], [0.0]], "C": [[-0.5, -3.0]], "D": [[-0.2]]},
-        "kvdc": {"A": [[0.0]], "B": [[1.0]], "C": [[-0.6]], "D": [[-0.4]]},
+        "kvdc": {"A": [], "B": [], "C": [], "D": [[-0.4]]},  # a static gain: no state at all
     }))
     monkeypatch.setattr(definitions, "MU_DESIGN_FILE", design)
     assert "mu" in definitions.available_sets()

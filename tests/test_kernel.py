@@ -125,3 +125,10 @@ def test_direct_feedthrough_flag():
     c = controller_set("pi")
     assert LtiKernel(*c["kpe2"].matrices).direct_feedthrough
     assert not LtiKernel(*controller_set("published")["kvdc"].matrices).direct_feedthrough
+
+
+def test_static_gain_has_no_state():
+    k = LtiKernel([], [], [], [[-0.4]])
+    assert k.n_states == 0 and k.direct_feedthrough
+    k.step(1.0, 1e-3)
+    assert k.get_state() == () and k.output(0.5) == -0.2
