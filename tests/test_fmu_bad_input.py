@@ -63,3 +63,12 @@ def test_nan_input_fails_the_step_with_reason(open_fmu):
     inst.set(dmB_kpe2=float("nan"))
     assert _step_fails(inst, 1e-3) == fmi2Discard
     assert "non-finite input" in inst.errors()[-1]
+
+
+def test_fixed_parameter_set_after_initialisation_is_ignored_with_a_warning(open_fmu):
+    inst = open_fmu("upfc_plant")
+    inst.initialize()
+    inst.set(x_tl=-5.0)
+    assert any(s == 1 and "fixed after initialisation" in m for s, m in inst.messages)
+    inst.step(1e-3)
+    assert inst.get("x_tl") == 1.3 and inst.errors() == []

@@ -90,8 +90,16 @@ class UpfcSlave(Fmi2Slave):
     def parameter(self, name: str, value, unit: str | None, description: str) -> None:
         """A fixed parameter (causality parameter, initial exact); Real when ``value`` is a float."""
         setattr(self, name, value)
+
+        def setter(new_value, name=name):
+            if self._frozen:  # FMI 2.0: a fixed parameter cannot change once initialisation is over
+                self.log(f"{self.instance_name}: parameter {name} is fixed after initialisation; "
+                         f"the new value {new_value!r} is ignored", Fmi2Status.warning)
+            else:
+                setattr(self, name, new_value)
+
         kw = dict(causality=Fmi2Causality.parameter, variability=Fmi2Variability.fixed, initial=Fmi2Initial.exact,
-                  description=description)
+                  description=description, setter=setter)
         if isinstance(value, bool):
             var = Boolean(name, **kw)
         elif isinstance(value, int):
