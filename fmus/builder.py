@@ -64,13 +64,17 @@ def _stage(component: comp.Component, stage: Path) -> tuple[Path, list[Path]]:
 
 
 def _build_fmu(component: comp.Component, out_dir: Path) -> Path:
-    """Run pythonfmu's builder for one component, leaving the caller's sys.path and sys.modules as they were."""
+    """Run pythonfmu's builder for one component, leaving the caller's sys.path and sys.modules as they were.
+
+    pythonfmu imports the slave script (and so the bundled modules) from the staging folder to write the
+    modelDescription, and leaves that folder on sys.path; both are undone here.
+    """
     from pythonfmu import FmuBuilder
 
     saved_path = list(sys.path)
     saved_modules = set(sys.modules)
-    try:
-        with tempfile.TemporaryDirectory(prefix=f"{component.name}_") as tmp:
+    with tempfile.TemporaryDirectory(prefix=f"{component.name}_") as tmp:
+        try:
             script, files = _stage(component, Path(tmp))
             dest = out_dir / f"{component.name}.fmu"
             partial = out_dir / f"{component.name}.partial.fmu"  # never leave a half-written FMU under its name
@@ -78,13 +82,13 @@ def _build_fmu(component: comp.Component, out_dir: Path) -> Path:
                                  canSerializeFMUstate=True)
             partial.replace(dest)
             return dest
-    finally:
-        sys.path[:] = saved_path
-        for name in set(sys.modules) - saved_modules:
-            mod = sys.modules.get(name)
-            if name.startswith(("upfc_", "pythonfmu_")) or (getattr(mod, "__file__", None) or "").startswith(
-                    tempfile.gettempdir()):
-                sys.modules.pop(name, None)
+        finally:
+            sys.path[:] = saved_path
+            staged = str(Path(tmp).resolve())
+            for name in set(sys.modules) - saved_modules:
+                origin = getattr(sys.modules.get(name), "__file__", None) or ""
+                if origin and str(Path(origin).resolve()).startswith(staged):
+                    sys.modules.pop(name, None)
 
 
 def _load_manifest(out_dir: Path) -> dict:
