@@ -25,7 +25,7 @@ from . import components as comp
 from .ssp import DEFAULT_SCENARIO, SspScenario, system_structure, write_ssp
 
 #: Bump when the builder's output format changes (invalidates every fingerprint).
-BUILDER_VERSION = "1"
+BUILDER_VERSION = "2"
 MANIFEST = "build-manifest.json"
 DEFAULT_SETS = ("published", "pi")
 
@@ -80,6 +80,7 @@ def _build_fmu(component: comp.Component, out_dir: Path) -> Path:
             partial = out_dir / f"{component.name}.partial.fmu"  # never leave a half-written FMU under its name
             FmuBuilder.build_FMU(script, dest=partial, project_files=files, canGetAndSetFMUstate=True,
                                  canSerializeFMUstate=True)
+            _add_documentation(partial)
             partial.replace(dest)
             return dest
         finally:
@@ -89,6 +90,38 @@ def _build_fmu(component: comp.Component, out_dir: Path) -> Path:
                 origin = getattr(sys.modules.get(name), "__file__", None) or ""
                 if origin and str(Path(origin).resolve()).startswith(staged):
                     sys.modules.pop(name, None)
+
+
+def _add_documentation(fmu: Path) -> None:
+    """Add documentation/index.html (the model description as a readable table) to the FMU archive."""
+    import html
+    import zipfile
+
+    from fmpy import read_model_description
+
+    md = read_model_description(str(fmu))
+    rows = "\n".join(
+        f"<tr><td><code>{html.escape(v.name)}</code></td><td>{v.causality}</td><td>{v.type}</td>"
+        f"<td>{html.escape(v.unit or '')}</td><td>{html.escape(str(v.start) if v.start is not None else '')}</td>"
+        f"<td>{html.escape(v.description or '')}</td></tr>" for v in md.modelVariables)
+    deps = "\n".join(
+        f"<li><code>{u.variable.name}</code> depends directly on: "
+        f"{', '.join(d.name for d in u.dependencies) or 'no input'}</li>" for u in md.outputs)
+    page = f"""<!DOCTYPE html>
+<html><head><meta charset="utf-8"><title>{html.escape(md.modelName)}</title></head><body>
+<h1>{html.escape(md.modelName)}</h1>
+<p>{html.escape(md.description or '')}</p>
+<p>FMI 2.0 co-simulation FMU built by upfc-cosim with pythonfmu. The host needs CPython with NumPy and SciPy;
+a non-Python host must preload a shared libpython (see docs/fmus.md of upfc-cosim).</p>
+<table border="1" cellspacing="0" cellpadding="3">
+<tr><th>variable</th><th>causality</th><th>type</th><th>unit</th><th>start</th><th>description</th></tr>
+{rows}
+</table>
+<h2>Direct feed-through</h2><ul>{deps}</ul>
+</body></html>
+"""
+    with zipfile.ZipFile(fmu, "a") as zf:
+        zf.writestr("documentation/index.html", page)
 
 
 def _load_manifest(out_dir: Path) -> dict:

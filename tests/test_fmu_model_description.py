@@ -49,3 +49,16 @@ def test_plant_feedthrough_pe2_depends_on_inputs_states_do_not(built_fmus):
     assert {v.name for v in md.modelVariables if v.causality == "input"} == set(inputs)
     units = {v.name: v.unit for v in md.modelVariables}
     assert units["ddeltaE"] == "rad" and units["delta"] == "rad" and units["fault_start"] == "s"
+
+
+@pytest.mark.parametrize("name", ["upfc_plant", "upfc_pi_kpe2"])
+def test_fmu_carries_its_documentation(built_fmus, name):
+    import zipfile
+
+    with zipfile.ZipFile(built_fmus / f"{name}.fmu") as zf:
+        page = zf.read("documentation/index.html").decode()
+        names = set(zf.namelist())
+    assert "<code>Pe2</code>" in page or "<code>y</code>" in page
+    assert f"resources/{name}.py" in names and "resources/upfc_fmu_base.py" in names
+    assert ("resources/upfc_physics/model.py" in names) == (name == "upfc_plant")
+    assert ("resources/upfc_lti_kernel.py" in names) == (name != "upfc_plant")
