@@ -7,9 +7,9 @@
 * ``<set>.ssp`` per set;
 * ``build-manifest.json``: the fingerprint of each output, so a second call rebuilds only what changed.
 
-Each FMU bundles in ``resources/``: its slave script, the shared FMI face (``upfc_fmu_base.py``), and either a
-renamed copy of ``plant/`` (``upfc_physics``) or the LTI kernel (``upfc_lti_kernel.py``) with the controller
-face, so it runs on any host with Python, NumPy and SciPy, without upfc-cosim installed.
+Each FMU bundles in ``resources/`` its slave script and its runtime package (:mod:`fmus.runtime`: the FMI face and
+either a copy of ``plant/`` or the LTI kernel), so it runs on any host with Python, NumPy and SciPy, without
+upfc-cosim installed. Module names inside FMUs are content-addressed (:mod:`fmus.components`).
 """
 from __future__ import annotations
 
@@ -25,7 +25,7 @@ from . import components as comp
 from .ssp import DEFAULT_SCENARIO, SspScenario, system_structure, write_ssp
 
 #: Bump when the builder's output format changes (invalidates every fingerprint).
-BUILDER_VERSION = "2"
+BUILDER_VERSION = "3"
 MANIFEST = "build-manifest.json"
 DEFAULT_SETS = ("published", "pi")
 
@@ -49,18 +49,18 @@ def default_sets() -> tuple[str, ...]:
 
 
 def _stage(component: comp.Component, stage: Path) -> tuple[Path, list[Path]]:
-    """Lay out the slave script and its bundled files in ``stage``; returns (script, project files)."""
-    script = stage / f"{component.name}.py"
+    """Lay out the slave script and its runtime package in ``stage``; returns (script, project files)."""
+    script = stage / f"{component.module}.py"
     script.write_text(component.script)
-    files = []
-    for name, src in component.bundle:
-        dst = stage / name
+    package = stage / component.package
+    package.mkdir()
+    for name, src in component.runtime:
+        dst = package / name
         if src.is_dir():
             shutil.copytree(src, dst, ignore=shutil.ignore_patterns("__pycache__", "*.pyc"))
         else:
             shutil.copy2(src, dst)
-        files.append(dst)
-    return script, files
+    return script, [package]
 
 
 def _build_fmu(component: comp.Component, out_dir: Path) -> Path:

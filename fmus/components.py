@@ -1,10 +1,15 @@
-"""Which FMUs exist, what each one bundles, and the slave script of each controller.
+"""Which FMUs exist, what each one bundles, and the slave script of each.
 
-Names (FMU file, modelIdentifier and slave module are the same, so no two FMUs share a module name):
+FMU names (file name and modelIdentifier):
 
 * ``upfc_plant`` — the plant;
 * ``upfc_damping`` — the damping controller, shared by every set;
 * ``upfc_<set>_kpe2``, ``upfc_<set>_kvdc`` — the power-flow and DC-voltage controllers of a set.
+
+Python module names inside an FMU are content-addressed: the slave script is ``<fmu>_<hash>`` and the runtime
+package (see :mod:`fmus.runtime`) ``upfc_rt_<hash>``. pythonfmu looks the slave class up through ``sys.modules``,
+so two FMUs whose modules share a name cannot live in one process with different code: distinct FMUs get distinct
+names, and a rebuilt FMU with new content (a new mu design, an edited plant) never runs its predecessor's code.
 """
 from __future__ import annotations
 
@@ -19,13 +24,16 @@ RUNTIME = Path(__file__).resolve().parent / "runtime"
 PLANT_PACKAGE = ROOT / "plant"
 KERNEL_MODULE = ROOT / "controllers" / "lti_kernel.py"
 
-#: Module name of the bundled copy of ``plant/`` (renamed so it never shadows an installed upfc-cosim).
-PHYSICS_PACKAGE = "upfc_physics"
-#: Module name of the bundled copy of ``controllers/lti_kernel.py``.
-KERNEL_BUNDLE = "upfc_lti_kernel"
-
 PLANT_FMU = "upfc_plant"
 DAMPING_FMU = "upfc_damping"
+
+#: Files of the runtime package per kind of FMU: name inside the package -> source in this repository.
+RUNTIME_CONTENT = {
+    "controller": (("__init__.py", RUNTIME / "__init__.py"), ("fmu_base.py", RUNTIME / "fmu_base.py"),
+                   ("controller_slave.py", RUNTIME / "controller_slave.py"), ("lti_kernel.py", KERNEL_MODULE)),
+    "plant": (("__init__.py", RUNTIME / "__init__.py"), ("fmu_base.py", RUNTIME / "fmu_base.py"),
+              ("plant_slave.py", RUNTIME / "plant_slave.py"), ("physics", PLANT_PACKAGE)),
+}
 
 
 def controller_fmu_name(set_name: str, slot: str) -> str:
@@ -39,40 +47,59 @@ def set_fmu_names(set_name: str) -> dict[str, str]:
             "kvdc": controller_fmu_name(set_name, "kvdc"), "damping": DAMPING_FMU}
 
 
+def _source_files(src: Path) -> list[Path]:
+    return sorted(p for p in src.rglob("*.py") if "__pycache__" not in p.parts) if src.is_dir() else [src]
+
+
+def content_hash(entries) -> str:
+    """SHA-256 over (name, file contents) of the bundled entries, directories walked in order."""
+    h = hashlib.sha256()
+    for name, src in entries:
+        for f in _source_files(src):
+            h.update(f"{name}/{f.relative_to(src) if src.is_dir() else ''}\0".encode())
+            h.update(f.read_bytes())
+    return h.hexdigest()
+
+
 @dataclass(frozen=True)
 class Component:
-    """One FMU to build: its slave script (text) and the files bundled beside it in ``resources/``.
-
-    ``bundle`` maps a name in resources/ to a source file or package directory of this repository.
-    """
+    """One FMU to build: its slave script (text) and its runtime package (name and content)."""
 
     name: str
     kind: str  # "plant" or "controller"
     script: str
-    bundle: tuple[tuple[str, Path], ...]
+    package: str
+    runtime: tuple[tuple[str, Path], ...]
     controller: object = None  # controllers.definitions.Controller for controller FMUs
 
+    @property
+    def module(self) -> str:
+        """Name of the slave script module inside the FMU (content-addressed)."""
+        return f"{self.name}_{hashlib.sha256(self.script.encode()).hexdigest()[:10]}"
+
     def fingerprint(self, extra: str = "") -> str:
-        """Hash of everything that goes into the FMU (script, bundled sources, pythonfmu version)."""
+        """Hash of everything that goes into the FMU (script, runtime package, pythonfmu version)."""
         import pythonfmu
 
         h = hashlib.sha256()
-        h.update(self.script.encode())
-        h.update(pythonfmu.__version__.encode())
-        h.update(extra.encode())
-        for name, src in self.bundle:
-            files = sorted(src.rglob("*.py")) if src.is_dir() else [src]
-            for f in files:
-                h.update(f"{name}/{f.relative_to(src) if src.is_dir() else ''}".encode())
-                h.update(f.read_bytes())
+        for part in (self.script, self.package, pythonfmu.__version__, extra):
+            h.update(part.encode() + b"\0")
         return h.hexdigest()
+
+
+def _runtime(kind: str) -> tuple[str, tuple[tuple[str, Path], ...]]:
+    entries = RUNTIME_CONTENT[kind]
+    return f"upfc_rt_{content_hash(entries)[:12]}", entries
 
 
 def _floats(a) -> list:
     return np.asarray(a, dtype=float).tolist()
 
 
-def controller_script(name: str, ctrl, set_label: str) -> str:
+_PIN = "pin_module_globals(globals())  # pythonfmu 0.7 releases a borrowed reference to this dict per instance"
+
+
+def controller_script(name: str, ctrl, set_label: str, package: str) -> str:
     """The slave script of one controller FMU: a subclass of ControllerSlave holding K's matrices and metadata."""
     A, B, C, D = ctrl.matrices
     info = ctrl.info
@@ -90,14 +117,14 @@ def controller_script(name: str, ctrl, set_label: str) -> str:
         "A": _floats(A), "B": _floats(B), "C": _floats(C), "D": _floats(D),
     }
     class_name = "".join(part.capitalize() for part in name.split("_"))
-    lines = [
+    return "\n".join([
         f'"""{ctrl.name} [{set_label}/{ctrl.slot}] as an FMI 2.0 co-simulation slave.',
         "",
         "Generated by fmus.builder from controllers.definitions; do not edit.",
         '"""',
         "from pythonfmu import DefaultExperiment",
-        "from upfc_controller_slave import ControllerSlave",
-        "from upfc_fmu_base import pin_module_globals",
+        f"from {package}.controller_slave import ControllerSlave",
+        f"from {package}.fmu_base import pin_module_globals",
         "",
         "",
         f"class {class_name}(ControllerSlave):",
@@ -107,23 +134,39 @@ def controller_script(name: str, ctrl, set_label: str) -> str:
         f"    SPEC = {spec!r}",
         "",
         "",
-        "pin_module_globals(globals())  # pythonfmu 0.7 releases a borrowed reference to this dict per instance",
+        _PIN,
         "",
-    ]
-    return "\n".join(lines)
+    ])
+
+
+def plant_script(package: str) -> str:
+    return "\n".join([
+        '"""The SMIB + UPFC plant as an FMI 2.0 co-simulation slave (see the runtime package\'s plant_slave).',
+        "",
+        "Generated by fmus.builder; do not edit.",
+        '"""',
+        f"from {package}.fmu_base import pin_module_globals",
+        f"from {package}.plant_slave import PlantSlave",
+        "",
+        "",
+        "class UpfcPlant(PlantSlave):",
+        '    """SMIB + UPFC plant (Taher et al. 2008 as reconstructed in upfc-cosim)."""',
+        "",
+        "",
+        _PIN,
+        "",
+    ])
 
 
 def plant_component() -> Component:
-    script = (RUNTIME / "upfc_plant.py").read_text()
-    return Component(PLANT_FMU, "plant", script,
-                     (("upfc_fmu_base.py", RUNTIME / "upfc_fmu_base.py"), (PHYSICS_PACKAGE, PLANT_PACKAGE)))
+    package, runtime = _runtime("plant")
+    return Component(PLANT_FMU, "plant", plant_script(package), package, runtime)
 
 
 def controller_component(name: str, ctrl, set_label: str) -> Component:
-    return Component(name, "controller", controller_script(name, ctrl, set_label),
-                     (("upfc_fmu_base.py", RUNTIME / "upfc_fmu_base.py"),
-                      ("upfc_controller_slave.py", RUNTIME / "upfc_controller_slave.py"),
-                      (f"{KERNEL_BUNDLE}.py", KERNEL_MODULE)), controller=ctrl)
+    package, runtime = _runtime("controller")
+    return Component(name, "controller", controller_script(name, ctrl, set_label, package), package, runtime,
+                     controller=ctrl)
 
 
 def components_for(sets) -> dict[str, Component]:

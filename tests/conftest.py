@@ -1,7 +1,7 @@
 """Shared fixtures: the FMUs built once per test session, and a thin FMI 2.0 driver over FMPy's FMU2Slave.
 
-``built_fmus`` (session scope) builds every FMU, its cross-check data and the SSP files of the published and pi
-sets into a temporary folder and returns that folder (a :class:`pathlib.Path`). Set ``UPFC_FMU_DIR`` to build
+``built_fmus`` (session scope) builds every FMU, its cross-check data and the SSP files of every available set
+(published, pi, and mu once its design file exists) into a temporary folder and returns that folder (a :class:`pathlib.Path`). Set ``UPFC_FMU_DIR`` to build
 into (and reuse) a fixed folder across sessions; the builder skips what is up to date.
 
 ``open_fmu(name, instance=...)`` instantiates ``<built_fmus>/<name>.fmu`` with FMI logging on and returns an
@@ -16,17 +16,20 @@ from pathlib import Path
 
 import pytest
 
-BUILT_SETS = ("published", "pi")
+def _built_sets() -> tuple[str, ...]:
+    from controllers.definitions import available_sets
+
+    return available_sets()  # published, pi, and mu once controllers/designs/mu.json exists
 
 
 @pytest.fixture(scope="session")
 def built_fmus(tmp_path_factory) -> Path:
-    """Folder with every FMU, cross-check data and ``published.ssp`` / ``pi.ssp`` (built once per session)."""
+    """Folder with every FMU, cross-check data and ``<set>.ssp`` of every available set (built once per session)."""
     from fmus.builder import build
 
     fixed = os.environ.get("UPFC_FMU_DIR")
     out = Path(fixed) if fixed else tmp_path_factory.mktemp("fmus")
-    build(out, sets=BUILT_SETS)
+    build(out, sets=_built_sets())
     return out
 
 

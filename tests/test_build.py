@@ -102,3 +102,24 @@ def test_mu_set_builds_from_its_design_file(tmp_path, monkeypatch):
     assert (out / "mu.ssp").is_file()
     report = validate_dir(out, libcosim=False)
     assert report.ok, [c.line() for c in report.checks if not c.ok]
+
+
+def test_rebuilt_fmu_of_the_same_name_runs_its_own_code_in_one_process(tmp_path, monkeypatch):
+    """pythonfmu resolves slave classes through sys.modules: content-addressed module names keep a rebuilt FMU
+    (here: a new mu design under the same FMU name) from running its predecessor's code."""
+    from fmpy import simulate_fmu
+
+    from controllers import definitions
+
+    results = []
+    for gain in (-0.25, -0.75):
+        design = tmp_path / f"mu{gain}.json"
+        design.write_text(json.dumps({"kpe2": {"A": [], "B": [], "C": [], "D": [[gain]]},
+                                      "kvdc": {"A": [], "B": [], "C": [], "D": [[-0.1]]}}))
+        monkeypatch.setattr(definitions, "MU_DESIGN_FILE", design)
+        out = tmp_path / f"build{gain}"
+        builder.build(out, sets=("mu",))
+        res = simulate_fmu(str(out / "upfc_mu_kpe2.fmu"), stop_time=0.01, output_interval=1e-3,
+                           start_values={"ref_step_time": 0.0, "ref_step_size": 0.1}, output=["y"])
+        results.append(res["y"][-1])
+    assert results == [pytest.approx(-0.025, rel=1e-12), pytest.approx(-0.075, rel=1e-12)]

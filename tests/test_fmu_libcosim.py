@@ -3,6 +3,7 @@ loop over the same FMUs written here with FMPy, at the same macro step, to 1e-9.
 import numpy as np
 import pytest
 
+from controllers.definitions import available_sets
 from fmus.components import set_fmu_names
 from fmus.ssp import CONNECTIONS, DEFAULT_SCENARIO
 from fmus.validation import run_libcosim
@@ -47,7 +48,7 @@ def _jacobi(open_fmu, set_name):
     return np.array(rows)
 
 
-@pytest.mark.parametrize("set_name", ["published", "pi"])
+@pytest.mark.parametrize("set_name", available_sets())
 def test_libcosim_equals_fmpy_jacobi(built_fmus, open_fmu, set_name):
     times, series = run_libcosim(built_fmus / f"{set_name}.ssp", SECONDS, STEP, OUTPUTS)
     reference = _jacobi(open_fmu, set_name)
@@ -57,5 +58,5 @@ def test_libcosim_equals_fmpy_jacobi(built_fmus, open_fmu, set_name):
         assert np.max(np.abs(series[name] - reference[:, i])) <= 1e-9 * scale, name
     # the scenario came from the SSP file: the Pe2 reference step at 1 s moved the loop
     dpe2 = reference[:, 0] - reference[0, 0]
-    assert np.max(np.abs(dpe2[times > 1.0])) > (1e-2 if set_name == "pi" else 1e-5)
+    assert np.max(np.abs(dpe2[times > 1.0])) > (1e-5 if set_name == "published" else 1e-2)
     assert np.max(np.abs(dpe2[times < 1.0])) < 1e-12

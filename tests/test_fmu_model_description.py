@@ -5,7 +5,10 @@ from fmpy.validation import validate_fmu
 
 from controllers.definitions import controller_set
 
-FMUS = ["upfc_plant", "upfc_damping", "upfc_published_kpe2", "upfc_published_kvdc", "upfc_pi_kpe2", "upfc_pi_kvdc"]
+from controllers.definitions import available_sets
+from fmus.components import components_for
+
+FMUS = sorted(components_for(available_sets()))  # every FMU of every available set
 
 
 @pytest.mark.parametrize("name", FMUS)
@@ -59,6 +62,10 @@ def test_fmu_carries_its_documentation(built_fmus, name):
         page = zf.read("documentation/index.html").decode()
         names = set(zf.namelist())
     assert "<code>Pe2</code>" in page or "<code>y</code>" in page
-    assert f"resources/{name}.py" in names and "resources/upfc_fmu_base.py" in names
-    assert ("resources/upfc_physics/model.py" in names) == (name == "upfc_plant")
-    assert ("resources/upfc_lti_kernel.py" in names) == (name != "upfc_plant")
+    scripts = [n for n in names if n.startswith(f"resources/{name}_") and n.endswith(".py")]
+    packages = {n.split("/")[1] for n in names if n.startswith("resources/upfc_rt_")}
+    assert len(scripts) == 1 and len(packages) == 1
+    pkg = packages.pop()
+    assert f"resources/{pkg}/fmu_base.py" in names
+    assert (f"resources/{pkg}/physics/model.py" in names) == (name == "upfc_plant")
+    assert (f"resources/{pkg}/lti_kernel.py" in names) == (name != "upfc_plant")

@@ -1,7 +1,10 @@
 """FMU state (get/set and serialisation) restores everything; two instances of one FMU stay independent."""
 import pytest
 
-FMUS = ["upfc_plant", "upfc_damping", "upfc_published_kpe2", "upfc_published_kvdc", "upfc_pi_kpe2", "upfc_pi_kvdc"]
+from controllers.definitions import available_sets
+from fmus.components import components_for
+
+FMUS = sorted(components_for(available_sets()))  # every FMU of every available set
 PARAMS = {"upfc_plant": {"pm_step_time": 0.05, "pm_step_size": 0.02}}
 CTRL_PARAMS = {"ref_step_time": 0.05, "ref_step_size": 0.1}
 

@@ -1,8 +1,8 @@
 """FMI face of one decentralized controller: ``y = K(s) (r - u)``, stepped exactly by the LTI kernel.
 
-Bundled into every controller FMU. The generated slave script of each controller (``upfc_<set>_<slot>.py``)
-subclasses :class:`ControllerSlave` and sets ``SPEC`` (the state space of K and its metadata, written by
-``fmus.builder`` from ``controllers.definitions``).
+Bundled into every controller FMU (in its runtime package, see :mod:`fmus.runtime`). The generated slave script
+of each controller subclasses :class:`ControllerSlave` and sets ``SPEC`` (the state space of K and its metadata,
+written by ``fmus.builder`` from ``controllers.definitions``).
 
 Semantics (units of the slot: pu in, pu or rad out; time in s):
 
@@ -16,8 +16,8 @@ from __future__ import annotations
 
 import math
 
-from upfc_fmu_base import EVENT_TOLERANCE, UpfcSlave
-from upfc_lti_kernel import LtiKernel
+from .fmu_base import EVENT_TOLERANCE, UpfcSlave
+from .lti_kernel import LtiKernel
 
 
 class ControllerSlave(UpfcSlave):

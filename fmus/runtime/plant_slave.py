@@ -1,7 +1,7 @@
 """The SMIB + UPFC plant as an FMI 2.0 co-simulation slave (a thin face over the bundled ``plant`` package).
 
-The physics is ``plant/`` of upfc-cosim, bundled into this FMU's resources as the package ``upfc_physics`` (a
-renamed copy, so it never shadows or is shadowed by an installed upfc-cosim). Nonlinear by default; ``linear``
+The physics is ``plant/`` of upfc-cosim, bundled into this FMU's runtime package as its sub-package ``physics``
+(a renamed copy, so it never shadows or is shadowed by an installed upfc-cosim). Nonlinear by default; ``linear``
 selects the linearised model. Inside each communication step the state is integrated by classical RK4 with
 ``max(substeps, ceil(h / max_internal_step))`` sub-steps, cut exactly at the Pm step and at the fault instants;
 the inputs are held (zero-order hold).
@@ -17,9 +17,10 @@ import dataclasses
 import math
 
 from pythonfmu import DefaultExperiment
-from upfc_fmu_base import EVENT_TOLERANCE, UpfcSlave, pin_module_globals
-from upfc_physics import LOADINGS, LinearPlantModel, PlantModel, PlantParams, operating_point
-from upfc_physics.stepper import PlantStepper, Scenario
+
+from .fmu_base import EVENT_TOLERANCE, UpfcSlave
+from .physics import LOADINGS, LinearPlantModel, PlantModel, PlantParams, operating_point
+from .physics.stepper import PlantStepper, Scenario
 
 #: Values of the ``load`` parameter; 3 selects the custom loading (P, Q, Vt0).
 LOAD_PRESETS = ("nominal", "heavy", "very-heavy")
@@ -63,7 +64,7 @@ INPUTS = (
 _ALL_INPUTS = tuple(name for name, _, _ in INPUTS)
 
 
-class UpfcPlant(UpfcSlave):
+class PlantSlave(UpfcSlave):
     """SMIB + UPFC plant (Taher et al. 2008 as reconstructed in upfc-cosim's spec/model.md)."""
 
     default_experiment = DefaultExperiment(start_time=0.0, stop_time=10.0, step_size=1e-3)
@@ -182,6 +183,3 @@ class UpfcPlant(UpfcSlave):
     def restore_internal_state(self, state: dict) -> None:
         self.stepper.set_state((state["t"], state["x"]))
         self._cache = None
-
-
-pin_module_globals(globals())  # pythonfmu 0.7 releases a borrowed reference to this dict per instance

@@ -1,4 +1,4 @@
-"""Common FMI face of the upfc-cosim slaves (bundled into every FMU's resources; needs only pythonfmu's own files).
+"""Common FMI face of the upfc-cosim slaves (bundled into every FMU; needs only pythonfmu's own files).
 
 What it adds to :class:`pythonfmu.Fmi2Slave`:
 
