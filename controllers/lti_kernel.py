@@ -25,15 +25,24 @@ import numpy as np
 
 #: Largest order for which the straight-line (generated) per-step code is used.
 MAX_UNROLLED_ORDER = 16
+#: Step lengths equal to within this relative difference share one discretisation. A master that computes its
+#: communication points as t0 + k h hands steps that differ from h in the last bits; their state difference is
+#: of the order of this tolerance times the state increment, far below any tolerance of interest.
+STEP_MATCH_RTOL = 1e-12
 
 
 def zoh_discretise(A, B, h: float) -> tuple[np.ndarray, np.ndarray]:
     """Return (Ad, Bd) of the exact ZOH discretisation of (A, B) over a step ``h`` (s)."""
     from scipy.linalg import expm
 
-    A = np.atleast_2d(np.asarray(A, dtype=float))
-    B = np.asarray(B, dtype=float).reshape(A.shape[0], -1)
-    n, m = B.shape
+    A = np.asarray(A, dtype=float)
+    n = A.shape[0] if A.size else 0
+    A = A.reshape(n, n)
+    B = np.asarray(B, dtype=float)
+    m = B.size // n if n else 0
+    if n == 0:
+        return np.zeros((0, 0)), np.zeros((0, m))
+    B = B.reshape(n, m)
     aug = np.zeros((n + m, n + m))
     aug[:n, :n] = A * h
     aug[:n, n:] = B * h
@@ -54,7 +63,8 @@ def _affine_function(name: str, M: np.ndarray, N: np.ndarray, n: int) -> Callabl
             terms.append(f"{float(N[i])!r} * u")
         rows.append(" + ".join(terms) if terms else "0.0")
     unpack = f"    ({args},) = x\n" if n else ""
-    src = f"def {name}(x, u):\n{unpack}    return ({', '.join(rows)},)\n"
+    body = f"({', '.join(rows)},)" if rows else "()"
+    src = f"def {name}(x, u):\n{unpack}    return {body}\n"
     namespace: dict = {}
     exec(compile(src, f"<lti_kernel.{name}>", "exec"), namespace)  # noqa: S102 - generated from floats only
     return namespace[name]
@@ -108,7 +118,7 @@ class LtiKernel:
                 raise ValueError(f"LtiKernel: step length must be a positive finite number of seconds, got {h!r}")
             Ad, Bd = zoh_discretise(self.A, self.B, float(h))
             if self._unrolled:
-                step = _affine_function("step", Ad, Bd[:, 0], self.n_states)
+                step = _affine_function("step", Ad, Bd[:, 0] if Bd.size else np.zeros(0), self.n_states)
             else:
                 def step(x, u, Ad=Ad, Bd=Bd):
                     return tuple((Ad @ np.asarray(x, dtype=float) + Bd @ np.atleast_1d(u)).tolist())
@@ -120,8 +130,16 @@ class LtiKernel:
     # ---- per-step path ----------------------------------------------------------------------------------------
     def step(self, u, h: float) -> None:
         """Advance the state by ``h`` seconds with the input held at ``u`` (zero-order hold)."""
-        step = self._steppers.get(h) or self._stepper(h)
+        step = self._steppers.get(h)
+        if step is None:
+            step = self._matching_stepper(h)
         self._x = step(self._x, u)
+
+    def _matching_stepper(self, h: float) -> Callable:
+        for known, step in self._steppers.items():
+            if abs(h - known) <= STEP_MATCH_RTOL * known:
+                return step
+        return self._stepper(h)
 
     def output(self, u):
         """Output ``C x + D u`` for the current state and the input ``u`` (direct feed-through included)."""
