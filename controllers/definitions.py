@@ -212,6 +212,8 @@ _SIGN_KPE2 = ("K = -(printed Kpe2 or PI): dmB = Kpe2(s) (Pe2 - Pe2_ref), the sta
               "at the operating point")
 _SIGN_KVDC = ("K = -(printed Kvdc or PI): ddeltaE = Kvdc(s) (Vdc - Vdc_ref), the stabilising sign since "
               "d(dVdc/dt)/d(deltaE) = Kcde < 0 (the paper's Fig. 12 read literally is destabilising)")
+_SIGN_MU = ("K as designed, sign included: u = K(s) e with e = r - u_meas (the design maps the loop error to the "
+            "actuator deviation directly, controllers/mu/design.py)")
 _SIGN_DAMP = ("K = +Kd with e = 0 - dw, i.e. dmB = -Kd(s) dw, the damping sign since dPe/dmB = Kpb < 0 "
               "(dmB = +Kd dw is unstable)")
 
@@ -264,7 +266,7 @@ def mu_set(path: Path | str | None = None) -> dict[str, Controller]:
     except (OSError, ValueError) as exc:
         raise UserInputError(f"controller set 'mu': cannot read {path}: {exc}") from None
     ctrls = {}
-    for slot, sign in (("kpe2", _SIGN_KPE2), ("kvdc", _SIGN_KVDC)):
+    for slot, sign in (("kpe2", _SIGN_MU), ("kvdc", _SIGN_MU)):
         entry = data.get(slot)
         if not isinstance(entry, dict) or not all(k in entry for k in "ABCD"):
             raise UserInputError(f"controller set 'mu': {path} has no state space A, B, C, D for slot '{slot}'")
