@@ -233,3 +233,10 @@ def test_command_mistakes_are_cosim_errors():
         command.run(parse(["--stop", "-1"]))
     with pytest.raises(CosimError, match="at least one set"):
         command.build_report("x", SyntheticPlant(), sets=[], cases=cases())
+
+
+def test_default_sets_are_the_available_ones_in_paper_order():
+    from controllers.definitions import available_sets
+
+    assert command.default_sets() == tuple(s for s in ("mu", "pi", "published") if s in available_sets())
+    assert command.default_sets()[-2:] == ("pi", "published")

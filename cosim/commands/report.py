@@ -38,8 +38,9 @@ RunCase = Callable[[Case, SetSpec], tuple]
 
 RUNNER_MODULE = "cosim.runner"
 
-DEFAULT_SETS = ("pi", "published")
-"""Sets of the report when no ``--set`` is given (the first drawn solid); ``mu`` goes first once it is designed."""
+DEFAULT_SETS = ("mu", "pi", "published")
+"""Sets of the report when no ``--set`` is given, those available (``mu`` once designed), in drawing order:
+solid mu-based and dashed classical, as in the paper, then the printed controllers dotted."""
 
 LOOP_CASES = ("pe2-step@nominal", "pm-step@nominal")
 """Cases of the loop-at-a-time table: the Pe2 step exercises Kpe2, the Pm step disturbs every loop."""
@@ -51,7 +52,7 @@ QUICK_STOP = 6.0
 def add_arguments(parser) -> None:
     parser.add_argument("--out", default="runs/report", metavar="DIR", help="folder for report.md and its PNGs")
     parser.add_argument("--set", action="append", metavar="SPEC", dest="set",
-                        help=f"controller set or slot mix, repeatable (default: {' '.join(DEFAULT_SETS)}); "
+                        help=f"controller set or slot mix, repeatable (default: every available one of {', '.join(DEFAULT_SETS)}); "
                              "e.g. pi or kpe2=pi,kvdc=published,damping=off")
     parser.add_argument("--quick", action="store_true",
                         help=f"reduced grid: one case per scenario at nominal loading, stopped at {QUICK_STOP:g} s")
@@ -241,8 +242,15 @@ def _wired_runner():
     return module.run_case, getattr(module, "run_reference", None), getattr(module, "paper_rows", None)
 
 
+def default_sets() -> tuple[str, ...]:
+    """The sets of :data:`DEFAULT_SETS` that can be built now."""
+    from controllers.definitions import available_sets
+
+    return tuple(s for s in DEFAULT_SETS if s in available_sets())
+
+
 def run(args) -> int:
-    specs = parse_set_specs(args.set, default=DEFAULT_SETS)
+    specs = parse_set_specs(args.set, default=default_sets())
     if args.stop is not None and not (math.isfinite(args.stop) and args.stop > 0):
         raise CosimError(f"--stop must be a positive time in s, got {args.stop:g}")
     if not (math.isfinite(args.step) and args.step > 0):
