@@ -43,7 +43,7 @@ CONNECTOR_UNITS = {
     ("plant", "dPe2"): "pu", ("plant", "dVdc"): "pu", ("plant", "dw"): "pu",
     ("plant", "dmB_kpe2"): "pu", ("plant", "ddeltaE"): "rad", ("plant", "dmB_damping"): "pu",
     ("kpe2", "u"): "pu", ("kpe2", "y"): "pu", ("kvdc", "u"): "pu", ("kvdc", "y"): "rad",
-    ("damping", "u"): "pu", ("damping", "y"): "pu",
+    ("damping", "u"): "pu", ("damping", "y"): "pu", ("plant", "dmE"): "pu", ("plant", "ddeltaB"): "rad",
 }
 
 UNITS = {"pu": {}, "rad": {"rad": "1"}, "s": {"s": "1"}}
@@ -81,8 +81,22 @@ def _value_element(parent: Element, prefix: str, value) -> None:
         SubElement(parent, f"{{{NS[prefix]}}}Real", value=repr(float(value)))
 
 
-def system_structure(set_name: str, scenario: SspScenario = DEFAULT_SCENARIO) -> bytes:
-    """The SystemStructure.ssd document of one controller set."""
+#: Plant input that each controller slot drives (an off slot leaves it at a bound value of 0).
+SLOT_ACTUATOR = {"kpe2": "dmB_kpe2", "kvdc": "ddeltaE", "damping": "dmB_damping"}
+
+
+def slot_fmus_of(set_name: str) -> dict[str, str]:
+    """Instance -> FMU name when every slot is filled from the set ``set_name``."""
+    return set_fmu_names(set_name)
+
+
+def system_structure(set_name: str | dict, scenario: SspScenario = DEFAULT_SCENARIO) -> bytes:
+    """The SystemStructure.ssd document of one controller set, or of any slot filling.
+
+    ``set_name`` is a set name, or a mapping instance -> FMU name with ``None`` for a controller slot that is
+    switched off: that instance and its two connections are left out and the plant input it drove is bound to 0,
+    so every input stays connected or given a value (loop independence: one slot changes, nothing else).
+    """
     from xml.etree.ElementTree import register_namespace
 
     for prefix, uri in NS.items():
@@ -93,9 +107,15 @@ def system_structure(set_name: str, scenario: SspScenario = DEFAULT_SCENARIO) ->
                         description=f"SMIB + UPFC closed loop with the '{set_name}' controller set "
                                     f"(scenario {scenario.name})")
     elements = SubElement(system, f"{ssd}Elements")
-    fmus = set_fmu_names(set_name)
+    slot_fmus = set_fmu_names(set_name) if isinstance(set_name, str) else dict(set_name)
+    fmus = {inst: fmu for inst, fmu in slot_fmus.items() if fmu is not None}
+    links = [c for c in CONNECTIONS if c[0] in fmus and c[2] in fmus]
+    # plant inputs no controller drives are bound to 0 (no modulation deviation): ΔmE and ΔδB always, and the
+    # actuator input of every slot that is switched off
+    off_inputs = {"dmE": 0.0, "ddeltaB": 0.0}
+    off_inputs.update({SLOT_ACTUATOR[inst]: 0.0 for inst, fmu in slot_fmus.items() if fmu is None})
     connectors: dict[str, list[tuple[str, str]]] = {inst: [] for inst in fmus}
-    for a, ca, b, cb in CONNECTIONS:
+    for a, ca, b, cb in links:
         connectors[a].append((ca, "output"))
         connectors[b].append((cb, "input"))
     for inst, fmu in fmus.items():
@@ -105,8 +125,14 @@ def system_structure(set_name: str, scenario: SspScenario = DEFAULT_SCENARIO) ->
         for name, kind in sorted(connectors[inst], key=lambda c: (c[1], c[0])):
             c = SubElement(conns, f"{ssd}Connector", name=name, kind=kind)
             SubElement(c, f"{ssc}Real", unit=CONNECTOR_UNITS[(inst, name)])
-        params = scenario.parameters.get(inst, {})
-        for name, value in params.items():
+        for name in (off_inputs if inst == "plant" else ()):
+            c = SubElement(conns, f"{ssd}Connector", name=name, kind="input")
+            SubElement(c, f"{ssc}Real", unit=CONNECTOR_UNITS[(inst, name)])
+        params = dict(scenario.parameters.get(inst, {}))
+        declared = dict(params)
+        if inst == "plant":
+            params.update(off_inputs)
+        for name, value in declared.items():
             c = SubElement(conns, f"{ssd}Connector", name=name, kind="parameter")
             if isinstance(value, bool):
                 SubElement(c, f"{ssc}Boolean")
@@ -125,7 +151,7 @@ def system_structure(set_name: str, scenario: SspScenario = DEFAULT_SCENARIO) ->
             for name, value in params.items():
                 _value_element(SubElement(plist, f"{ssv}Parameter", name=name), "ssv", value)
     connections = SubElement(system, f"{ssd}Connections")
-    for a, ca, b, cb in CONNECTIONS:
+    for a, ca, b, cb in links:
         SubElement(connections, f"{ssd}Connection", startElement=a, startConnector=ca, endElement=b,
                    endConnector=cb)
     units = SubElement(root, f"{ssd}Units")
@@ -139,13 +165,16 @@ def system_structure(set_name: str, scenario: SspScenario = DEFAULT_SCENARIO) ->
     return parseString(tostring(root, encoding="UTF-8")).toprettyxml(indent="  ", encoding="UTF-8")
 
 
-def write_ssp(path: Path | str, set_name: str, fmu_dir: Path | str, scenario: SspScenario = DEFAULT_SCENARIO) -> Path:
-    """Write ``path`` (a .ssp archive) with the set's SystemStructure.ssd and its four FMUs from ``fmu_dir``."""
+def write_ssp(path: Path | str, set_name: str | dict, fmu_dir: Path | str,
+              scenario: SspScenario = DEFAULT_SCENARIO) -> Path:
+    """Write ``path`` (a .ssp archive) with the SystemStructure.ssd of a set (or of a slot filling, see
+    :func:`system_structure`) and its FMUs from ``fmu_dir``."""
     path, fmu_dir = Path(path), Path(fmu_dir)
     tmp = path.with_suffix(".ssp.tmp")
+    slot_fmus = set_fmu_names(set_name) if isinstance(set_name, str) else dict(set_name)
     with zipfile.ZipFile(tmp, "w", compression=zipfile.ZIP_DEFLATED) as zf:
-        zf.writestr("SystemStructure.ssd", system_structure(set_name, scenario))
-        for fmu in sorted(set(set_fmu_names(set_name).values())):
+        zf.writestr("SystemStructure.ssd", system_structure(slot_fmus, scenario))
+        for fmu in sorted({f for f in slot_fmus.values() if f is not None}):
             zf.write(fmu_dir / f"{fmu}.fmu", f"resources/{fmu}.fmu")
     tmp.replace(path)
     return path
