@@ -1,12 +1,137 @@
-"""`upfc-cosim sweep` (not implemented yet)."""
+"""``upfc-cosim sweep``: many runs over the P-Q uncertainty region (and parameter spreads), on Dask.
+
+A thin shell over :mod:`cosim.sweep`: parse and check every option before anything runs, then run the sweep,
+then write the robustness maps and the worst-case table beside the results file.
+"""
 from __future__ import annotations
+
+import sys
+from pathlib import Path
 
 from cosim.errors import CosimError
 
+DEFAULT_OUT = "runs/sweep/sweep.parquet"
+
 
 def add_arguments(parser) -> None:
-    pass
+    where = parser.add_argument_group("points")
+    where.add_argument("--grid", metavar="NPxNQ", help="grid over the region, P points x Q points (default 10x10)")
+    where.add_argument("--samples", type=int, metavar="N",
+                       help="N uniform random points over the region; with --grid and --spread: N parameter draws "
+                            "at every grid node")
+    where.add_argument("--seed", type=int, default=0, help="seed of the random draws (default 0)")
+    where.add_argument("--P", metavar="LO:HI", default="0.7:1.15", help="range of P (pu, default 0.7:1.15)")
+    where.add_argument("--Q", metavar="LO:HI", default="0.1:0.3", help="range of Q (pu, default 0.1:0.3)")
+    where.add_argument("--Vt", type=float, default=None, help="terminal voltage of every point (pu, default 1.032)")
+    where.add_argument("--spread", action="append", metavar="NAME=FRAC",
+                       help="relative uniform spread of a plant parameter, e.g. M=0.1 or x_tl=5%% "
+                            "(x_tl, x_BV, M, Tdo, Cdc); repeatable")
+    what = parser.add_argument_group("runs")
+    what.add_argument("--set", action="append", metavar="SET",
+                      help="controller set (published, pi, mu, or slot overrides such as pi,damping=off); "
+                           "repeatable (default: mu and pi, or published and pi until mu is designed)")
+    what.add_argument("--scenario", action="append", metavar="NAME",
+                      help="pe2-step (default), pm-step, fault (10 ms) or fault-<N>ms; repeatable or comma-separated")
+    what.add_argument("--engine", choices=("cosim", "monolithic"), default="cosim",
+                      help="co-simulate the FMUs (default) or solve the monolithic reference (quick screens)")
+    what.add_argument("--model", choices=("nonlinear", "linear"), default="nonlinear", help="plant model")
+    what.add_argument("--step", type=float, default=None,
+                      help="communication step (cosim, default 1e-3 s) or sample interval (monolithic, "
+                           "default 1e-2 s)")
+    what.add_argument("--stop", type=float, default=None, help="stop time (s, default the scenario's 16 s)")
+    what.add_argument("--algorithm", default=None, help="co-simulation algorithm (the master's default)")
+    what.add_argument("--fmus", metavar="DIR", default="build/fmus",
+                      help="FMUs and SSP files for --engine cosim (built there if missing; default build/fmus)")
+    run = parser.add_argument_group("execution")
+    mode = run.add_mutually_exclusive_group()
+    mode.add_argument("--workers", type=int, default=None,
+                      help="worker processes of the local Dask cluster (default: one per core)")
+    mode.add_argument("--scheduler", metavar="ADDRESS", help="use a running Dask cluster, e.g. tcp://host:8786")
+    mode.add_argument("--serial", action="store_true", help="no Dask: every point in this process, in order")
+    run.add_argument("--out", default=DEFAULT_OUT,
+                     help=f"results file, .parquet or .csv (default {DEFAULT_OUT}); rerunning resumes it")
+    run.add_argument("--no-maps", action="store_true", help="skip the robustness maps")
+    run.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+
+def _scenarios(values) -> list[str]:
+    items = [s.strip() for v in (values or ["pe2-step"]) for s in v.split(",")]
+    if not all(items):
+        raise CosimError("--scenario: empty name; scenarios: pe2-step, pm-step, fault, fault-<N>ms")
+    return list(dict.fromkeys(items))
+
+
+def _points(args):
+    from cosim.sweep.grid import VT, Region, grid_points, parse_grid, parse_range, parse_spreads, sample_points, unique
+
+    region = Region(parse_range(args.P, "P"), parse_range(args.Q, "Q"))
+    spreads = parse_spreads(args.spread)
+    vt = VT if args.Vt is None else float(args.Vt)
+    if not vt > 0:
+        raise CosimError(f"--Vt {args.Vt}: expected a positive terminal voltage (pu)")
+    if args.samples is not None and args.samples < 1:
+        raise CosimError(f"--samples {args.samples}: expected at least one sample")
+    if args.grid is not None and args.samples is not None:
+        if not spreads:
+            raise CosimError("--grid with --samples means N parameter draws per grid node: give --spread too, "
+                             "or drop one of them")
+        n_p, n_q = parse_grid(args.grid)
+        return unique(grid_points(n_p, n_q, region, vt, spreads, draws=args.samples, seed=args.seed))
+    if args.samples is not None:
+        return unique(sample_points(args.samples, args.seed, region, vt, spreads))
+    if spreads:
+        raise CosimError("--spread on a grid needs --samples N (parameter draws per grid node)")
+    n_p, n_q = parse_grid(args.grid or "10x10")
+    return unique(grid_points(n_p, n_q, region, vt))
+
+
+def _default_sets():
+    try:
+        from controllers.definitions import available_sets
+
+        return ["mu", "pi"] if "mu" in available_sets() else ["published", "pi"]
+    except Exception:
+        return ["published", "pi"]
 
 
 def run(args) -> int:
-    raise CosimError("'upfc-cosim sweep' is not implemented yet")
+    from cosim.sweep.engines import check_engine_available, prepare_bundle
+    from cosim.sweep.maps import format_worst_case, robustness_maps, worst_case, write_worst_case
+    from cosim.sweep.runner import plan_tasks, run_sweep
+    from cosim.sweep.tasks import Settings, check_set, scenario_case
+
+    points = _points(args)
+    sets = list(dict.fromkeys(check_set(s) for s in (args.set or _default_sets())))
+    step = args.step if args.step is not None else (1e-3 if args.engine == "cosim" else 1e-2)
+    settings = Settings(engine=args.engine, model=args.model, step=step, stop=args.stop, algorithm=args.algorithm)
+    scenarios = _scenarios(args.scenario)
+    for label in scenarios:
+        scenario_case(label, settings)
+    out = Path(args.out)
+    if args.workers is not None and args.workers < 1:
+        raise CosimError(f"--workers {args.workers}: expected at least 1 (or --serial)")
+    check_engine_available(settings)
+    bundle = prepare_bundle(settings, sets, args.fmus)
+    tasks = plan_tasks(points, sets, scenarios)
+    print(f"sweep: {len(points)} points x {len(sets)} sets x {len(scenarios)} scenarios = {len(tasks)} runs "
+          f"({settings.engine}, {settings.model} plant) -> {out}", file=sys.stderr)
+    outcome = run_sweep(tasks, settings, out, serial=args.serial, scheduler=args.scheduler, workers=args.workers,
+                        bundle=bundle, progress=not args.no_progress)
+    stem = out.with_suffix("")
+    table = worst_case(outcome.rows)
+    worst_path = write_worst_case(table, stem.with_name(f"{stem.name}-worst-case.csv"))
+    maps = [] if args.no_maps else robustness_maps(outcome.rows, stem, sets, scenarios)
+    print(format_worst_case(table))
+    print(f"\n{outcome.computed} runs computed, {outcome.skipped} already in {out}, {outcome.failed} failed, "
+          f"{outcome.lost} lost, in {outcome.elapsed_s:.1f} s ({outcome.where}, {outcome.workers} workers)")
+    for f in outcome.failures[:5]:
+        print(f"  {f['status']}: P={f['P']:.4g} Q={f['Q']:.4g} {f['set']} {f['scenario']}: {f['error']}")
+    if len(outcome.failures) > 5:
+        print(f"  ... and {len(outcome.failures) - 5} more (column 'error' of {out})")
+    print(f"results: {out}\nworst case: {worst_path}")
+    for m in maps:
+        print(f"map: {m}")
+    if outcome.lost:
+        print(f"{outcome.lost} runs lost with their workers: rerun the same command to retry them", file=sys.stderr)
+        return 1
+    return 0

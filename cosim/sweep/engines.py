@@ -1,0 +1,97 @@
+"""Point evaluators: what turns (set, FMU parameters, spreads, stop time) into sampled signals.
+
+``get_evaluator(settings, bundle)`` returns the calling process's evaluator for those settings, created on first
+use and kept for the life of the process, so a Dask worker sets up its engine once and reuses it for every point
+it is given:
+
+* ``monolithic`` -- :func:`cosim.monolithic.simulate`, the reference solve without FMUs (quick screens; the only
+  part of the sweep that imports the physics and the controllers, lazily, through that module).
+* ``cosim`` -- the co-simulation master over the FMUs of each set (:mod:`cosim.sweep.cosim_engine`): instances
+  are loaded once per worker and reset between points, never reloaded.
+
+An evaluator has one method, ``run(set_label, parameters, scales, stop) -> (time, signals)`` with ``time`` in s
+and ``signals`` keyed ``plant.dPe2``, ``plant.dVdc``, ``plant.dw`` (pu), as :func:`cosim.metrics.summarize` reads.
+"""
+from __future__ import annotations
+
+from typing import Mapping
+
+from cosim.errors import CosimError
+
+_CACHE: dict = {}
+
+
+def get_evaluator(settings, bundle=None):
+    """The process's evaluator for ``settings`` (created once; ``bundle``: the FMUs, cosim engine only)."""
+    key = (settings, getattr(bundle, "digest", None))
+    evaluator = _CACHE.get(key)
+    if evaluator is None:
+        if settings.engine == "monolithic":
+            evaluator = MonolithicEvaluator(settings)
+        else:
+            from cosim.sweep.cosim_engine import CosimEvaluator
+
+            evaluator = CosimEvaluator(settings, bundle)
+        _CACHE[key] = evaluator
+    return evaluator
+
+
+def clear_cache() -> None:
+    """Forget every evaluator of this process (their FMU instances are freed)."""
+    for ev in _CACHE.values():
+        close = getattr(ev, "close", None)
+        if close:
+            close()
+    _CACHE.clear()
+
+
+class MonolithicEvaluator:
+    """The monolithic reference as a point evaluator; controllers and plant parameters cached per process."""
+
+    def __init__(self, settings):
+        self.settings = settings
+        self._slots: dict[str, dict] = {}
+        self._nominal = None
+
+    def slots(self, set_label: str) -> dict:
+        slots = self._slots.get(set_label)
+        if slots is None:
+            from controllers.definitions import controller_set
+            from cosim.setspec import parse_set_spec
+
+            spec = parse_set_spec(set_label)
+            slots = {slot: (controller_set(src)[slot] if src else None) for slot, src in spec.sources().items()}
+            self._slots[set_label] = slots
+        return slots
+
+    def plant_params(self, scales: Mapping[str, float]):
+        from plant import PlantParams
+
+        if self._nominal is None:
+            self._nominal = PlantParams()
+        changed = {k: getattr(self._nominal, k) * float(v) for k, v in scales.items() if float(v) != 1.0}
+        return self._nominal.with_options(**changed) if changed else self._nominal
+
+    def run(self, set_label: str, parameters: Mapping, scales: Mapping[str, float], stop: float):
+        from cosim.monolithic import simulate
+
+        traj = simulate(self.slots(set_label), parameters, stop, self.settings.step, self.settings.model,
+                        plant_params=self.plant_params(scales))
+        return traj.time, traj.signals
+
+
+def check_engine_available(settings) -> None:
+    """Raise a one-line :class:`CosimError` on the client if the engine cannot run at all (before any task)."""
+    if settings.engine == "cosim":
+        from cosim.sweep.cosim_engine import check_available
+
+        check_available(settings)
+
+
+def prepare_bundle(settings, sets, fmu_dir):
+    """What the workers need besides the settings: the FMUs for the cosim engine (built if missing), else None."""
+    if settings.engine != "cosim":
+        return None
+    from cosim.sweep.cosim_engine import prepare_bundle as prepare
+
+    return prepare(settings, sets, fmu_dir)

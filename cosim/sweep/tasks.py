@@ -1,0 +1,178 @@
+"""What one row of a sweep is, and how a worker computes it.
+
+A :class:`Task` is (point, controller set, scenario); :func:`evaluate` runs it on the process's cached evaluator
+(:mod:`cosim.sweep.engines`) and returns the row: inputs, every index of ``summary.json``, a status, the error
+text if it failed, and the seconds it took. Nothing a point can do (an FMU error, a diverging or non-converging
+solve, an operating point that does not exist) escapes as an exception: it becomes a row with ``status`` =
+``failed``. This module is imported by Dask workers, so it stays light: no plant, no controllers, no Dask.
+"""
+from __future__ import annotations
+
+import math
+import os
+import socket
+import time
+import traceback
+from dataclasses import dataclass, replace
+
+from cosim.errors import CosimError
+from cosim.metrics import SUMMARY_KEYS, summarize
+from cosim.scenarios import MODELS, SCENARIO_NAMES, Case, get_scenario
+from cosim.setspec import SETS, parse_set_spec
+from cosim.sweep.grid import SPREAD_PARAMETERS, Point
+
+ENGINES = ("cosim", "monolithic")
+
+STATUS_OK, STATUS_FAILED, STATUS_LOST = "ok", "failed", "lost"
+"""Row outcomes: computed; the point itself failed (kept, not retried); the worker was lost (retried on rerun)."""
+
+
+@dataclass(frozen=True)
+class Settings:
+    """Engine settings shared by every row of one results file (a rerun must use the same)."""
+
+    engine: str = "cosim"
+    model: str = "nonlinear"
+    step: float = 1e-3
+    """Communication step of the co-simulation, or the monolithic engine's sample interval (s)."""
+    stop: float | None = None
+    """Stop time (s); ``None``: the scenario's own (16 s, 15 s after the disturbance)."""
+    algorithm: str | None = None
+    """Co-simulation algorithm (the master's default if ``None``); unused by the monolithic engine."""
+
+    def __post_init__(self):
+        if self.engine not in ENGINES:
+            raise CosimError(f"unknown engine {self.engine!r}; engines: {', '.join(ENGINES)}")
+        if self.model not in MODELS:
+            raise CosimError(f"unknown plant model {self.model!r}; models: {', '.join(MODELS)}")
+        if not (isinstance(self.step, (int, float)) and math.isfinite(self.step) and self.step > 0):
+            raise CosimError(f"--step {self.step!r}: expected a positive number of seconds")
+        if self.stop is not None and not (math.isfinite(self.stop) and self.stop > 0):
+            raise CosimError(f"--stop {self.stop!r}: expected a positive number of seconds")
+
+    def as_dict(self) -> dict:
+        return {"engine": self.engine, "model": self.model, "step": self.step, "stop": self.stop,
+                "algorithm": self.algorithm}
+
+
+def scenario_case(label: str, settings: Settings) -> Case:
+    """The scenario a sweep label names: ``pe2-step``, ``pm-step``, ``fault`` (10 ms) or ``fault-<N>ms``.
+
+    The loading comes from each point; the case's own (nominal) loading is replaced in :func:`parameters`.
+    """
+    name, duration = label, None
+    if label.startswith("fault-") and label.endswith("ms"):
+        try:
+            duration = float(label[len("fault-"):-2]) * 1e-3
+        except ValueError:
+            duration = None
+        name = "fault" if duration is not None else label
+    if name not in SCENARIO_NAMES:
+        raise CosimError(f"unknown scenario {label!r}; scenarios: {', '.join(SCENARIO_NAMES)}, fault-<N>ms")
+    case = get_scenario(name).cases[0]
+    if duration is not None:
+        if not duration > 0:
+            raise CosimError(f"scenario {label!r}: expected a positive fault duration")
+        case = replace(case, fault_duration=duration)
+    case = case.with_model(settings.model)
+    if settings.stop is not None:
+        case = case.with_stop_time(settings.stop)
+    return case
+
+
+def check_set(label: str) -> str:
+    """The canonical label of a ``--set`` value (``pi``, ``pi,damping=off``); unknown sets are a one-line error."""
+    return parse_set_spec(label).label
+
+
+@dataclass(frozen=True)
+class Task:
+    """One row to compute: a point, a controller set (a ``--set`` label) and a scenario label."""
+
+    point: Point
+    set: str
+    scenario: str
+
+    @property
+    def key(self) -> tuple[str, str, str]:
+        return (self.point.id, self.set, self.scenario)
+
+
+def parameters(case: Case, point: Point) -> dict:
+    """FMU parameters of one run: the case's scenario at the point's custom loading (``plant.load`` = 3)."""
+    params = case.fmu_parameters()
+    params.update({"plant.load": 3, "plant.P": float(point.P), "plant.Q": float(point.Q),
+                   "plant.Vt0": float(point.Vt)})
+    return params
+
+
+def input_columns(task: Task) -> dict:
+    """The row's input columns: point id, loading, the multiplier of every spreadable parameter, set, scenario."""
+    row = {"point_id": task.point.id, "P": float(task.point.P), "Q": float(task.point.Q), "Vt": float(task.point.Vt)}
+    for name in SPREAD_PARAMETERS:
+        row[f"scale_{name}"] = task.point.scale(name)
+    row["set"] = task.set
+    row["scenario"] = task.scenario
+    return row
+
+
+def empty_indices() -> dict:
+    return {k: None for k in SUMMARY_KEYS}
+
+
+def worker_name() -> str:
+    return f"{socket.gethostname()}:{os.getpid()}"
+
+
+def evaluate(task: Task, settings: Settings, bundle=None) -> dict:
+    """Compute one row (runs on a worker). ``bundle`` carries the FMUs for the cosim engine (see engines)."""
+    from cosim.sweep.engines import get_evaluator
+
+    row = input_columns(task)
+    start = time.perf_counter()
+    try:
+        case = scenario_case(task.scenario, settings)
+        evaluator = get_evaluator(settings, bundle)
+        time_s, signals = evaluator.run(task.set, parameters(case, task.point), dict(task.point.scales),
+                                        case.stop_time)
+        row.update(summarize(time_s, signals, case))
+        row.update(status=STATUS_OK, error=None)
+    except Exception as exc:  # every failure of a point is data, not the end of the sweep
+        row.update(empty_indices())
+        row.update(status=STATUS_FAILED, error=failure_text(exc))
+    row["elapsed_s"] = time.perf_counter() - start
+    row["worker"] = worker_name()
+    return row
+
+
+def failure_text(exc: BaseException) -> str:
+    """One line: the exception type (unless a project error) and message, plus where it came from if not ours."""
+    msg = " ".join(str(exc).split()) or type(exc).__name__
+    if isinstance(exc, CosimError) or type(exc).__name__ == "UserInputError":
+        return msg
+    where = traceback.extract_tb(exc.__traceback__)[-1] if exc.__traceback__ else None
+    origin = f" ({os.path.basename(where.filename)}:{where.lineno})" if where else ""
+    return f"{type(exc).__name__}: {msg}{origin}"
+
+
+def lost_row(task: Task, reason: str) -> dict:
+    """The row of a task whose worker was lost for good (retried by a rerun)."""
+    row = input_columns(task)
+    row.update(empty_indices())
+    row.update(status=STATUS_LOST, error=reason, elapsed_s=None, worker=None)
+    return row
+
+
+__all__ = ["ENGINES", "SETS", "Settings", "Task", "evaluate", "scenario_case", "check_set", "parameters"]
+
+
+def worker_version() -> str:
+    """The upfc-cosim version a process runs (checked on every worker before a sweep)."""
+    try:
+        from importlib.metadata import version
+
+        return version("upfc-cosim")
+    except Exception:
+        import cosim
+
+        return getattr(cosim, "__version__", "source")
