@@ -1,8 +1,9 @@
 """Robustness maps and the worst-case table of a sweep's rows.
 
 Maps: one PNG per scenario, one column per controller set, rows ITAE of Pe2 (pu s^2), peak |dw| (pu) and
-stability over the P-Q plane. Colour scales are shared along a row so the sets compare at a glance (logarithmic
-for ITAE and |dw|, which span decades). When the points form a grid, each cell shows the worst value at that
+stability over the P-Q plane. Each panel has its own colour bar (logarithmic when the values span more than a decade): sets can differ
+by decades, and a shared scale would flatten the variation over the region that the maps are for; the
+worst-case table compares the sets. When the points form a grid, each cell shows the worst value at that
 node over its parameter draws (largest ITAE and |dw|, share of stable runs); otherwise every point is a marker.
 Failed points are crosses; the region's outline is drawn on every panel.
 
@@ -59,6 +60,18 @@ def _node_value(rows: list[dict], column: str, how: str):
     return max(float(v) for v in vals)
 
 
+def _scale(values, how):
+    from matplotlib.colors import LogNorm, Normalize
+
+    if how == "share":
+        return Normalize(0.0, 1.0), "RdYlGn"
+    pos = [v for v in values if math.isfinite(v) and v > 0]
+    lo, hi = (min(pos), max(pos)) if pos else (1e-12, 1.0)
+    if hi <= lo * (1 + 1e-9):
+        lo, hi = lo / 1.5, hi * 1.5
+    return (LogNorm(lo, hi) if hi > 10 * lo else Normalize(lo, hi)), "viridis"
+
+
 def robustness_maps(rows: Sequence[dict], out_stem: str | Path, sets: Sequence[str] | None = None,
                     scenarios: Sequence[str] | None = None) -> list[Path]:
     """Write ``<out_stem>-maps-<scenario>.png`` for every scenario in ``rows``; returns the paths."""
@@ -67,7 +80,6 @@ def robustness_maps(rows: Sequence[dict], out_stem: str | Path, sets: Sequence[s
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     import numpy as np
-    from matplotlib.colors import LogNorm, Normalize
 
     out_stem = Path(out_stem)
     groups = _groups(rows)
@@ -81,26 +93,16 @@ def robustness_maps(rows: Sequence[dict], out_stem: str | Path, sets: Sequence[s
         fig, axes = plt.subplots(len(MAP_ROWS), len(present), figsize=(3.6 * len(present) + 1.2, 8.4),
                                  squeeze=False, sharex=True, sharey=True, constrained_layout=True)
         for i, (column, title, how) in enumerate(MAP_ROWS):
-            per_set = {}
-            for s in present:
-                by_node = defaultdict(list)
-                for r in groups[(scenario, s)]:
-                    by_node[(r["P"], r["Q"])].append(r)
-                per_set[s] = {node: _node_value(rs, column, how) for node, rs in by_node.items()}
-            values = [v for d in per_set.values() for v in d.values() if math.isfinite(v)]
-            if how == "share":
-                norm, cmap = Normalize(0.0, 1.0), "RdYlGn"
-            else:
-                pos = [v for v in values if v > 0]
-                lo, hi = (min(pos), max(pos)) if pos else (1e-12, 1.0)
-                norm = LogNorm(lo, hi if hi > lo else lo * 10)
-                cmap = "viridis"
-            mappable = None
             for j, s in enumerate(present):
                 ax = axes[i][j]
                 grp = groups[(scenario, s)]
+                by_node = defaultdict(list)
+                for r in grp:
+                    by_node[(r["P"], r["Q"])].append(r)
+                node_vals = {node: _node_value(rs, column, how) for node, rs in by_node.items()}
+                norm, cmap = _scale(node_vals.values(), how)
                 grid = _is_grid(grp)
-                node_vals = per_set[s]
+                mappable = None
                 if grid:
                     ps, qs = grid
                     z = np.full((len(qs), len(ps)), np.nan)
@@ -116,19 +118,19 @@ def robustness_maps(rows: Sequence[dict], out_stem: str | Path, sets: Sequence[s
                                               edgecolors="none")
                 bad = [(r["P"], r["Q"]) for r in grp if r["status"] != "ok"]
                 if bad:
-                    ax.scatter(*zip(*bad), marker="x", color="black", s=30, linewidths=1.2, label="failed")
+                    ax.scatter(*zip(*bad), marker="x", color="black", s=30, linewidths=1.2)
                 ps_all = [r["P"] for r in grp]
                 qs_all = [r["Q"] for r in grp]
                 ax.plot([min(ps_all), max(ps_all), max(ps_all), min(ps_all), min(ps_all)],
                         [min(qs_all), min(qs_all), max(qs_all), max(qs_all), min(qs_all)], color="0.3", lw=0.6)
+                if mappable is not None:
+                    fig.colorbar(mappable, ax=ax, label=title if j == len(present) - 1 else None, shrink=0.9)
                 if i == 0:
-                    ax.set_title(f"set {s}")
+                    ax.set_title(f"set {s}" + (f"  ({len(bad)} failed)" if bad else ""))
                 if i == len(MAP_ROWS) - 1:
                     ax.set_xlabel("P (pu)")
                 if j == 0:
-                    ax.set_ylabel("Q (pu)")
-            if mappable is not None:
-                fig.colorbar(mappable, ax=list(axes[i]), label=title, shrink=0.9)
+                    ax.set_ylabel(f"Q (pu)\n{title.split(' (')[0]}")
         fig.suptitle(f"Robustness over the P-Q plane: {scenario}")
         path = out_stem.with_name(f"{out_stem.name}-maps-{scenario}.png")
         fig.savefig(path, dpi=110)
