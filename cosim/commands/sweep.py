@@ -85,6 +85,14 @@ def _points(args):
     return unique(grid_points(n_p, n_q, region, vt))
 
 
+def _build_fmus(fmu_dir, sets) -> dict:
+    """Build the sets' FMUs and SSP files into ``fmu_dir`` if missing or stale; returns {set: ssp path}."""
+    from fmus.builder import build
+
+    result = build(Path(fmu_dir), sets=tuple(sets), log=lambda msg: print(f"build: {msg}", file=sys.stderr))
+    return dict(result.ssp)
+
+
 def _default_sets():
     try:
         from controllers.definitions import available_sets
@@ -103,7 +111,15 @@ def run(args) -> int:
     points = _points(args)
     sets = list(dict.fromkeys(check_set(s) for s in (args.set or _default_sets())))
     step = args.step if args.step is not None else (1e-3 if args.engine == "cosim" else 1e-2)
-    settings = Settings(engine=args.engine, model=args.model, step=step, stop=args.stop, algorithm=args.algorithm)
+    algorithm = args.algorithm
+    if args.engine == "cosim":
+        from cosim.sweep.cosim_engine import check_sets, default_algorithm
+
+        check_sets(sets)
+        algorithm = algorithm or default_algorithm()
+    elif algorithm is not None:
+        raise CosimError("--algorithm is a co-simulation option; the monolithic engine has none")
+    settings = Settings(engine=args.engine, model=args.model, step=step, stop=args.stop, algorithm=algorithm)
     scenarios = _scenarios(args.scenario)
     for label in scenarios:
         scenario_case(label, settings)
@@ -111,7 +127,7 @@ def run(args) -> int:
     if args.workers is not None and args.workers < 1:
         raise CosimError(f"--workers {args.workers}: expected at least 1 (or --serial)")
     check_engine_available(settings)
-    bundle = prepare_bundle(settings, sets, args.fmus)
+    bundle = prepare_bundle(settings, sets, _build_fmus(args.fmus, sets) if settings.engine == "cosim" else None)
     tasks = plan_tasks(points, sets, scenarios)
     print(f"sweep: {len(points)} points x {len(sets)} sets x {len(scenarios)} scenarios = {len(tasks)} runs "
           f"({settings.engine}, {settings.model} plant) -> {out}", file=sys.stderr)

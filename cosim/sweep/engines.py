@@ -36,6 +36,11 @@ def get_evaluator(settings, bundle=None):
     return evaluator
 
 
+def cache_stats() -> list[dict]:
+    """What each cached evaluator of this process did (``stats()`` of those that have it), for tests."""
+    return [ev.stats() for ev in _CACHE.values() if hasattr(ev, "stats")]
+
+
 def clear_cache() -> None:
     """Forget every evaluator of this process (their FMU instances are freed)."""
     for ev in _CACHE.values():
@@ -88,10 +93,11 @@ def check_engine_available(settings) -> None:
         check_available(settings)
 
 
-def prepare_bundle(settings, sets, fmu_dir):
-    """What the workers need besides the settings: the FMUs for the cosim engine (built if missing), else None."""
+def prepare_bundle(settings, sets, ssp_files=None):
+    """What the workers need besides the settings: for the cosim engine the FMUs of ``sets`` as an
+    :class:`~cosim.sweep.cosim_engine.FmuBundle` (from ``ssp_files``, ``{set: path}``), else None."""
     if settings.engine != "cosim":
         return None
     from cosim.sweep.cosim_engine import prepare_bundle as prepare
 
-    return prepare(settings, sets, fmu_dir)
+    return prepare(settings, sets, ssp_files or {})
