@@ -111,3 +111,18 @@ def test_named_scheduler_runs_the_sweep(tmp_path, client):
     tasks = plan_tasks(grid_points(1, 2), ["pi"], ["pe2-step"])
     outcome = run_sweep(tasks, LINEAR, out, scheduler=client.scheduler.address, progress=False)
     assert outcome.computed == 2 and outcome.where == client.scheduler.address and outcome.workers == 2
+
+
+def test_cli_unreachable_scheduler_fails_in_one_line_within_10_s(tmp_path, capsys):
+    from cosim.cli import main
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    start = time.monotonic()
+    rc = main(["sweep", "--scheduler", f"tcp://127.0.0.1:{port}", "--grid", "2x2", "--out",
+               str(tmp_path / "s.parquet"), "--no-progress"])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert rc == 2 and time.monotonic() - start < 10.0
+    assert err[-1].startswith("upfc-cosim sweep: error: cannot reach the Dask scheduler at tcp://127.0.0.1:")
+    assert not (tmp_path / "s.parquet").exists()

@@ -105,7 +105,8 @@ def _default_sets():
 def run(args) -> int:
     from cosim.sweep.engines import check_engine_available, prepare_bundle
     from cosim.sweep.maps import format_worst_case, robustness_maps, worst_case, write_worst_case
-    from cosim.sweep.runner import plan_tasks, run_sweep
+    from cosim.sweep.runner import connect, plan_tasks, run_sweep
+    from cosim.sweep.store import check_output
     from cosim.sweep.tasks import Settings, check_set, scenario_case
 
     points = _points(args)
@@ -126,13 +127,27 @@ def run(args) -> int:
     out = Path(args.out)
     if args.workers is not None and args.workers < 1:
         raise CosimError(f"--workers {args.workers}: expected at least 1 (or --serial)")
+    done = check_output(out, settings.as_dict())
     check_engine_available(settings)
-    bundle = prepare_bundle(settings, sets, _build_fmus(args.fmus, sets) if settings.engine == "cosim" else None)
     tasks = plan_tasks(points, sets, scenarios)
-    print(f"sweep: {len(points)} points x {len(sets)} sets x {len(scenarios)} scenarios = {len(tasks)} runs "
-          f"({settings.engine}, {settings.model} plant) -> {out}", file=sys.stderr)
-    outcome = run_sweep(tasks, settings, out, serial=args.serial, scheduler=args.scheduler, workers=args.workers,
-                        bundle=bundle, progress=not args.no_progress)
+    pending = sum(1 for t in tasks if t.key not in done)
+    client = cluster = None
+    if not args.serial and pending:
+        client, cluster = connect(args.scheduler, args.workers)     # an unreachable scheduler fails here, fast
+    try:
+        ssp = _build_fmus(args.fmus, sets) if settings.engine == "cosim" and pending else None
+        bundle = prepare_bundle(settings, sets, ssp) if pending else None
+        where = "serial" if args.serial else (args.scheduler or "local cluster")
+        print(f"sweep: {len(points)} points x {len(sets)} sets x {len(scenarios)} scenarios = {len(tasks)} runs, "
+              f"{len(tasks) - pending} already done ({settings.engine}, {settings.model} plant, {where}) -> {out}", file=sys.stderr)
+        outcome = run_sweep(tasks, settings, out, serial=args.serial, client=client, bundle=bundle,
+                            progress=not args.no_progress)
+        outcome.where = where
+    finally:
+        if client is not None:
+            client.close()
+        if cluster is not None:
+            cluster.close()
     stem = out.with_suffix("")
     table = worst_case(outcome.rows)
     worst_path = write_worst_case(table, stem.with_name(f"{stem.name}-worst-case.csv"))

@@ -87,6 +87,22 @@ def read_results(path: str | Path) -> tuple[dict, list[dict]]:
     return meta, list(_latest(rows).values())
 
 
+def check_output(path: str | Path, settings: Mapping) -> set:
+    """Raise the one-line error :class:`ResultStore` would raise for ``path`` (foreign file, other settings,
+    wrong suffix) without opening it for writing, so ``--out`` is checked before a cluster starts; returns the
+    keys a run would skip (empty for a new file)."""
+    path = Path(path)
+    fmt = _format_of(path)
+    if path.is_dir():
+        raise CosimError(f"--out {path} is a directory; expected a .parquet or .csv file name")
+    rows = []
+    if fmt == "parquet" and (path.exists() or _journal(path).exists()):
+        rows = _read_parquet(path, dict(settings))[1]
+    elif fmt == "csv" and path.exists():
+        rows = _read_csv(path, dict(settings))[1]
+    return {k for k, r in _latest(rows).items() if r["status"] in (STATUS_OK, STATUS_FAILED)}
+
+
 def _latest(rows: Iterable[dict]) -> dict:
     out: dict = {}
     for row in rows:
