@@ -95,6 +95,11 @@ def test_workers_get_the_fmus_shipped_and_reuse_their_instances(tmp_path, ssp_fi
         tasks = plan_tasks(grid_points(2, 2), list(SETS), ["pe2-step"])
         dask = run_sweep(tasks, COSIM, tmp_path / "d.parquet", client=client, bundle=b, progress=False)
         stats = [s for ss in client.run(cache_stats).values() for s in ss]
+        from cosim.sweep.cosim_engine import FmuBundle, check_workers
+
+        check_workers(client, b)                                              # same FMUs: fine
+        with pytest.raises(CosimError, match="restart the workers"):
+            check_workers(client, FmuBundle("f" * 16, b.files))               # others: refused before any task
     finally:
         client.close()
         cluster.close()
@@ -145,3 +150,13 @@ def test_cli_cosim_sweep_end_to_end(tmp_path, built_fmus, capsys):
     meta, rows = read_results(out)
     assert meta["settings"]["engine"] == "cosim" and len(rows) == 2 and all(r["status"] == "ok" for r in rows)
     assert (tmp_path / "s-maps-pe2-step.png").exists()
+
+
+def test_a_worker_that_loaded_other_fmus_is_refused(bundle):
+    from cosim.sweep.cosim_engine import CosimEvaluator, FmuBundle, loaded_digest
+
+    CosimEvaluator(COSIM, bundle)
+    assert loaded_digest() == bundle.digest
+    other = FmuBundle("0" * 16, bundle.files)
+    with pytest.raises(CosimError, match="cannot be reloaded in a running process"):
+        CosimEvaluator(COSIM, other)

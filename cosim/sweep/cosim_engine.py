@@ -37,6 +37,25 @@ FALLBACK_ALGORITHM = "gauss-seidel"
 
 _ROOT_ENV = "UPFC_COSIM_SWEEP_DIR"
 
+_process_digest: str | None = None
+"""Digest of the bundle whose FMUs this process loaded. Python FMUs import their modules into the host
+process (pythonfmu), and a module once imported is not imported again: a second, different bundle would run
+the first one's code. So a process serves one bundle for its whole life."""
+
+
+def loaded_digest() -> str | None:
+    """The bundle digest this process has loaded FMUs from (None if none): checked on workers before a sweep."""
+    return _process_digest
+
+
+def check_workers(client, bundle: "FmuBundle") -> None:
+    """Refuse a cluster whose workers already loaded other FMUs (they would silently run the old modules)."""
+    stale = {addr: d for addr, d in client.run(loaded_digest).items() if d not in (None, bundle.digest)}
+    if stale:
+        addr, digest = next(iter(stale.items()))
+        raise CosimError(f"worker {addr} already runs other FMUs (bundle {digest}, now {bundle.digest}); Python FMUs "
+                         f"cannot be reloaded in a running process: restart the workers (client.restart()) first")
+
 
 def default_algorithm() -> str:
     """The master's default co-simulation algorithm (``cosim.algorithms.DEFAULT_ALGORITHM`` when it has one)."""
@@ -123,12 +142,11 @@ def prepare_bundle(settings, sets, ssp_files: Mapping[str, str | Path]) -> FmuBu
     missing = [s for s in sets if s not in ssp_files]
     if missing:
         raise CosimError(f"no SSP file for set(s) {', '.join(missing)}")
-    bundle = FmuBundle.from_files({s: ssp_files[s] for s in sets})
     from cosim.ssp import read_system
 
-    for _, path in bundle.materialize().items():
-        read_system(path)                              # a broken file fails here once, not on every point
-    return bundle
+    for s in sets:
+        read_system(ssp_files[s])                      # a broken file fails here once, not on every point
+    return FmuBundle.from_files({s: ssp_files[s] for s in sets})
 
 
 class CosimEvaluator:
@@ -138,9 +156,14 @@ class CosimEvaluator:
         check_available(settings)
         if bundle is None:
             raise CosimError("--engine cosim: no FMUs were given to this worker")
+        global _process_digest
+        if _process_digest not in (None, bundle.digest):
+            raise CosimError(f"this process already loaded other FMUs (bundle {_process_digest}, now "
+                             f"{bundle.digest}); Python FMUs cannot be reloaded in a running process")
         self.settings = settings
         self.algorithm = settings.algorithm or default_algorithm()
         self.paths = bundle.materialize()
+        _process_digest = bundle.digest
         self._executions: dict = {}
         self.loads = 0          # how many times an SSP's FMUs were loaded (instances reused otherwise)
         self.runs = 0

@@ -4,7 +4,8 @@ Two formats, chosen by the file's suffix:
 
 * ``.parquet`` -- columnar (pyarrow). A Parquet file is only readable once closed, so rows first go to a journal
   beside it (``<file>.journal``, JSON lines, flushed per row) and the Parquet file is rewritten from all rows
-  (atomically: temporary file, then rename) every ``flush_every`` seconds and at the end. A sweep killed at any
+  (atomically: temporary file, then rename) every ``flush_every`` seconds (less often when a rewrite takes more
+  than 5 % of that) and at the end. A sweep killed at any
   moment leaves the Parquet file of the last flush plus the journal; the next run merges both.
 * ``.csv`` -- one text file, appended and flushed per row. Its first line is a ``#`` comment holding the sweep's
   metadata; a last line cut short by a kill is ignored.
@@ -256,6 +257,7 @@ class ResultStore:
         self.rows: dict = {}
         self._fh = None
         self._last_flush = time.monotonic()
+        self._flush_cost = 0.0
         self._dirty = False
         if self.path.is_dir():
             raise CosimError(f"--out {self.path} is a directory; expected a .parquet or .csv file name")
@@ -327,7 +329,7 @@ class ResultStore:
             self._fh.write(json.dumps(row) + "\n")
             self._fh.flush()
             self._dirty = True
-            if time.monotonic() - self._last_flush >= self.flush_every:
+            if time.monotonic() - self._last_flush >= max(self.flush_every, 20 * self._flush_cost):
                 self.flush()
         else:
             self._fh.write(_csv_line(_to_text(c, row[c]) for c in COLUMNS))
@@ -337,7 +339,9 @@ class ResultStore:
         """Parquet: rewrite the file from every row (atomically) and empty the journal. CSV: nothing to do."""
         if self.format != "parquet" or not self._dirty:
             return
+        start = time.monotonic()
         _write_parquet(self.path, list(self.rows.values()), self.settings)
+        self._flush_cost = time.monotonic() - start     # big files are rewritten less often (<= 5 % of the time)
         self._fh.seek(0)
         self._fh.truncate()
         self._fh.write(json.dumps(_metadata(self.settings)) + "\n")
