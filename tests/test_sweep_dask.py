@@ -53,7 +53,8 @@ def test_cluster_rows_equal_serial_rows_bit_for_bit(tmp_path, client):
     assert len(workers) == 2 and f"{socket.gethostname()}:{os.getpid()}" not in workers   # really elsewhere
 
 
-def test_a_worker_killed_mid_sweep_loses_no_finished_row(tmp_path, client):
+@pytest.mark.parametrize("batch", [1, 3])
+def test_a_worker_killed_mid_sweep_loses_no_finished_row(tmp_path, client, batch):
     pids = client.run(os.getpid)
     tasks = plan_tasks(grid_points(4, 3), ["pi"], ["pe2-step"])          # 12 rows of ~0.1 s each
     out = tmp_path / "s.csv"
@@ -69,7 +70,7 @@ def test_a_worker_killed_mid_sweep_loses_no_finished_row(tmp_path, client):
             killed.append(victim)
 
     started = time.time()
-    outcome = run_sweep(tasks, LINEAR, out, client=client, progress=False, on_row=on_row)
+    outcome = run_sweep(tasks, LINEAR, out, client=client, progress=False, on_row=on_row, batch=batch)
     removed = [e for t, e in client.get_events("all") if t >= started and e.get("action") == "remove-worker"]
     assert any(e["processing-tasks"] for e in removed)                   # it died with a row in progress
     assert killed and outcome.computed == 12 and outcome.lost == 0 and outcome.failed == 0
@@ -80,6 +81,7 @@ def test_a_worker_killed_mid_sweep_loses_no_finished_row(tmp_path, client):
         assert final[r["point_id"]] == r                                  # kept as written
     assert any(r["worker"].endswith(f":{killed[0]}") for r in rows)       # it did work before it died
     client.wait_for_workers(2, timeout=60)                               # the nanny brought it back
+    client.run(_warm, LINEAR)
     rerun = run_sweep(tasks, LINEAR, out, client=client, progress=False)
     assert (rerun.computed, rerun.skipped) == (0, 12)
 

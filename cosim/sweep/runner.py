@@ -26,7 +26,8 @@ from cosim.errors import CosimError
 from cosim.sweep.grid import Point
 from cosim.sweep.progress import Progress
 from cosim.sweep.store import ResultStore
-from cosim.sweep.tasks import STATUS_FAILED, STATUS_LOST, Settings, Task, evaluate, lost_row
+from cosim.sweep.tasks import STATUS_FAILED, STATUS_LOST, Settings, Task, default_batch, evaluate, evaluate_batch, \
+    lost_row
 
 CONNECT_TIMEOUT = 5.0
 """Seconds to reach a named scheduler and to see its first worker before giving up with an error."""
@@ -72,8 +73,12 @@ def default_workers() -> int:
 def run_sweep(tasks: Iterable[Task], settings: Settings, out: str | Path, *, serial: bool = False,
               scheduler: str | None = None, workers: int | None = None, client=None, bundle=None,
               progress: bool = True, on_row: Callable[[dict], None] | None = None,
-              flush_every: float = 5.0) -> SweepOutcome:
-    """Compute the rows of ``tasks`` missing from ``out`` and append them; see the module docstring."""
+              flush_every: float = 5.0, batch: int | None = None) -> SweepOutcome:
+    """Compute the rows of ``tasks`` missing from ``out`` and append them; see the module docstring.
+
+    ``batch``: rows per Dask task (default :func:`~cosim.sweep.tasks.default_batch`: 1, or 8 for the linear
+    monolithic engine's short rows); a worker lost mid-batch costs the batch's unfinished rows a recomputation.
+    """
     tasks = list(tasks)
     start = time.perf_counter()
     with ResultStore(out, settings.as_dict(), flush_every=flush_every) as store:
@@ -102,7 +107,8 @@ def run_sweep(tasks: Iterable[Task], settings: Settings, out: str | Path, *, ser
                     for task in todo:
                         record(evaluate(task, settings, bundle))
                 else:
-                    _run_dask(todo, settings, bundle, record, outcome, scheduler, workers, client)
+                    _run_dask(todo, settings, bundle, record, outcome, scheduler, workers, client,
+                              max(1, int(batch or default_batch(settings))))
         finally:
             bar.close()
         wanted = {t.key for t in tasks}
@@ -170,7 +176,7 @@ def probe_workers(client) -> dict:
     return versions
 
 
-def _run_dask(todo, settings, bundle, record, outcome, scheduler, workers, client) -> None:
+def _run_dask(todo, settings, bundle, record, outcome, scheduler, workers, client, batch) -> None:
     from distributed import as_completed
 
     own_client = client is None
@@ -187,17 +193,24 @@ def _run_dask(todo, settings, bundle, record, outcome, scheduler, workers, clien
         outcome.where = scheduler or ("local cluster" if cluster is not None else "client")
         shipped = client.scatter(bundle, broadcast=True, hash=False) if bundle is not None else None
         futures = {}
-        for task in todo:
-            fut = client.submit(evaluate, task, settings, shipped, pure=False)
-            futures[fut] = task
+        for i in range(0, len(todo), batch):
+            chunk = todo[i:i + batch]
+            if batch == 1:
+                fut = client.submit(evaluate, chunk[0], settings, shipped, pure=False)
+            else:
+                fut = client.submit(evaluate_batch, chunk, settings, shipped, pure=False)
+            futures[fut] = chunk
         try:
             for fut in as_completed(list(futures), loop=client.loop):
-                task = futures.pop(fut)
+                chunk = futures.pop(fut)
                 try:
-                    row = fut.result()
+                    rows = fut.result()
+                    rows = [rows] if batch == 1 else rows
                 except Exception as exc:        # KilledWorker, a lost scheduler: the point itself is not to blame
-                    row = lost_row(task, f"{type(exc).__name__}: {' '.join(str(exc).split())}"[:500])
-                record(row)
+                    reason = f"{type(exc).__name__}: {' '.join(str(exc).split())}"[:500]
+                    rows = [lost_row(task, reason) for task in chunk]
+                for row in rows:
+                    record(row)
         finally:
             for fut in futures:
                 fut.cancel()

@@ -145,6 +145,17 @@ def evaluate(task: Task, settings: Settings, bundle=None) -> dict:
     return row
 
 
+def evaluate_batch(tasks, settings: Settings, bundle=None) -> list[dict]:
+    """:func:`evaluate` for several tasks in one go (one Dask task for many short rows)."""
+    return [evaluate(t, settings, bundle) for t in tasks]
+
+
+def default_batch(settings: Settings) -> int:
+    """Rows per Dask task: 1 where a row takes seconds (every cosim run, the nonlinear monolithic solve); 8 for
+    the linear monolithic engine, whose rows take tens of milliseconds, about Dask's own cost per task."""
+    return 8 if settings.engine == "monolithic" and settings.model == "linear" else 1
+
+
 def failure_text(exc: BaseException) -> str:
     """One line: the exception type (unless a project error) and message, plus where it came from if not ours."""
     msg = " ".join(str(exc).split()) or type(exc).__name__
