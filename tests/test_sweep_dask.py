@@ -10,7 +10,7 @@ import pytest
 
 from cosim.errors import CosimError
 from cosim.metrics import SUMMARY_KEYS
-from cosim.sweep import Point, Settings, Task, grid_points, plan_tasks, read_results, run_sweep
+from cosim.sweep import Point, Settings, grid_points, plan_tasks, read_results, run_sweep
 from cosim.sweep.runner import connect
 
 distributed = pytest.importorskip("distributed")

@@ -1,9 +1,6 @@
 """Sweep without Dask: points, one row against the monolithic reference, the results file, maps, bad input."""
 from __future__ import annotations
 
-import json
-import math
-import time
 
 import numpy as np
 import pytest

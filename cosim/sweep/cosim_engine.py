@@ -9,6 +9,9 @@ content hash, written through a rename so concurrent workers agree) and reads th
 therefore needs upfc-cosim (the sweep code, the same version, checked before the sweep) and Python with NumPy
 and SciPy for the FMUs, but no build of its own and no shared file system: it runs exactly the client's FMUs.
 
+Threads: the instances of a process serve one point at a time (a lock), so a worker with several threads is
+safe but no faster; start workers with one thread each (``dask worker --nthreads 1 --nworkers N``).
+
 Reuse: each worker keeps one :class:`cosim.execution.Execution` per set (its FMU instances loaded once) and
 starts every point with the master's reset (``fmi2Reset``), never by loading the FMUs again. After a failed
 point the set's execution is closed and loaded afresh for the next one, so a broken instance cannot poison the
@@ -23,6 +26,7 @@ from __future__ import annotations
 import hashlib
 import os
 import tempfile
+import threading
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Mapping
@@ -165,6 +169,7 @@ class CosimEvaluator:
         self.paths = bundle.materialize()
         _process_digest = bundle.digest
         self._executions: dict = {}
+        self._lock = threading.Lock()   # a Dask worker with several threads runs one point at a time here
         self.loads = 0          # how many times an SSP's FMUs were loaded (instances reused otherwise)
         self.runs = 0
         self.handles: dict[str, set] = {}   # set -> the distinct tuples of FMI instance handles its runs used
@@ -191,6 +196,10 @@ class CosimEvaluator:
         return entry
 
     def run(self, set_label: str, parameters: Mapping, scales: Mapping[str, float], stop: float):
+        with self._lock:
+            return self._run(set_label, parameters, scales, stop)
+
+    def _run(self, set_label: str, parameters: Mapping, scales: Mapping[str, float], stop: float):
         from cosim.algorithms import make_algorithm
         from cosim.observers import TimeSeriesRecorder
 

@@ -16,23 +16,28 @@ from __future__ import annotations
 
 from typing import Mapping
 
-from cosim.errors import CosimError
+import threading
+
 
 _CACHE: dict = {}
+_CACHE_LOCK = threading.Lock()
 
 
 def get_evaluator(settings, bundle=None):
     """The process's evaluator for ``settings`` (created once; ``bundle``: the FMUs, cosim engine only)."""
     key = (settings, getattr(bundle, "digest", None))
-    evaluator = _CACHE.get(key)
-    if evaluator is None:
-        if settings.engine == "monolithic":
-            evaluator = MonolithicEvaluator(settings)
-        else:
-            from cosim.sweep.cosim_engine import CosimEvaluator
+    with _CACHE_LOCK:
+        return _CACHE.get(key) or _create(key, settings, bundle)
 
-            evaluator = CosimEvaluator(settings, bundle)
-        _CACHE[key] = evaluator
+
+def _create(key, settings, bundle):
+    if settings.engine == "monolithic":
+        evaluator = MonolithicEvaluator(settings)
+    else:
+        from cosim.sweep.cosim_engine import CosimEvaluator
+
+        evaluator = CosimEvaluator(settings, bundle)
+    _CACHE[key] = evaluator
     return evaluator
 
 

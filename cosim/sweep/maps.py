@@ -19,7 +19,6 @@ from collections import defaultdict
 from pathlib import Path
 from typing import Iterable, Sequence
 
-from cosim.sweep.grid import SPREAD_PARAMETERS
 
 MAP_ROWS = (
     ("ITAE_Pe2", "ITAE of Pe2 (pu s$^2$)", "max"),
@@ -196,6 +195,3 @@ def format_worst_case(table: Sequence[dict]) -> str:
 
 def _at(p, q) -> str:
     return "-" if p is None else f"({p:.3f}, {q:.3f})"
-
-
-__all__ = ["robustness_maps", "worst_case", "write_worst_case", "format_worst_case", "SPREAD_PARAMETERS"]

@@ -30,7 +30,7 @@ from typing import Iterable, Mapping
 from cosim.errors import CosimError
 from cosim.metrics import SUMMARY_KEYS
 from cosim.sweep.grid import SPREAD_PARAMETERS
-from cosim.sweep.tasks import STATUS_FAILED, STATUS_LOST, STATUS_OK
+from cosim.sweep.tasks import STATUS_FAILED, STATUS_OK
 
 FORMAT_TAG = "upfc-cosim-sweep"
 FORMAT_VERSION = 1

@@ -18,7 +18,7 @@ from dataclasses import dataclass, replace
 from cosim.errors import CosimError
 from cosim.metrics import SUMMARY_KEYS, summarize
 from cosim.scenarios import MODELS, SCENARIO_NAMES, Case, get_scenario
-from cosim.setspec import SETS, parse_set_spec
+from cosim.setspec import parse_set_spec
 from cosim.sweep.grid import SPREAD_PARAMETERS, Point
 
 ENGINES = ("cosim", "monolithic")
@@ -173,8 +173,6 @@ def lost_row(task: Task, reason: str) -> dict:
     row.update(status=STATUS_LOST, error=reason, elapsed_s=None, worker=None)
     return row
 
-
-__all__ = ["ENGINES", "SETS", "Settings", "Task", "evaluate", "scenario_case", "check_set", "parameters"]
 
 
 def worker_version() -> str:
