@@ -12,7 +12,8 @@ the Pe2 step, full 16 s scenario), every engine warmed up first (FMUs loaded, im
 (b) ``serial``   ``run_sweep(..., serial=True)``: tasks, rows, the results file, in this process.
 (c) ``cluster``  ``run_sweep`` on a LocalCluster of ``--workers`` processes (start-up timed separately).
 
-Prints points per second, the sweep's overhead over the bare loop (target <= 10 %), the cluster's speed-up over
+Rounds are interleaved (bare, serial, cluster, bare, ...) and the fastest of each kept, so a busy machine slows
+all alike. Prints points per second, the sweep's overhead over the bare loop (target <= 10 %), the cluster's speed-up over
 serial (target >= 1.7x with 2 workers on 2 cores), and then the wall time of ``upfc-cosim sweep``'s default job,
 a 10x10 grid x 2 sets x the Pe2 step on a fresh local cluster, start-up included (target < 120 s).
 """
@@ -20,6 +21,7 @@ from __future__ import annotations
 
 import argparse
 import logging
+import os
 import sys
 import tempfile
 import time
@@ -70,6 +72,7 @@ def main() -> int:
     ap.add_argument("--points", type=int, default=8)
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--ssp-dir", default=None, help="SSP files <set>.ssp to use (default: build them now)")
+    ap.add_argument("--rounds", type=int, default=2, help="interleaved rounds per engine (fastest kept)")
     ap.add_argument("--skip-grid", action="store_true", help="skip the 10x10 job")
     args = ap.parse_args()
     logging.getLogger("distributed").setLevel(logging.ERROR)
@@ -86,34 +89,42 @@ def main() -> int:
     warmup = plan_tasks(sample_points(1, seed=99), SETS, ["pe2-step"])
     print(f"engine {args.engine} ({args.model}, step {step:g} s, algorithm {algorithm}); {len(tasks)} rows of 16 s")
 
+    print(f"load average at start: {os.getloadavg()[0]:.2f} on {os.cpu_count()} cores "
+          f"(other processes slow every engine; rounds are interleaved and the fastest kept)")
     warm(warmup, settings, bundle)
-    t_bare = bare(tasks, settings, bundle)
-    with tempfile.TemporaryDirectory() as d:
-        t_serial = run_sweep(tasks, settings, Path(d) / "s.parquet", serial=True, bundle=bundle,
-                             progress=False).elapsed_s
-
     t0 = time.perf_counter()
     client, cluster = connect(workers=args.workers)
     t_start = time.perf_counter() - t0
+    times = {"bare": [], "serial": [], "cluster": []}
+    utilisation = []
     try:
         t0 = time.perf_counter()
         warm(plan_tasks(sample_points(args.workers, seed=98), SETS, ["pe2-step"]), settings, bundle, client)
         t_warm = time.perf_counter() - t0
-        with tempfile.TemporaryDirectory() as d:
-            t_cluster = run_sweep(tasks, settings, Path(d) / "c.parquet", client=client, bundle=bundle,
-                                  progress=False).elapsed_s
+        for _ in range(args.rounds):
+            times["bare"].append(bare(tasks, settings, bundle))
+            with tempfile.TemporaryDirectory() as d:
+                times["serial"].append(run_sweep(tasks, settings, Path(d) / "s.parquet", serial=True,
+                                                 bundle=bundle, progress=False).elapsed_s)
+                out = run_sweep(tasks, settings, Path(d) / "c.parquet", client=client, bundle=bundle,
+                                progress=False)
+            times["cluster"].append(out.elapsed_s)
+            utilisation.append(sum(r["elapsed_s"] for r in out.rows) / (out.elapsed_s * args.workers))
     finally:
         client.close()
         cluster.close()
 
     n = len(tasks)
-    print(f"{'':<10} {'s':>8} {'rows/s':>8}")
-    for name, t in (("bare", t_bare), ("serial", t_serial), ("cluster", t_cluster)):
-        print(f"{name:<10} {t:8.2f} {n / t:8.3f}")
-    print(f"sweep overhead over the bare engine: {100 * (t_serial / t_bare - 1):+.1f} %   (target <= 10 %)")
-    print(f"cluster speed-up over serial with {args.workers} workers: {t_serial / t_cluster:.2f}x   "
-          f"(target >= 1.7x)")
-    print(f"cluster start-up {t_start:.1f} s, worker warm-up (imports, FMU loading) {t_warm:.1f} s")
+    best = {k: min(v) for k, v in times.items()}
+    print(f"{'':<10} {'s (best)':>9} {'rows/s':>8}   all rounds (s)")
+    for name, t in best.items():
+        print(f"{name:<10} {t:9.2f} {n / t:8.3f}   {' '.join(f'{x:.2f}' for x in times[name])}")
+    print(f"sweep overhead over the bare engine: {100 * (best['serial'] / best['bare'] - 1):+.1f} %   "
+          f"(target <= 10 %)")
+    print(f"cluster speed-up over serial with {args.workers} workers: {best['serial'] / best['cluster']:.2f}x   "
+          f"(target >= 1.7x); workers busy with points {100 * max(utilisation):.0f} % of the wall time")
+    print(f"cluster start-up {t_start:.1f} s, worker warm-up (imports, FMU loading) {t_warm:.1f} s; "
+          f"load average now {os.getloadavg()[0]:.2f}")
 
     if not args.skip_grid:
         grid = plan_tasks(grid_points(10, 10), SETS, ["pe2-step"])

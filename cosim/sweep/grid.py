@@ -80,7 +80,11 @@ class Point:
         return hashlib.sha1(json.dumps(key).encode()).hexdigest()[:12]
 
     def scale(self, name: str) -> float:
+        """The multiplier of plant parameter ``name`` (1.0 if not spread)."""
         return float(self.scales.get(name, 1.0))
+
+    def __hash__(self) -> int:          # ``scales`` is a dict: hash by the inputs' id instead
+        return hash(self.id)
 
 
 def parse_range(text: str, name: str) -> tuple[float, float]:
