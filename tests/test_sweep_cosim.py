@@ -99,7 +99,7 @@ def test_workers_get_the_fmus_shipped_and_reuse_their_instances(tmp_path, ssp_fi
 
         check_workers(client, b)                                              # same FMUs: fine
         with pytest.raises(CosimError, match="restart the workers"):
-            check_workers(client, FmuBundle("f" * 16, b.files))               # others: refused before any task
+            check_workers(client, FmuBundle("f" * 16, b.files, (("upfc_plant.fmu", "f" * 64),)))  # another build
     finally:
         client.close()
         cluster.close()
@@ -152,11 +152,16 @@ def test_cli_cosim_sweep_end_to_end(tmp_path, built_fmus, capsys):
     assert (tmp_path / "s-maps-pe2-step.png").exists()
 
 
-def test_a_worker_that_loaded_other_fmus_is_refused(bundle):
-    from cosim.sweep.cosim_engine import CosimEvaluator, FmuBundle, loaded_digest
+def test_a_process_that_loaded_another_build_of_an_fmu_is_refused(bundle, ssp_files):
+    from cosim.sweep.cosim_engine import CosimEvaluator, FmuBundle, loaded_fmus
 
     CosimEvaluator(COSIM, bundle)
-    assert loaded_digest() == bundle.digest
-    other = FmuBundle("0" * 16, bundle.files)
-    with pytest.raises(CosimError, match="cannot be reloaded in a running process"):
-        CosimEvaluator(COSIM, other)
+    names = dict(bundle.fmus)
+    assert set(names) == {"upfc_plant.fmu", "upfc_damping.fmu", "upfc_pi_kpe2.fmu", "upfc_pi_kvdc.fmu",
+                          "upfc_published_kpe2.fmu", "upfc_published_kvdc.fmu"}
+    assert {k: loaded_fmus()[k] for k in names} == names
+    CosimEvaluator(COSIM, FmuBundle.from_files({"pi": ssp_files["pi"]}))        # a subset of the same build: fine
+    rebuilt = FmuBundle("0" * 16, bundle.files, tuple((n, "1" * 64 if n == "upfc_plant.fmu" else h)
+                                                      for n, h in bundle.fmus))
+    with pytest.raises(CosimError, match="another build of upfc_plant.fmu"):
+        CosimEvaluator(COSIM, rebuilt)

@@ -24,9 +24,11 @@ FMI). This module imports neither the physics nor the controllers.
 from __future__ import annotations
 
 import hashlib
+import io
 import os
 import tempfile
 import threading
+import zipfile
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Mapping
@@ -41,24 +43,30 @@ FALLBACK_ALGORITHM = "gauss-seidel"
 
 _ROOT_ENV = "UPFC_COSIM_SWEEP_DIR"
 
-_process_digest: str | None = None
-"""Digest of the bundle whose FMUs this process loaded. Python FMUs import their modules into the host
-process (pythonfmu), and a module once imported is not imported again: a second, different bundle would run
-the first one's code. So a process serves one bundle for its whole life."""
+_loaded_fmus: dict[str, str] = {}
+"""FMU file name -> SHA-256 of every FMU this process has been given. Python FMUs import their modules into
+the host process (pythonfmu), and a module once imported is not imported again, so a rebuilt FMU of the same
+name would silently run the first build's code. Every set's SSP holds ``upfc_plant.fmu`` and
+``upfc_damping.fmu``, which bundle the shared modules, so a rebuild that changes those shows up as a changed
+hash there."""
 
 
-def loaded_digest() -> str | None:
-    """The bundle digest this process has loaded FMUs from (None if none): checked on workers before a sweep."""
-    return _process_digest
+def loaded_fmus() -> dict[str, str]:
+    """FMU name -> content hash of what this process has loaded (checked on workers before a sweep)."""
+    return dict(_loaded_fmus)
+
+
+def _conflicts(loaded: Mapping[str, str], bundle: "FmuBundle") -> list[str]:
+    return sorted(name for name, digest in bundle.fmus if loaded.get(name, digest) != digest)
 
 
 def check_workers(client, bundle: "FmuBundle") -> None:
-    """Refuse a cluster whose workers already loaded other FMUs (they would silently run the old modules)."""
-    stale = {addr: d for addr, d in client.run(loaded_digest).items() if d not in (None, bundle.digest)}
-    if stale:
-        addr, digest = next(iter(stale.items()))
-        raise CosimError(f"worker {addr} already runs other FMUs (bundle {digest}, now {bundle.digest}); Python FMUs "
-                         f"cannot be reloaded in a running process: restart the workers (client.restart()) first")
+    """Refuse a cluster whose workers already loaded other builds of these FMUs (they would run the old code)."""
+    for addr, loaded in client.run(loaded_fmus).items():
+        stale = _conflicts(loaded, bundle)
+        if stale:
+            raise CosimError(f"worker {addr} already runs another build of {', '.join(stale)}; Python FMUs cannot "
+                             f"be reloaded in a running process: restart the workers (client.restart()) first")
 
 
 def default_algorithm() -> str:
@@ -100,20 +108,28 @@ class FmuBundle:
 
     digest: str
     files: tuple[tuple[str, bytes], ...]
+    fmus: tuple[tuple[str, str], ...] = ()
+    """(FMU file name, SHA-256) of every FMU inside the archives."""
 
     @classmethod
     def from_files(cls, ssp_files: Mapping[str, str | Path]) -> "FmuBundle":
         h = hashlib.sha256()
-        files = []
+        files, fmus = [], {}
         for set_name in sorted(ssp_files):
             path = Path(ssp_files[set_name])
             try:
                 data = path.read_bytes()
+                with zipfile.ZipFile(io.BytesIO(data)) as z:
+                    for member in z.namelist():
+                        if member.lower().endswith(".fmu"):
+                            fmus[Path(member).name] = hashlib.sha256(z.read(member)).hexdigest()
             except OSError as exc:
                 raise CosimError(f"{path}: cannot read the SSP file of set '{set_name}': {exc.strerror}") from None
+            except zipfile.BadZipFile:
+                raise CosimError(f"{path}: the SSP file of set '{set_name}' is not an SSP archive") from None
             h.update(set_name.encode() + b"\0" + hashlib.sha256(data).digest())
             files.append((set_name, data))
-        return cls(h.hexdigest()[:16], tuple(files))
+        return cls(h.hexdigest()[:16], tuple(files), tuple(sorted(fmus.items())))
 
     @property
     def sets(self) -> tuple[str, ...]:
@@ -160,14 +176,14 @@ class CosimEvaluator:
         check_available(settings)
         if bundle is None:
             raise CosimError("--engine cosim: no FMUs were given to this worker")
-        global _process_digest
-        if _process_digest not in (None, bundle.digest):
-            raise CosimError(f"this process already loaded other FMUs (bundle {_process_digest}, now "
-                             f"{bundle.digest}); Python FMUs cannot be reloaded in a running process")
+        stale = _conflicts(_loaded_fmus, bundle)
+        if stale:
+            raise CosimError(f"this process already loaded another build of {', '.join(stale)}; Python FMUs "
+                             f"cannot be reloaded in a running process")
         self.settings = settings
         self.algorithm = settings.algorithm or default_algorithm()
         self.paths = bundle.materialize()
-        _process_digest = bundle.digest
+        _loaded_fmus.update(bundle.fmus)
         self._executions: dict = {}
         self._lock = threading.Lock()   # a Dask worker with several threads runs one point at a time here
         self.loads = 0          # how many times an SSP's FMUs were loaded (instances reused otherwise)
