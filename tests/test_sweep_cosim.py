@@ -165,3 +165,17 @@ def test_a_process_that_loaded_another_build_of_an_fmu_is_refused(bundle, ssp_fi
                                                       for n, h in bundle.fmus))
     with pytest.raises(CosimError, match="another build of upfc_plant.fmu"):
         CosimEvaluator(COSIM, rebuilt)
+
+
+def test_a_diverging_cosimulation_is_a_row_and_the_set_is_loaded_afresh(tmp_path, bundle):
+    """Jacobi at 10 ms destabilises the published set at heavy loading: the plant FMU discards the step."""
+    from cosim.sweep.engines import get_evaluator
+
+    fast = Settings(engine="cosim", model="nonlinear", step=0.01, stop=5.0, algorithm="jacobi")
+    tasks = plan_tasks([Point(1.15, 0.3), Point(0.7, 0.1)], ["published"], ["pe2-step"])
+    res = run_sweep(tasks, fast, tmp_path / "j.csv", serial=True, bundle=bundle, progress=False)
+    rows = {r["P"]: r for r in res.rows}
+    assert rows[1.15]["status"] == "failed" and "upfc_plant.fmu" in rows[1.15]["error"]
+    assert "fmi2DoStep" in rows[1.15]["error"]
+    assert rows[0.7]["status"] == "ok" and rows[0.7]["ITAE_Pe2"] > 0
+    assert get_evaluator(fast, bundle).loads == 2          # the failed execution was dropped, then reloaded
