@@ -7,9 +7,9 @@
 * ``<set>.ssp`` per set;
 * ``build-manifest.json``: the fingerprint of each output, so a second call rebuilds only what changed.
 
-Each FMU bundles in ``resources/``: its slave script, the shared FMI face (``upfc_fmu_base.py``), and either a
-renamed copy of ``plant/`` (``upfc_physics``) or the LTI kernel (``upfc_lti_kernel.py``) with the controller
-face, so it runs on any host with Python, NumPy and SciPy, without upfc-cosim installed.
+Each FMU bundles in ``resources/`` its slave script and its runtime package (:mod:`fmus.runtime`: the FMI face and
+either a copy of ``plant/`` or the LTI kernel), so it runs on any host with Python, NumPy and SciPy, without
+upfc-cosim installed. Module names inside FMUs are content-addressed (:mod:`fmus.components`).
 """
 from __future__ import annotations
 
@@ -25,7 +25,7 @@ from . import components as comp
 from .ssp import DEFAULT_SCENARIO, SspScenario, system_structure, write_ssp
 
 #: Bump when the builder's output format changes (invalidates every fingerprint).
-BUILDER_VERSION = "1"
+BUILDER_VERSION = "3"
 MANIFEST = "build-manifest.json"
 DEFAULT_SETS = ("published", "pi")
 
@@ -49,42 +49,79 @@ def default_sets() -> tuple[str, ...]:
 
 
 def _stage(component: comp.Component, stage: Path) -> tuple[Path, list[Path]]:
-    """Lay out the slave script and its bundled files in ``stage``; returns (script, project files)."""
-    script = stage / f"{component.name}.py"
+    """Lay out the slave script and its runtime package in ``stage``; returns (script, project files)."""
+    script = stage / f"{component.module}.py"
     script.write_text(component.script)
-    files = []
-    for name, src in component.bundle:
-        dst = stage / name
+    package = stage / component.package
+    package.mkdir()
+    for name, src in component.runtime:
+        dst = package / name
         if src.is_dir():
             shutil.copytree(src, dst, ignore=shutil.ignore_patterns("__pycache__", "*.pyc"))
         else:
             shutil.copy2(src, dst)
-        files.append(dst)
-    return script, files
+    return script, [package]
 
 
 def _build_fmu(component: comp.Component, out_dir: Path) -> Path:
-    """Run pythonfmu's builder for one component, leaving the caller's sys.path and sys.modules as they were."""
+    """Run pythonfmu's builder for one component, leaving the caller's sys.path and sys.modules as they were.
+
+    pythonfmu imports the slave script (and so the bundled modules) from the staging folder to write the
+    modelDescription, and leaves that folder on sys.path; both are undone here.
+    """
     from pythonfmu import FmuBuilder
 
     saved_path = list(sys.path)
     saved_modules = set(sys.modules)
-    try:
-        with tempfile.TemporaryDirectory(prefix=f"{component.name}_") as tmp:
+    with tempfile.TemporaryDirectory(prefix=f"{component.name}_") as tmp:
+        try:
             script, files = _stage(component, Path(tmp))
             dest = out_dir / f"{component.name}.fmu"
             partial = out_dir / f"{component.name}.partial.fmu"  # never leave a half-written FMU under its name
             FmuBuilder.build_FMU(script, dest=partial, project_files=files, canGetAndSetFMUstate=True,
                                  canSerializeFMUstate=True)
+            _add_documentation(partial)
             partial.replace(dest)
             return dest
-    finally:
-        sys.path[:] = saved_path
-        for name in set(sys.modules) - saved_modules:
-            mod = sys.modules.get(name)
-            if name.startswith(("upfc_", "pythonfmu_")) or (getattr(mod, "__file__", None) or "").startswith(
-                    tempfile.gettempdir()):
-                sys.modules.pop(name, None)
+        finally:
+            sys.path[:] = saved_path
+            staged = str(Path(tmp).resolve())
+            for name in set(sys.modules) - saved_modules:
+                origin = getattr(sys.modules.get(name), "__file__", None) or ""
+                if origin and str(Path(origin).resolve()).startswith(staged):
+                    sys.modules.pop(name, None)
+
+
+def _add_documentation(fmu: Path) -> None:
+    """Add documentation/index.html (the model description as a readable table) to the FMU archive."""
+    import html
+    import zipfile
+
+    from fmpy import read_model_description
+
+    md = read_model_description(str(fmu))
+    rows = "\n".join(
+        f"<tr><td><code>{html.escape(v.name)}</code></td><td>{v.causality}</td><td>{v.type}</td>"
+        f"<td>{html.escape(v.unit or '')}</td><td>{html.escape(str(v.start) if v.start is not None else '')}</td>"
+        f"<td>{html.escape(v.description or '')}</td></tr>" for v in md.modelVariables)
+    deps = "\n".join(
+        f"<li><code>{u.variable.name}</code> depends directly on: "
+        f"{', '.join(d.name for d in u.dependencies) or 'no input'}</li>" for u in md.outputs)
+    page = f"""<!DOCTYPE html>
+<html><head><meta charset="utf-8"><title>{html.escape(md.modelName)}</title></head><body>
+<h1>{html.escape(md.modelName)}</h1>
+<p>{html.escape(md.description or '')}</p>
+<p>FMI 2.0 co-simulation FMU built by upfc-cosim with pythonfmu. The host needs CPython with NumPy and SciPy;
+a non-Python host must preload a shared libpython (see docs/fmus.md of upfc-cosim).</p>
+<table border="1" cellspacing="0" cellpadding="3">
+<tr><th>variable</th><th>causality</th><th>type</th><th>unit</th><th>start</th><th>description</th></tr>
+{rows}
+</table>
+<h2>Direct feed-through</h2><ul>{deps}</ul>
+</body></html>
+"""
+    with zipfile.ZipFile(fmu, "a") as zf:
+        zf.writestr("documentation/index.html", page)
 
 
 def _load_manifest(out_dir: Path) -> dict:
