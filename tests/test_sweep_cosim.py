@@ -95,11 +95,6 @@ def test_workers_get_the_fmus_shipped_and_reuse_their_instances(tmp_path, ssp_fi
         tasks = plan_tasks(grid_points(2, 2), list(SETS), ["pe2-step"])
         dask = run_sweep(tasks, COSIM, tmp_path / "d.parquet", client=client, bundle=b, progress=False)
         stats = [s for ss in client.run(cache_stats).values() for s in ss]
-        from cosim.sweep.cosim_engine import FmuBundle, check_workers
-
-        check_workers(client, b)                                              # same FMUs: fine
-        with pytest.raises(CosimError, match="restart the workers"):
-            check_workers(client, FmuBundle("f" * 16, b.files, (("upfc_plant.fmu", "f" * 64),)))  # another build
     finally:
         client.close()
         cluster.close()
@@ -150,21 +145,6 @@ def test_cli_cosim_sweep_end_to_end(tmp_path, built_fmus, capsys):
     meta, rows = read_results(out)
     assert meta["settings"]["engine"] == "cosim" and len(rows) == 2 and all(r["status"] == "ok" for r in rows)
     assert (tmp_path / "s-maps-pe2-step.png").exists()
-
-
-def test_a_process_that_loaded_another_build_of_an_fmu_is_refused(bundle, ssp_files):
-    from cosim.sweep.cosim_engine import CosimEvaluator, FmuBundle, loaded_fmus
-
-    CosimEvaluator(COSIM, bundle)
-    names = dict(bundle.fmus)
-    assert set(names) == {"upfc_plant.fmu", "upfc_damping.fmu", "upfc_pi_kpe2.fmu", "upfc_pi_kvdc.fmu",
-                          "upfc_published_kpe2.fmu", "upfc_published_kvdc.fmu"}
-    assert {k: loaded_fmus()[k] for k in names} == names
-    CosimEvaluator(COSIM, FmuBundle.from_files({"pi": ssp_files["pi"]}))        # a subset of the same build: fine
-    rebuilt = FmuBundle("0" * 16, bundle.files, tuple((n, "1" * 64 if n == "upfc_plant.fmu" else h)
-                                                      for n, h in bundle.fmus))
-    with pytest.raises(CosimError, match="another build of upfc_plant.fmu"):
-        CosimEvaluator(COSIM, rebuilt)
 
 
 def test_a_diverging_cosimulation_is_a_row_and_the_set_is_loaded_afresh(tmp_path, bundle):

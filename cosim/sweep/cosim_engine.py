@@ -12,6 +12,10 @@ and SciPy for the FMUs, but no build of its own and no shared file system: it ru
 Threads: the instances of a process serve one point at a time (a lock), so a worker with several threads is
 safe but no faster; start workers with one thread each (``dask worker --nthreads 1 --nworkers N``).
 
+Several builds in one worker: the builder gives the Python modules inside each FMU content-addressed names, so
+a worker that ran one build of the FMUs runs a rebuilt one with its own code (pythonfmu resolves slave classes
+through ``sys.modules``); a long-lived cluster needs no restart between sweeps.
+
 Reuse: each worker keeps one :class:`cosim.execution.Execution` per set (its FMU instances loaded once) and
 starts every point with the master's reset (``fmi2Reset``), never by loading the FMUs again. After a failed
 point the set's execution is closed and loaded afresh for the next one, so a broken instance cannot poison the
@@ -24,11 +28,9 @@ FMI). This module imports neither the physics nor the controllers.
 from __future__ import annotations
 
 import hashlib
-import io
 import os
 import tempfile
 import threading
-import zipfile
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Mapping
@@ -42,32 +44,6 @@ FALLBACK_ALGORITHM = "gauss-seidel"
 """Used when the master names no default algorithm."""
 
 _ROOT_ENV = "UPFC_COSIM_SWEEP_DIR"
-
-_loaded_fmus: dict[str, str] = {}
-"""FMU file name -> SHA-256 of every FMU this process has been given. Python FMUs import their modules into
-the host process (pythonfmu), and a module once imported is not imported again, so a rebuilt FMU of the same
-name would silently run the first build's code. Every set's SSP holds ``upfc_plant.fmu`` and
-``upfc_damping.fmu``, which bundle the shared modules, so a rebuild that changes those shows up as a changed
-hash there."""
-
-
-def loaded_fmus() -> dict[str, str]:
-    """FMU name -> content hash of what this process has loaded (checked on workers before a sweep)."""
-    return dict(_loaded_fmus)
-
-
-def _conflicts(loaded: Mapping[str, str], bundle: "FmuBundle") -> list[str]:
-    return sorted(name for name, digest in bundle.fmus if loaded.get(name, digest) != digest)
-
-
-def check_workers(client, bundle: "FmuBundle") -> None:
-    """Refuse a cluster whose workers already loaded other builds of these FMUs (they would run the old code)."""
-    for addr, loaded in client.run(loaded_fmus).items():
-        stale = _conflicts(loaded, bundle)
-        if stale:
-            raise CosimError(f"worker {addr} already runs another build of {', '.join(stale)}; Python FMUs cannot "
-                             f"be reloaded in a running process: restart the workers (client.restart()) first")
-
 
 def default_algorithm() -> str:
     """The master's default co-simulation algorithm (``cosim.algorithms.DEFAULT_ALGORITHM`` when it has one)."""
@@ -108,28 +84,20 @@ class FmuBundle:
 
     digest: str
     files: tuple[tuple[str, bytes], ...]
-    fmus: tuple[tuple[str, str], ...] = ()
-    """(FMU file name, SHA-256) of every FMU inside the archives."""
 
     @classmethod
     def from_files(cls, ssp_files: Mapping[str, str | Path]) -> "FmuBundle":
         h = hashlib.sha256()
-        files, fmus = [], {}
+        files = []
         for set_name in sorted(ssp_files):
             path = Path(ssp_files[set_name])
             try:
                 data = path.read_bytes()
-                with zipfile.ZipFile(io.BytesIO(data)) as z:
-                    for member in z.namelist():
-                        if member.lower().endswith(".fmu"):
-                            fmus[Path(member).name] = hashlib.sha256(z.read(member)).hexdigest()
             except OSError as exc:
                 raise CosimError(f"{path}: cannot read the SSP file of set '{set_name}': {exc.strerror}") from None
-            except zipfile.BadZipFile:
-                raise CosimError(f"{path}: the SSP file of set '{set_name}' is not an SSP archive") from None
             h.update(set_name.encode() + b"\0" + hashlib.sha256(data).digest())
             files.append((set_name, data))
-        return cls(h.hexdigest()[:16], tuple(files), tuple(sorted(fmus.items())))
+        return cls(h.hexdigest()[:16], tuple(files))
 
     @property
     def sets(self) -> tuple[str, ...]:
@@ -176,14 +144,9 @@ class CosimEvaluator:
         check_available(settings)
         if bundle is None:
             raise CosimError("--engine cosim: no FMUs were given to this worker")
-        stale = _conflicts(_loaded_fmus, bundle)
-        if stale:
-            raise CosimError(f"this process already loaded another build of {', '.join(stale)}; Python FMUs "
-                             f"cannot be reloaded in a running process")
         self.settings = settings
         self.algorithm = settings.algorithm or default_algorithm()
         self.paths = bundle.materialize()
-        _loaded_fmus.update(bundle.fmus)
         self._executions: dict = {}
         self._lock = threading.Lock()   # a Dask worker with several threads runs one point at a time here
         self.loads = 0          # how many times an SSP's FMUs were loaded (instances reused otherwise)

@@ -185,10 +185,6 @@ def _run_dask(todo, settings, bundle, record, outcome, scheduler, workers, clien
         client, cluster = connect(scheduler, workers)
     try:
         probe_workers(client)
-        if bundle is not None and hasattr(bundle, "digest"):
-            from cosim.sweep.cosim_engine import check_workers
-
-            check_workers(client, bundle)
         outcome.workers = len(client.scheduler_info().get("workers", {}))
         outcome.where = scheduler or ("local cluster" if cluster is not None else "client")
         shipped = client.scatter(bundle, broadcast=True, hash=False) if bundle is not None else None
