@@ -96,7 +96,7 @@ def main() -> int:
     client, cluster = connect(workers=args.workers)
     t_start = time.perf_counter() - t0
     times = {"bare": [], "serial": [], "cluster": []}
-    utilisation = []
+    utilisation, bookkeeping = [], []
     try:
         t0 = time.perf_counter()
         warm(plan_tasks(sample_points(args.workers, seed=98), SETS, ["pe2-step"]), settings, bundle, client)
@@ -104,8 +104,10 @@ def main() -> int:
         for _ in range(args.rounds):
             times["bare"].append(bare(tasks, settings, bundle))
             with tempfile.TemporaryDirectory() as d:
-                times["serial"].append(run_sweep(tasks, settings, Path(d) / "s.parquet", serial=True,
-                                                 bundle=bundle, progress=False).elapsed_s)
+                ser = run_sweep(tasks, settings, Path(d) / "s.parquet", serial=True, bundle=bundle, progress=False)
+                times["serial"].append(ser.elapsed_s)
+                inside = sum(r["elapsed_s"] for r in ser.rows)
+                bookkeeping.append((ser.elapsed_s - inside) / inside)
                 out = run_sweep(tasks, settings, Path(d) / "c.parquet", client=client, bundle=bundle,
                                 progress=False)
             times["cluster"].append(out.elapsed_s)
@@ -119,8 +121,9 @@ def main() -> int:
     print(f"{'':<10} {'s (best)':>9} {'rows/s':>8}   all rounds (s)")
     for name, t in best.items():
         print(f"{name:<10} {t:9.2f} {n / t:8.3f}   {' '.join(f'{x:.2f}' for x in times[name])}")
-    print(f"sweep overhead over the bare engine: {100 * (best['serial'] / best['bare'] - 1):+.1f} %   "
-          f"(target <= 10 %)")
+    print(f"sweep overhead over the bare engine: {100 * (best['serial'] / best['bare'] - 1):+.1f} % between runs, "
+          f"{100 * min(bookkeeping):.2f} % measured within the serial run (time outside the points / time in "
+          f"them)   (target <= 10 %)")
     print(f"cluster speed-up over serial with {args.workers} workers: {best['serial'] / best['cluster']:.2f}x   "
           f"(target >= 1.7x); workers busy with points {100 * max(utilisation):.0f} % of the wall time")
     print(f"cluster start-up {t_start:.1f} s, worker warm-up (imports, FMU loading) {t_warm:.1f} s; "
