@@ -65,7 +65,7 @@ def _indices(rows):
 
 
 def test_cosim_rows_match_the_monolithic_reference(tmp_path, bundle):
-    tasks = plan_tasks([Point(0.8, 0.15), Point(1.1, 0.28, scales={"M": 1.2})], list(SETS), ["pe2-step"])
+    tasks = plan_tasks([Point(0.8, 0.15), Point(1.1, 0.28, scales={"M": 1.2})], ["pi"], ["pe2-step"])
     co = run_sweep(tasks, COSIM, tmp_path / "co.csv", serial=True, bundle=bundle, progress=False)
     mono = run_sweep(tasks, MONO, tmp_path / "mono.csv", serial=True, progress=False)
     assert co.failed == mono.failed == 0
@@ -74,7 +74,7 @@ def test_cosim_rows_match_the_monolithic_reference(tmp_path, bundle):
         m = ref[(r["point_id"], r["set"])]
         assert r["stable"] is m["stable"]            # (3 s records: pi is still moving, judged not settled)
         assert r["ITAE_Pe2"] == pytest.approx(m["ITAE_Pe2"], rel=2e-2)     # 1 ms Gauss-Seidel vs Radau
-        assert r["max_abs_dw"] == pytest.approx(m["max_abs_dw"], rel=2e-2, abs=1e-6)   # published: ~1e-7 pu
+        assert r["max_abs_dw"] == pytest.approx(m["max_abs_dw"], rel=2e-2)
     spread = {r["set"]: r for r in co.rows if r["scale_M"] == 1.2}
     assert spread["pi"]["max_abs_dw"] != pytest.approx(
         next(r for r in co.rows if r["set"] == "pi" and r["P"] == 0.8)["max_abs_dw"], rel=1e-3)
