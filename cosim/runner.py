@@ -1,0 +1,225 @@
+"""Runs the study's cases: the glue between the builder, the SSP files, the master and the reference.
+
+This is command-level code (it may build FMUs and call the monolithic reference); the master's own modules
+(``structure``, ``execution``, ``algorithms``, ``observers``) stay free of ``plant/`` and ``controllers/``.
+
+A case (``cosim.scenarios.Case``) with a slot filling (``cosim.setspec.SetSpec``) becomes one SSP file whose
+parameter bindings carry the whole scenario, so the run can be replayed from that file by any SSP tool. The
+:class:`CosimRunner` keeps one :class:`~cosim.execution.Execution` per slot filling and resets it between cases
+(FMUs loaded once).
+
+Loop independence: :func:`slot_inputs` lists what every controller instance reads, and :func:`check_local_inputs`
+refuses a structure in which a controller sees anything but its own local measurement (its reference is a
+parameter of its own FMU).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Mapping
+
+import numpy as np
+
+from cosim.errors import CosimError
+from cosim.scenarios import Case
+from cosim.setspec import SLOTS, SetSpec
+
+DEFAULT_FMU_DIR = Path("build/fmus")
+DEFAULT_ALGORITHM = "gauss-seidel"
+"""Gauss-Seidel (plant, then the controllers on its fresh outputs) at 1 ms is stable for every set at every
+loading; Jacobi at 1 ms lets the published set diverge (its plant FMU reports a discard at t = 9.2 s), see
+docs/master.md."""
+DEFAULT_STEP = 1e-3
+
+#: The one local measurement each controller slot may read (plant output), spec §6 / docs/contracts.md.
+LOCAL_MEASUREMENT = {"kpe2": ("plant", "dPe2"), "kvdc": ("plant", "dVdc"), "damping": ("plant", "dw")}
+
+PLANT_SIGNALS = ("plant.Pe2", "plant.dPe2", "plant.Vdc", "plant.dVdc", "plant.dw", "plant.delta", "plant.Vt",
+                 "plant.Pe")
+
+
+def slot_fmus(spec: SetSpec) -> dict[str, str | None]:
+    """Instance -> FMU name (None for a slot switched off) of a slot filling."""
+    from fmus.components import PLANT_FMU, controller_fmu_name
+
+    out: dict[str, str | None] = {"plant": PLANT_FMU}
+    for slot, source in spec.sources().items():
+        out[slot] = None if source is None else controller_fmu_name(source, slot)
+    return out
+
+
+def case_parameters(case: Case, spec: SetSpec) -> dict[str, object]:
+    """The case's FMU parameters (``instance.variable``), without those of slots that are switched off."""
+    active = set(spec.active_slots) | {"plant"}
+    return {k: v for k, v in case.fmu_parameters().items() if k.split(".", 1)[0] in active}
+
+
+def ensure_fmus(fmu_dir: Path, spec: SetSpec, say=None):
+    """Build the FMUs (and the per-set SSP files) the slot filling needs if they are missing or stale."""
+    from fmus.builder import build
+
+    return build(fmu_dir, sets=spec.sets_used or ("pi",), log=say)
+
+
+def write_case_ssp(path: Path, case: Case, spec: SetSpec, fmu_dir: Path, step: float) -> Path:
+    """One self-contained SSP archive for this case and slot filling (scenario in its parameter bindings)."""
+    from fmus.ssp import SspScenario, write_ssp
+
+    by_instance: dict[str, dict] = {}
+    for key, value in case_parameters(case, spec).items():
+        inst, name = key.split(".", 1)
+        by_instance.setdefault(inst, {})[name] = value
+    scenario = SspScenario(parameters=by_instance, stop_time=case.stop_time, step_size=step, name=case.label)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    return write_ssp(path, slot_fmus(spec), fmu_dir, scenario)
+
+
+def slot_inputs(system) -> dict[str, list[str]]:
+    """Controller instance -> the qualified outputs its inputs are connected to."""
+    out: dict[str, list[str]] = {name: [] for name in system.component_names if name != "plant"}
+    for c in system.connections:
+        if c.end_element in out:
+            out[c.end_element].append(f"{c.start_element}.{c.start_connector} -> {c.end_element}.{c.end_connector}")
+    return out
+
+
+def check_local_inputs(system) -> dict[str, str]:
+    """Check that each controller reads only its own local measurement; returns slot -> a one-line description.
+
+    Raises :class:`CosimError` naming the file, the controller and the offending connection otherwise.
+    """
+    lines = {}
+    for slot in SLOTS:
+        if slot not in system.component_names:
+            lines[slot] = "off (its plant input is bound to 0)"
+            continue
+        feeds = [c for c in system.connections if c.end_element == slot]
+        want = LOCAL_MEASUREMENT[slot]
+        for c in feeds:
+            if (c.start_element, c.start_connector) != want or c.end_connector != "u":
+                raise CosimError(f"{system.file}: controller '{slot}' reads {c.start_element}.{c.start_connector} "
+                                 f"into {slot}.{c.end_connector}; expected only its local measurement "
+                                 f"{want[0]}.{want[1]} -> {slot}.u")
+        if len(feeds) != 1:
+            raise CosimError(f"{system.file}: controller '{slot}' has {len(feeds)} connected inputs; expected "
+                             f"exactly one, {want[0]}.{want[1]} -> {slot}.u")
+        lines[slot] = f"reads only {want[0]}.{want[1]} (its reference: its own parameters ref_step_*)"
+    return lines
+
+
+@dataclass
+class CaseRun:
+    """One co-simulated case: samples, the SSP file that reproduces it, and wall time (s)."""
+
+    time: np.ndarray
+    signals: dict[str, np.ndarray]
+    ssp: Path
+    wall_s: float
+    complete: bool = True
+    error: str | None = None
+
+
+class CosimRunner:
+    """Co-simulates cases through the master, one reusable Execution per slot filling.
+
+    ``steps`` gives controller slots their own communication step (s, a multiple of ``step``).
+    """
+
+    def __init__(self, fmu_dir: Path | str = DEFAULT_FMU_DIR, algorithm: str = DEFAULT_ALGORITHM,
+                 step: float = DEFAULT_STEP, steps: Mapping[str, float] | None = None,
+                 ssp_dir: Path | str | None = None, say=None):
+        from cosim.algorithms import make_algorithm
+
+        make_algorithm(algorithm)                    # an unknown name fails now, in one line
+        if not (isinstance(step, (int, float)) and math.isfinite(step) and step > 0):
+            raise CosimError(f"--step must be a positive number of seconds, got {step!r}")
+        self.fmu_dir = Path(fmu_dir)
+        self.algorithm, self.step, self.steps = algorithm, float(step), dict(steps or {})
+        self.ssp_dir = Path(ssp_dir) if ssp_dir is not None else self.fmu_dir / "cases"
+        self.say = say
+        self._executions: dict[SetSpec, object] = {}
+        self._built: set[str] = set()
+
+    def _execution(self, case: Case, spec: SetSpec, ssp: Path):
+        from cosim.execution import Execution
+        from cosim.ssp import read_system
+
+        ex = self._executions.get(spec)
+        if ex is None:
+            system = read_system(ssp)
+            check_local_inputs(system)
+            observe = list(PLANT_SIGNALS) + [f"{s}.y" for s in spec.active_slots]
+            ex = Execution(system, observe=observe)
+            self._executions[spec] = ex
+        return ex
+
+    def run(self, case: Case, spec: SetSpec, ssp_path: Path | None = None) -> CaseRun:
+        """Co-simulate ``case`` with slot filling ``spec``; writes the case's SSP file first."""
+        import time as _time
+
+        from cosim.algorithms import make_algorithm
+        from cosim.observers import TimeSeriesRecorder
+
+        missing = [s for s in spec.sets_used if s not in self._built]
+        if missing:
+            ensure_fmus(self.fmu_dir, spec, self.say)
+            self._built.update(spec.sets_used)
+        ssp = ssp_path or self.ssp_dir / f"{spec.slug}.ssp"
+        if spec not in self._executions or ssp_path is not None:
+            write_case_ssp(ssp, case, spec, self.fmu_dir, self.step)
+        ex = self._execution(case, spec, ssp)
+        columns = list(PLANT_SIGNALS) + [f"{s}.y" for s in spec.active_slots]
+        recorder = TimeSeriesRecorder(columns)
+        steps = {slot: h for slot, h in self.steps.items() if slot in spec.active_slots}
+        started = _time.perf_counter()
+        error = None
+        try:
+            ex.run(make_algorithm(self.algorithm), step=self.step, stop=case.stop_time,
+                   parameters=case_parameters(case, spec), steps=steps, observers=[recorder])
+        except CosimError as exc:
+            error = exc
+            self._executions.pop(spec, None)
+            try:
+                ex.close()
+            except Exception:  # noqa: BLE001 - the run already failed; its error is the one to report
+                pass
+        wall = _time.perf_counter() - started
+        series = recorder.series()
+        signals = {c: series[c] for c in columns}
+        run = CaseRun(series.time, signals, ssp, wall, series.complete, None if error is None else str(error))
+        if error is not None:
+            raise RunFailed(str(error), run)
+        return run
+
+    def close(self) -> None:
+        for ex in self._executions.values():
+            ex.close()
+        self._executions.clear()
+
+
+class RunFailed(CosimError):
+    """A co-simulation stopped early; ``partial`` holds what was recorded up to the failure."""
+
+    def __init__(self, message: str, partial: CaseRun):
+        super().__init__(message)
+        self.partial = partial
+
+
+_DEFAULT_RUNNER: CosimRunner | None = None
+
+
+def run_case(case: Case, spec: SetSpec) -> tuple:
+    """``(time, signals)`` of a case co-simulated with the default settings (the report's engine)."""
+    global _DEFAULT_RUNNER
+    if _DEFAULT_RUNNER is None:
+        _DEFAULT_RUNNER = CosimRunner()
+    run = _DEFAULT_RUNNER.run(case, spec)
+    return run.time, run.signals
+
+
+def run_reference(case: Case, spec: SetSpec, step: float = DEFAULT_STEP) -> tuple:
+    """``(time, signals)`` of the same case from the monolithic reference (no FMUs)."""
+    from cosim.commands.report import monolithic_run_case
+
+    return monolithic_run_case(case, spec, step)
