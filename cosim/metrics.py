@@ -256,6 +256,28 @@ def _tail_envelope(time, y, t0: float) -> float:
     return float(np.max(np.abs(v[tail] - np.median(v[t >= t[-1] - TAIL_FRACTION * (t[-1] - t0)]))))
 
 
+def _peak_in_late_window(time, y, t0: float) -> bool:
+    """True when the last tail window reaches the signal's largest |value| since ``t0`` (to 0.1 %): a drift
+    away from the operating point makes new peaks, a drift back after a larger first excursion does not."""
+    t, v = _after(*_arrays(time, y), t0)
+    late = t >= t[-1] - 0.5 * TAIL_FRACTION * (t[-1] - t0)
+    return float(np.max(np.abs(v[late]))) >= 0.999 * float(np.max(np.abs(v)))
+
+
+def _grows_beyond_drift(time, y, t0: float) -> bool:
+    """True when the envelope still grows after a straight line is taken out of the tail.
+
+    A slow transient that drifts back monotonically (the mu set's DC voltage recovers with a 29 s time constant)
+    has a flat envelope ratio near 1 and can fool the identification; without its linear trend it has settled.
+    Oscillatory growth, however slow, survives the detrending.
+    """
+    t, v = _after(*_arrays(time, y), t0)
+    tail = t >= t[-1] - TAIL_FRACTION * (t[-1] - t0)
+    trend = np.polyval(np.polyfit(t[tail] - t[-1], v[tail], 1), t - t[-1])
+    growth = envelope_growth(t, np.where(tail, v - trend, 0.0), t0)
+    return growth is not None and growth > 1.0 + GROWTH_TOLERANCE
+
+
 def _fmt_mode(lam: complex) -> str:
     return f"{lam.real:+.3g}{lam.imag:+.3g}j 1/s"
 
@@ -264,9 +286,10 @@ def stability(time, signals: Mapping[str, np.ndarray], t0: float, t_last: float 
     """Judge a run stable: every signal finite, and no growth that both a signal's envelope and its modes show.
 
     1. Every signal finite, else unstable.
-    2. Envelope test (:func:`envelope_growth`): a signal whose tail has settled (below 1e-3 of its peak) or whose
-       envelope grows by at most ``GROWTH_TOLERANCE`` between the two tail windows is not growing. If none grows:
-       stable.
+    2. Envelope test (:func:`envelope_growth`): a signal whose tail has settled (below 1e-3 of its peak), whose
+       envelope grows by at most ``GROWTH_TOLERANCE`` between the two tail windows, or whose growth
+       disappears with the tail's linear trend while its last window makes no new peak (a monotone drift back
+       after a larger first excursion), is not growing. If none grows: stable.
     3. A rising envelope may be real growth or the look of a slow mode (periods of 15-25 s occur here, longer
        than a window). Each rising signal's free response after the last event ``t_last`` (default ``t0``; the
        fault clearing) is identified (:func:`identified_modes`): unstable if a mode with real part above
@@ -283,7 +306,8 @@ def stability(time, signals: Mapping[str, np.ndarray], t0: float, t_last: float 
         if not np.all(np.isfinite(np.asarray(y, dtype=float))):
             return Stability(False, f"{name} is not finite", {**growth, name: math.inf})
         growth[name] = envelope_growth(time, y, t0)
-    growing = [n for n, g in growth.items() if g is not None and g > 1.0 + GROWTH_TOLERANCE]
+    growing = [n for n, g in growth.items() if g is not None and g > 1.0 + GROWTH_TOLERANCE
+               and (_grows_beyond_drift(time, signals[n], t0) or _peak_in_late_window(time, signals[n], t0))]
     if not growing:
         return Stability(True, "finite, envelope decaying or settled", growth)
     detail = ", ".join(f"{n} x{growth[n]:.4g}" for n in growing)

@@ -181,8 +181,16 @@ def test_slow_stable_mode_is_not_mistaken_for_growth(t):
     y = 4e-4 * np.exp(-0.056 * s) * np.sin(0.267 * s + 1.8) * (t >= T0) + oscillation(t, -0.9)
     assert metrics.envelope_growth(t, y, T0) > 4  # the tail windows see the slow swing rising
     verdict = metrics.stability(t, {"dVdc": y}, T0)
-    assert verdict.stable and "slow transient" in verdict.reason
-    assert verdict.slowest_mode == pytest.approx(complex(-0.056, 0.267), abs=1e-4)
+    assert verdict.stable          # no new peak in the last window: a slow transient swinging back
+    lam, _ = metrics.identified_modes(t, y, T0 + 1.0)
+    assert lam[np.argmin(np.abs(lam - complex(-0.056, 0.267)))] == pytest.approx(complex(-0.056, 0.267), abs=1e-4)
+
+
+def test_slow_drift_back_after_a_larger_first_excursion_is_stable(t):
+    # The mu set's DC voltage after the Pe2 step: a fast dip, then a 29 s recovery whose tail looks flat.
+    s = np.clip(t - T0, 0.0, None)
+    y = -0.01 * (1 - np.exp(-2.0 * s)) * np.exp(-0.034 * s) * (t >= T0) + 3e-4 * s * np.exp(-0.3 * s)
+    assert metrics.stability(t, {"dVdc": y}, T0).stable
 
 
 def test_slow_growing_mode_is_unstable(t):

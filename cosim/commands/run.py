@@ -1,12 +1,194 @@
-"""`upfc-cosim run` (not implemented yet)."""
+"""``upfc-cosim run``: co-simulate a scenario with one or more controller sets (or solve it monolithically).
+
+With no options this is the main job: build the FMUs if missing or stale, co-simulate the 0.1 pu Pe2 reference
+step at nominal loading with the mu set and the PI set, write ``runs/latest/`` and print the comparison table.
+Files: ``results-<set>.csv`` (``results.csv`` with one set), ``summary.json``, a PNG in the paper's layout, and
+the SSP file of every co-simulated set (it replays the run in any SSP tool). A run that fails mid-way still
+writes what it computed, then exits non-zero with a one-line error.
+"""
 from __future__ import annotations
 
+import json
+import math
+import sys
+import time
+from pathlib import Path
+
 from cosim.errors import CosimError
+from cosim.scenarios import LOADINGS, SCENARIO_NAMES, cases
+from cosim.setspec import SLOTS, parse_set_specs
+
+ALGORITHMS = ("jacobi", "gauss-seidel", "iterative")
 
 
 def add_arguments(parser) -> None:
-    pass
+    parser.add_argument("--scenario", default="pe2-step", help="one of " + ", ".join(SCENARIO_NAMES))
+    parser.add_argument("--load", default="nominal", help="loading: " + ", ".join(LOADINGS))
+    parser.add_argument("--fault-ms", type=float, help="fault duration in ms (the fault scenario's cases: "
+                        "10 or 15 at nominal, 12 at heavy; default the first)")
+    parser.add_argument("--set", action="append", dest="set", metavar="SPEC",
+                        help="controller set or slot filling, repeatable (default: mu and pi); e.g. pi, or "
+                             "kpe2=pi,kvdc=published,damping=off")
+    parser.add_argument("--algorithm", default=None, help="co-simulation algorithm: " + ", ".join(ALGORITHMS)
+                        + " (default gauss-seidel)")
+    parser.add_argument("--step", type=float, default=1e-3, help="macro (communication) step in s (default 1e-3)")
+    parser.add_argument("--controller-step", action="append", default=[], metavar="SLOT=S",
+                        help="own communication step of a controller slot in s (a multiple of --step), repeatable")
+    parser.add_argument("--stop", type=float, help="stop time in s (default 16: 15 s after the disturbance at 1 s)")
+    parser.add_argument("--model", choices=("nonlinear", "linear"), help="plant model (default: the scenario's)")
+    parser.add_argument("--engine", choices=("cosim", "monolithic"), default="cosim",
+                        help="co-simulate the FMUs (default) or solve the closed loop as one model")
+    parser.add_argument("--out", default="runs/latest", help="output folder (default runs/latest)")
+    parser.add_argument("--fmu-dir", default="build/fmus", help="where the FMUs are built (default build/fmus)")
+    parser.add_argument("--no-plot", action="store_true", help="skip the PNG")
+
+
+def _case(args):
+    chosen = cases(args.scenario, args.load)
+    if args.fault_ms is not None:
+        if args.scenario != "fault":
+            raise CosimError("--fault-ms applies only to --scenario fault")
+        chosen = [c for c in chosen if abs(c.fault_duration * 1e3 - args.fault_ms) < 1e-9]
+        if not chosen:
+            allowed = ", ".join(f"{c.fault_duration * 1e3:g}" for c in cases("fault", args.load))
+            raise CosimError(f"--fault-ms {args.fault_ms:g}: the fault at {args.load} loading lasts {allowed} ms")
+    case = chosen[0]
+    if args.stop is not None:
+        if not (math.isfinite(args.stop) and args.stop > 0):
+            raise CosimError(f"--stop {args.stop}: expected a positive time in s")
+        case = case.with_stop_time(args.stop)
+        if case.clearing_time is not None and case.clearing_time > case.stop_time:
+            raise CosimError(f"--stop {args.stop:g} s: the fault ({case.fault_duration * 1e3:g} ms from "
+                             f"{case.event_time:g} s) is longer than the run")
+    if args.model is not None:
+        case = case.with_model(args.model)
+    return case
+
+
+def _steps(args) -> dict[str, float]:
+    out = {}
+    for item in args.controller_step:
+        slot, _, value = item.partition("=")
+        if slot not in SLOTS:
+            raise CosimError(f"--controller-step {item!r}: unknown slot {slot!r}; expected one of {', '.join(SLOTS)}")
+        try:
+            h = float(value)
+        except ValueError:
+            raise CosimError(f"--controller-step {item!r}: expected SLOT=SECONDS") from None
+        ratio = h / args.step
+        if not (h > 0 and math.isfinite(h)) or abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
+            raise CosimError(f"--controller-step {item!r}: expected a positive multiple of --step {args.step:g} s")
+        out[slot] = h
+    return out
+
+
+def _check_step(step: float, stop: float) -> None:
+    if not (math.isfinite(step) and step > 0):
+        raise CosimError(f"--step {step}: expected a positive time in s")
+    n = stop / step
+    if abs(n - round(n)) > 1e-9 * max(1.0, n):
+        raise CosimError(f"--stop {stop:g} s is not a whole number of steps of {step:g} s")
+
+
+def default_specs() -> list[str]:
+    from controllers.definitions import available_sets
+
+    have = available_sets()
+    return [s for s in ("mu", "pi") if s in have] or ["published", "pi"]
 
 
 def run(args) -> int:
-    raise CosimError("'upfc-cosim run' is not implemented yet")
+    from cosim.metrics import summarize, summary_document
+    from cosim.observers import TimeSeries, write_csv
+
+    case = _case(args)
+    _check_step(args.step, case.stop_time)
+    steps = _steps(args)
+    specs = parse_set_specs(args.set, default=default_specs())
+    algorithm = args.algorithm or "gauss-seidel"
+    if algorithm not in ALGORITHMS:
+        raise CosimError(f"--algorithm {algorithm!r}: expected one of {', '.join(ALGORITHMS)}")
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    say = _say
+    runs, per_set, walls = {}, {}, {}
+    runner = None
+    failure = None
+    if args.engine == "cosim":
+        from cosim.runner import CosimRunner, RunFailed, check_local_inputs
+
+        runner = CosimRunner(args.fmu_dir, algorithm, args.step, steps, ssp_dir=out, say=say)
+    say(f"{case.title}: {case.model} plant, {args.engine} engine"
+        + (f", {algorithm} at {args.step * 1e3:g} ms" if args.engine == "cosim" else ""))
+    try:
+        for spec in specs:
+            started = time.perf_counter()
+            if args.engine == "cosim":
+                try:
+                    result = runner.run(case, spec, ssp_path=out / f"{spec.slug}.ssp")
+                except RunFailed as exc:
+                    failure = (spec, exc)
+                    result = exc.partial
+                if failure is None:
+                    from cosim.ssp import read_system
+
+                    for slot, line in check_local_inputs(read_system(result.ssp)).items():
+                        say(f"  [{spec.label}] {slot}: {line}")
+                t, signals = result.time, result.signals
+            else:
+                from cosim.commands.report import monolithic_run_case
+
+                t, signals = monolithic_run_case(case, spec, args.step)
+            walls[spec.label] = time.perf_counter() - started
+            runs[spec.label] = (t, signals)
+            name = "results.csv" if len(specs) == 1 else f"results-{spec.slug}.csv"
+            columns = tuple(signals)
+            write_csv(TimeSeries(t, columns, _stack(signals, columns)), out / name)
+            if failure is not None:
+                break
+            per_set[spec.label] = summarize(t, signals, case)
+    finally:
+        if runner is not None:
+            runner.close()
+    doc = summary_document(case, per_set, algorithm if args.engine == "cosim" else "monolithic", args.step)
+    doc["engine"] = args.engine
+    doc["model"] = case.model
+    doc["wall_time_s"] = walls
+    (out / "summary.json").write_text(json.dumps(doc, indent=1))
+    if not args.no_plot and runs:
+        from cosim.plots import plot_case
+
+        plot_case(runs, out / f"{case.label.replace('@', '_')}.png", case)
+    if failure is not None:
+        spec, exc = failure
+        raise CosimError(f"set {spec.label}: {exc} (results up to the failure are in {out})")
+    _print_table(case, per_set, walls, out)
+    return 0
+
+
+def _stack(signals, columns):
+    import numpy as np
+
+    return np.column_stack([signals[c] for c in columns]) if columns else np.zeros((0, 0))
+
+
+def _say(message: str) -> None:
+    print(message, file=sys.stderr, flush=True)
+
+
+def _fmt(v, spec=".4g"):
+    return "—" if v is None else (f"{v:{spec}}" if isinstance(v, float) else str(v))
+
+
+def _print_table(case, per_set, walls, out: Path) -> None:
+    keys = [("IAE_Pe2", "IAE Pe2"), ("ITAE_Pe2", "ITAE Pe2"), ("settling_time_Pe2_s", "settle (s)"),
+            ("overshoot_Pe2_pct", "overshoot %"), ("max_abs_dVdc", "max|dVdc|"), ("max_abs_dw", "max|dw|"),
+            ("ITAE_dw", "ITAE dw"), ("stable", "stable")]
+    labels = list(per_set)
+    width = max([12] + [len(x) + 2 for x in labels])
+    print(f"{case.title} ({case.model} plant)")
+    print(f"{'index':<14}" + "".join(f"{x:>{width}}" for x in labels))
+    for key, title in keys:
+        print(f"{title:<14}" + "".join(f"{_fmt(per_set[x][key]):>{width}}" for x in labels))
+    print(f"{'wall time (s)':<14}" + "".join(f"{walls[x]:>{width}.2f}" for x in labels))
+    print(f"results in {out}/")
