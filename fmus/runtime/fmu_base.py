@@ -1,4 +1,4 @@
-"""Common FMI face of the upfc-cosim slaves (bundled into every FMU's resources; needs only pythonfmu's own files).
+"""Common FMI face of the upfc-cosim slaves (bundled into every FMU; needs only pythonfmu's own files).
 
 What it adds to :class:`pythonfmu.Fmi2Slave`:
 
@@ -34,6 +34,20 @@ UNIT_DEFINITIONS = {
 EVENT_TOLERANCE = 1e-10
 
 _NAN = float("nan")
+
+_PINNED_GLOBALS: list = []
+
+
+def pin_module_globals(namespace: dict) -> None:
+    """Work around a reference-count bug of pythonfmu 0.7's loader: call at the end of every slave script.
+
+    On every ``fmi2Instantiate`` pythonfmu imports the slave module, executes the script again in the module's
+    globals and then ``Py_DECREF``s that dict although it holds only a *borrowed* reference. A script that defines
+    no function of its own (ours subclass a bundled base) keeps no other reference to its globals, so the second
+    instantiation in a process frees the module dict and crashes the host (segmentation fault). Each execution of
+    the script calls this once, adding the one reference pythonfmu will take away.
+    """
+    _PINNED_GLOBALS.append(namespace)
 
 
 class _UnitReal(Real):
@@ -76,8 +90,16 @@ class UpfcSlave(Fmi2Slave):
     def parameter(self, name: str, value, unit: str | None, description: str) -> None:
         """A fixed parameter (causality parameter, initial exact); Real when ``value`` is a float."""
         setattr(self, name, value)
+
+        def setter(new_value, name=name):
+            if self._frozen:  # FMI 2.0: a fixed parameter cannot change once initialisation is over
+                self.log(f"{self.instance_name}: parameter {name} is fixed after initialisation; "
+                         f"the new value {new_value!r} is ignored", Fmi2Status.warning)
+            else:
+                setattr(self, name, new_value)
+
         kw = dict(causality=Fmi2Causality.parameter, variability=Fmi2Variability.fixed, initial=Fmi2Initial.exact,
-                  description=description)
+                  description=description, setter=setter)
         if isinstance(value, bool):
             var = Boolean(name, **kw)
         elif isinstance(value, int):
@@ -183,24 +205,56 @@ class UpfcSlave(Fmi2Slave):
     def start(self, t0: float) -> None:
         """Called once at the end of initialisation (state to its initial value at t0)."""
 
+    # ---- fast Real access (pythonfmu's generic get_real/set_real run an ABC isinstance per value) ----------------
+    def _real_tables(self):
+        getters, setters = {}, {}
+        for vr, var in self.vars.items():
+            if isinstance(var, Real):
+                getters[vr] = var.getter
+                if var.setter is not None:
+                    setters[vr] = var.setter
+        self._real_getters, self._real_setters = getters, setters
+        return getters, setters
+
+    def get_real(self, vrs):
+        try:
+            getters = self._real_getters
+        except AttributeError:
+            getters = self._real_tables()[0]
+        try:
+            return [float(getters[vr]()) for vr in vrs]
+        except KeyError:
+            return super().get_real(vrs)  # raises pythonfmu's own TypeError for a non-Real reference
+
+    def set_real(self, vrs, values):
+        try:
+            setters = self._real_setters
+        except AttributeError:
+            setters = self._real_tables()[1]
+        try:
+            for vr, value in zip(vrs, values):
+                setters[vr](value)
+        except KeyError:
+            super().set_real(vrs, values)
+
     def do_step(self, current_time, step_size):
         if self._failure is not None:
             self.log(f"{self.instance_name}: doStep refused, the instance failed earlier: {self._failure}",
                      Fmi2Status.error)
             return False
-        if not (isinstance(step_size, (int, float)) and math.isfinite(step_size) and step_size > 0.0):
+        if not 0.0 < step_size < math.inf:  # False for NaN too
             self.log(f"{self.instance_name}: doStep at t={current_time!r}: communication step {step_size!r} s "
                      "rejected, expected a finite positive number", Fmi2Status.error)
             return False
-        if not math.isfinite(current_time):
+        if not -math.inf < current_time < math.inf:
             self.log(f"{self.instance_name}: doStep: current time {current_time!r} is not finite", Fmi2Status.error)
             return False
         try:
-            self.advance(float(current_time), float(step_size))
+            self.advance(current_time, step_size)
         except Exception as exc:
             self.fail(f"doStep at t={current_time!r} s, h={step_size!r} s failed: {exc}")
             return False
-        self.time = float(current_time) + float(step_size)
+        self.time = current_time + step_size
         return True
 
     # ---- FMU state ----------------------------------------------------------------------------------------------
