@@ -365,9 +365,10 @@ class Iterative(Algorithm):
                 previous = worst
                 u = u + self._solve @ r
             j = int(err.argmax())
-            raise CosimError(f"{self.ex.system.file}: the iterative algorithm ({self.method}) did not converge at "
-                             f"t = {t:.6g} s: after {self.max_iterations} iterations the coupling residual of "
-                             f"{self.u_names[j]} is {abs(r[j]):.3g} (tolerance {self.tolerance:g})")
+            raise CosimError(f"{self.ex.system.file}: the iterative algorithm ({self.method}) did not converge in "
+                             f"the step from t = {t:.6g} s to {t1:.6g} s: after {self.max_iterations} iterations "
+                             f"the coupling residual of {self.u_names[j]} is {abs(r[j]):.3g} "
+                             f"(tolerance {self.tolerance:g} relative)")
         finally:
             for sim, state in zip(self.sequence, states):
                 sim.free_state(state)
@@ -378,8 +379,9 @@ def connection_order(system) -> list[str]:
 
     Strongly connected groups are ordered so that every signal between groups flows forward (a topological order
     of the condensation). Inside a group (a feedback loop) the component with the most outgoing connections
-    comes first and the others follow breadth-first along the connections, ties broken by declaration order: in
-    a plant-and-controllers star the plant steps first and every controller then sees its newest outputs.
+    inside the group comes first (then: the most inputs from groups already ordered, then declaration order),
+    and the others follow breadth-first along the connections: in a plant-and-controllers star the plant steps
+    first and every controller then sees its newest outputs.
     """
     names = list(system.component_names)
     position = {n: i for i, n in enumerate(names)}
@@ -439,8 +441,12 @@ def connection_order(system) -> list[str]:
     order: list[str] = []
     for comp in reversed(comps):  # Tarjan emits sinks first
         members = set(comp)
+        done = set(order)
         first = min(comp, key=lambda n: (-sum(1 for c in system.connections
-                                               if c.start_element == n and c.end_element in members), position[n]))
+                                               if c.start_element == n and c.end_element in members),
+                                          -sum(1 for c in system.connections
+                                               if c.end_element == n and c.start_element in done),
+                                          position[n]))
         seen, queue = [first], [first]
         while queue:
             node = queue.pop(0)

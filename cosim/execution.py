@@ -208,8 +208,8 @@ class Simulator:
         if self.state == "instantiated":
             return
         if self.state == "fatal":
-            raise CosimError(self._message("fmi2Reset", detail="the FMU reported a fatal error earlier; "
-                                                               "start a new execution"))
+            raise CosimError(f"{self.system.file}: {self.label}: cannot be reset: the FMU reported a fatal error "
+                             f"earlier; start a new execution")
         try:
             self.fmu.reset()
             self.state = "instantiated"

@@ -117,8 +117,6 @@ def loop_reference(times: np.ndarray, a=LOOP["a"], b=LOOP["b"]) -> dict[str, np.
 
     y_a = x_a + Da (y_b + r), y_b = x_b + Db y_a  =>  y_a = (x_a + Da x_b + Da r) / (1 - Da Db).
     """
-    from scipy.linalg import expm
-
     Ta, Ka, Da = a["T"], a["K"], a["D"]
     Tb, Kb, Db = b["T"], b["K"], b["D"]
     s = 1.0 / (1.0 - Da * Db)
@@ -133,16 +131,40 @@ def loop_reference(times: np.ndarray, a=LOOP["a"], b=LOOP["b"]) -> dict[str, np.
     x0 = np.array([a["x0"], b.get("x0", 0.0)])
     t_step = a["step_time"]
     r_size = a["step_size"]
-    ya, yb = [], []
-    M = np.zeros((3, 3))
-    M[:2, :2] = A
-    M[:2, 2] = B
-    x_at_step = (expm(M * t_step) @ np.r_[x0, 0.0])[:2]
-    for t in times:
-        if t < t_step:
-            x, r = (expm(A * t) @ x0), 0.0
-        else:
-            x, r = (expm(M * (t - t_step)) @ np.r_[x_at_step, r_size])[:2], r_size
-        ya.append(Ya @ x + Yar * r)
-        yb.append(Yb @ x + Ybr * r)
-    return {"a.y": np.array(ya), "b.y": np.array(yb)}
+    times = np.asarray(times, dtype=float)
+    lam, V = np.linalg.eig(A)
+    Vi = np.linalg.inv(V)
+
+    def flow(tau, x_start):  # e^{A tau} x_start for every tau, by the eigen-decomposition of the 2x2 A
+        return np.real((V[None] * np.exp(np.outer(tau, lam))[:, None, :]) @ (Vi @ x_start))
+
+    x_inf = -np.linalg.solve(A, B * r_size)  # equilibrium after the step
+    x_at_step = flow(np.array([t_step]), x0)[0]
+    before = times < t_step
+    x = np.empty((len(times), 2))
+    r = np.where(before, 0.0, r_size)
+    x[before] = flow(times[before], x0)
+    x[~before] = x_inf + flow(times[~before] - t_step, x_at_step - x_inf)
+    ya = x @ Ya + Yar * r
+    yb = x @ Yb + Ybr * r
+    return {"a.y": ya, "b.y": yb}
+
+
+# ---- pytest fixtures (import them into a test module to use them) -----------------------------------------------
+import pytest  # noqa: E402
+
+LAG_CONNECTORS = {i: [("u", "input", "Real"), ("y", "output", "Real")] for i in ("a", "b")}
+
+
+@pytest.fixture(scope="module")
+def lag_fmu(tmp_path_factory) -> Path:
+    """CosimTestLag.fmu, built once per test module."""
+    return build_lag_fmu(tmp_path_factory.mktemp("lag"))
+
+
+@pytest.fixture(scope="module")
+def loop_ssp(lag_fmu, tmp_path_factory) -> Path:
+    """An .ssp archive of the two-lag loop :data:`LOOP` (declared connectors, so libcosim reads it too)."""
+    ssd = ssd_text({"a": "lag.fmu", "b": "lag.fmu"}, LOOP_CONNECTIONS, parameters=LOOP, connectors=LAG_CONNECTORS,
+                   stop=2.0, step=0.01)
+    return write_ssp(tmp_path_factory.mktemp("loop") / "loop.ssp", ssd, {"lag.fmu": lag_fmu})

@@ -1,0 +1,59 @@
+"""Observers: the recorder's decimation, the CSV files, and observing a variable that is not connected."""
+import numpy as np
+import pytest
+
+from cosim.algorithms import make_algorithm
+from cosim.errors import CosimError
+from cosim.execution import Execution
+from cosim.observers import CsvWriter, TimeSeriesRecorder, read_csv, write_csv
+from cosim.ssp import read_system
+from fmus_for_tests.support import lag_fmu, loop_ssp  # noqa: F401
+
+
+@pytest.fixture(scope="module")
+def execution(loop_ssp):
+    ex = Execution(read_system(loop_ssp), observe=["a.x", "a.T", "a.mode"])
+    yield ex
+    ex.close()
+
+
+def test_decimation_keeps_every_kth_step_and_the_stop_time(execution, tmp_path):
+    full, dec = TimeSeriesRecorder(["a.y", "b.y"]), TimeSeriesRecorder(["a.y", "b.y"], decimation=7)
+    csv = CsvWriter(tmp_path / "dec.csv", ["a.y", "b.y"], decimation=7)
+    execution.run(make_algorithm("gauss-seidel"), step=0.01, stop=1.0, observers=[full, dec, csv])
+    f, d = full.series(), dec.series()
+    keep = list(range(0, 101, 7)) + [100]
+    assert np.allclose(d.time, f.time[keep]) and np.array_equal(d.values, f.values[keep])
+    back = read_csv(tmp_path / "dec.csv")
+    assert np.array_equal(back.time, d.time) and np.array_equal(back.values, d.values)  # repr round-trips
+
+
+def test_write_csv_header_and_exact_values(execution, tmp_path):
+    rec = TimeSeriesRecorder(["a.y", "b.y", "a.x"])
+    execution.run(make_algorithm("jacobi"), step=0.01, stop=0.5, observers=[rec])
+    s = rec.series()
+    path = write_csv(s, tmp_path / "r.csv")
+    assert path.read_text().splitlines()[0] == "time,a.y,b.y,a.x"
+    back = read_csv(path)
+    assert back.columns == s.columns and np.array_equal(back.values, s.values)
+    assert s.as_dict()["a.x"] is not None and len(s.as_dict()) == 4
+
+
+def test_locals_parameters_and_integers_can_be_observed(execution):
+    rec = TimeSeriesRecorder(["a.x", "a.T", "a.mode", "a.y"])
+    execution.run(make_algorithm("gauss-seidel"), step=0.01, stop=0.3, observers=[rec],
+                  parameters={"a.T": 0.4, "a.mode": 3})
+    s = rec.series()
+    assert np.all(s["a.T"] == 0.4) and np.all(s["a.mode"] == 3)
+    assert s["a.x"][0] == pytest.approx(0.2)  # x0; y = x + D (u + r) at t0 with the loop settled
+    assert s["a.y"][0] != s["a.x"][0]
+
+
+def test_observing_what_is_not_on_the_bus(execution):
+    rec = TimeSeriesRecorder(["b.x"])
+    with pytest.raises(CosimError, match="b.x is not on the bus; observe it when creating the execution"):
+        execution.run(make_algorithm("jacobi"), step=0.01, stop=0.1, observers=[rec])
+    with pytest.raises(CosimError, match="component 'a' .* has no variable 'zz'"):
+        TimeSeriesRecorder(["a.zz"]).start(execution, None)
+    with pytest.raises(CosimError, match="decimation must be a positive integer"):
+        TimeSeriesRecorder(["a.y"], decimation=0)
