@@ -225,13 +225,15 @@ class Iterative(Algorithm):
     or ``"fixed-point"`` (with relaxation ``relaxation`` in (0, 1]). Converged when every coupling residual is
     at most ``tolerance * (1 + |value|)``; a step that needs more than ``max_iterations`` raises a CosimError
     naming the time, the worst variable and its residual. Needs ``canGetAndSetFMUstate`` from every FMU.
+    ``extrapolate`` starts each step from the linear extrapolation of the last two converged couplings (else
+    from the last one), which saves one FMU evaluation per step on smooth stretches.
     """
 
     name = "iterative"
     supports_multirate = False
 
     def __init__(self, method: str = "newton", tolerance: float = 1e-10, max_iterations: int = 20,
-                 relaxation: float = 1.0, **kwargs):
+                 relaxation: float = 1.0, extrapolate: bool = True, **kwargs):
         super().__init__(**kwargs)
         if method not in ("newton", "fixed-point"):
             raise CosimError(f"unknown iteration method {method!r}; use 'newton' or 'fixed-point'")
@@ -241,6 +243,7 @@ class Iterative(Algorithm):
         self.tolerance = tolerance
         self.max_iterations = max_iterations
         self.relaxation = relaxation
+        self.extrapolate = extrapolate
         self.iterations = 0  # total over the run (for diagnostics)
         self.jacobians = 0
 
@@ -277,7 +280,9 @@ class Iterative(Algorithm):
         same = np.array([[self.u_source[i] == self.u_owner[j] for j in range(len(order))]
                          for i in range(len(order))], dtype=bool).reshape(len(order), len(order))
         self._same_block = same
-        self._solve = None  # factorised (I - J)^-1, kept while it converges
+        self._solve = None  # (I - J)^-1, kept while it converges
+        self._last_u = None  # converged coupling of the previous step, and of the one before (the predictor)
+        self._history = None
         self.iterations = 0
         self.jacobians = 0
 
@@ -338,6 +343,9 @@ class Iterative(Algorithm):
                 _call(sim.get_outputs, sim, "fmi2GetReal", t1)
                 self.ex.check_finite(sim, t1)
             return
+        if self.extrapolate and self._history is not None:
+            last, before = self._history
+            u = 2.0 * last - before  # linear extrapolation of the converged coupling: O(h^2) first residual
         states = [sim.get_state() for sim in self.sequence]
         try:
             previous = None
@@ -351,6 +359,9 @@ class Iterative(Algorithm):
                 err = np.abs(r) / (1.0 + np.abs(g))
                 worst = float(err.max())
                 if worst <= self.tolerance:
+                    if self._last_u is not None:
+                        self._history = (u, self._last_u)
+                    self._last_u = u
                     return
                 if k == self.max_iterations:
                     break

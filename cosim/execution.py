@@ -106,6 +106,15 @@ def _donate_pythonfmu_module_reference(interface, unzip_dir: Path) -> None:
     ctypes.pythonapi.Py_IncRef(ctypes.py_object(module.__dict__))
 
 
+def before_foreign_instantiation(system: System) -> None:
+    """Call before another FMI host in this process (libcosim) instantiates ``system``'s FMUs once each: gives
+    every PythonFMU 0.7.0 slave module the reference that host's ``fmi2Instantiate`` will take (see
+    :func:`_donate_pythonfmu_module_reference`)."""
+    for name in system.component_names:
+        interface = system.interfaces[name]
+        _donate_pythonfmu_module_reference(interface, _unzip(interface.path))
+
+
 class _LogSink:
     """Keeps the last messages an FMU instance logged (to quote them in errors)."""
 

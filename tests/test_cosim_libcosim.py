@@ -1,0 +1,70 @@
+"""Cross-engine: the master's Jacobi algorithm and libcosim (a second FMI engine, C++) run the same SSP file at
+the same step and give the same trajectories to 1e-9."""
+import numpy as np
+import pytest
+
+from controllers.definitions import available_sets
+from cosim.execution import before_foreign_instantiation
+from cosim.master import Master
+from cosim.algorithms import Jacobi
+from fmus_for_tests.support import lag_fmu, loop_ssp  # noqa: F401
+
+OUTPUTS = ("Pe2", "Vdc", "dw")
+
+
+def _libcosim(system, seconds, step, outputs, instance="plant"):
+    from fmus.validation import run_libcosim
+
+    before_foreign_instantiation(system)  # PythonFMU 0.7.0 in-process: see cosim.execution
+    if instance == "plant":
+        return run_libcosim(system.file, seconds, step, outputs)
+    return _run_libcosim_instance(system.file, seconds, step, outputs, instance)
+
+
+def _run_libcosim_instance(ssp, seconds, step, outputs, instance):
+    from libcosimpy.CosimEnums import CosimVariableType
+    from libcosimpy.CosimExecution import CosimExecution
+    from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
+    from libcosimpy.CosimObserver import CosimObserver
+
+    log_output_level(CosimLogLevel.ERROR)
+    step_ns, n = round(step * 1e9), round(seconds / step)
+    ex = CosimExecution.from_ssp_file(str(ssp), step_size=step_ns)
+    index = ex.slave_index_from_instance_name(instance)
+    refs = {v.name.decode(): v.reference for v in ex.slave_variables(index)}
+    obs = CosimObserver.create_time_series(buffer_size=n + 10)
+    ex.add_observer(obs)
+    for name in outputs:
+        obs.start_time_series(index, value_reference=refs[name], variable_type=CosimVariableType.REAL)
+    assert ex.simulate_until(target_time=n * step_ns)
+    out = {}
+    for name in outputs:
+        t_ns, _, values = obs.time_series_real_samples(index, refs[name], from_step=1, sample_count=n)
+        out[name] = np.asarray(values)
+    return np.asarray(t_ns) * 1e-9, out
+
+
+@pytest.mark.parametrize("set_name", available_sets())
+def test_jacobi_equals_libcosim(built_fmus, set_name):
+    seconds, step = 2.0, 1e-3  # the 0.1 pu Pe2 reference step at t = 1 s is inside
+    with Master(built_fmus / f"{set_name}.ssp", record=[f"plant.{o}" for o in OUTPUTS]) as master:
+        ours = master.run(stop=seconds, step=step, algorithm="jacobi").series
+        times, theirs = _libcosim(master.system, seconds, step, OUTPUTS)
+    assert np.allclose(times, ours.time[1:], rtol=0, atol=1e-12)
+    for name in OUTPUTS:
+        mine = ours[f"plant.{name}"][1:]
+        scale = max(1.0, np.max(np.abs(mine)))
+        assert np.max(np.abs(theirs[name] - mine)) <= 1e-9 * scale, name
+    moved = ours["plant.Pe2"] - ours["plant.Pe2"][0]
+    assert np.max(np.abs(moved)) > 1e-6  # the comparison saw the loop respond, not just the operating point
+
+
+def test_jacobi_with_libcosim_initialisation_equals_libcosim_on_a_loop_with_a_nonzero_start(loop_ssp):
+    """The two-lag loop starts off equilibrium with an algebraic loop at t0: libcosim passes the initial outputs
+    once (initial_sweeps=0 matches it exactly); the default makes the coupling consistent first."""
+    with Master(loop_ssp, record=["a.y", "b.y"]) as master:
+        same = master.run(stop=1.0, step=0.01, algorithm=Jacobi(initial_sweeps=0)).series
+        default = master.run(stop=1.0, step=0.01, algorithm="jacobi").series
+        times, theirs = _libcosim(master.system, 1.0, 0.01, ("y",), instance="a")
+    assert np.max(np.abs(theirs["y"] - same["a.y"][1:])) <= 1e-12
+    assert np.max(np.abs(theirs["y"] - default["a.y"][1:])) > 1e-4
