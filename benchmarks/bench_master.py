@@ -7,14 +7,17 @@ Engines, all on the same SSP file, the same step and the same Jacobi coupling (l
 (a) ``bare``      a hand-written loop of exactly the FMI calls the master makes (one fmi2SetReal, fmi2DoStep,
                   fmi2GetReal per FMU per step) through ctypes with preallocated arrays: the limit for a Python
                   master.
-(b) ``libcosim``  libcosimpy running the SSP file (pythonfmu FMUs need a shared libpython preloaded).
-(c) ``master``    cosim's Execution with the Jacobi and the Gauss-Seidel algorithms, without observers and
-                  with a recorder of every plant output every step.
+(b) ``libcosim``  libcosimpy running the SSP file, in this process (it needs libpython's symbols global: this
+                  Python is built with a shared libpython, so they are).
+(c) ``master``    cosim's Execution with the Jacobi and the Gauss-Seidel algorithms, without observers (the
+                  connected variables only, the same FMI calls as (a)), and with a recorder of every output of
+                  every FMU at every step (more values per fmi2GetReal).
 
 Rounds are interleaved (a, b, c, a, b, c, ...) and the fastest round of each engine is kept, so a busy machine
-slows all engines alike. Without ``--ssp`` the FMUs and the ``pi`` set are built into a temporary folder.
-Prints µs per FMU per macro step and the ratios the targets are stated in: master/bare (target <= 1.3) and
-libcosim/master (target >= 3).
+slows all engines alike. Two systems are measured: the study's ``pi`` set (built into a temporary folder unless
+``--ssp`` names an SSP file) and two trivial pythonfmu FMUs (the first-order lags of the master's tests), where
+the FMI calls are nearly all there is. Prints µs per FMU per macro step and the ratios the targets are stated in:
+master/bare (target <= 1.3) and libcosim/master (target >= 3).
 """
 from __future__ import annotations
 
@@ -22,7 +25,6 @@ import argparse
 import ctypes
 import os
 import sys
-import sysconfig
 import tempfile
 import time
 from pathlib import Path
@@ -31,7 +33,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from cosim.algorithms import make_algorithm  # noqa: E402
 from cosim.execution import Execution  # noqa: E402
-from cosim.observers import TimeSeriesRecorder  # noqa: E402
+from cosim.observers import Observer, TimeSeriesRecorder  # noqa: E402
 from cosim.ssp import read_system  # noqa: E402
 
 
@@ -95,20 +97,14 @@ def bare_loop(system, step: float, n_steps: int) -> float:
     return elapsed
 
 
-def preload_libpython() -> None:
-    """pythonfmu FMUs loaded by a C host need libpython's symbols global (architecture notes)."""
-    lib = os.path.join(sysconfig.get_config_var("LIBDIR") or "", sysconfig.get_config_var("LDLIBRARY") or "")
-    if os.path.exists(lib):
-        ctypes.CDLL(lib, mode=ctypes.RTLD_GLOBAL)
-
-
-def libcosim_loop(ssp: Path, step: float, n_steps: int) -> float:
-    preload_libpython()
+def libcosim_loop(system, ssp: Path, step: float, n_steps: int) -> float:
+    from cosim.execution import before_foreign_instantiation
     from libcosimpy.CosimExecution import CosimExecution
     from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
 
     log_output_level(CosimLogLevel.ERROR)
     step_ns = round(step * 1e9)
+    before_foreign_instantiation(system)  # PythonFMU 0.7.0 in a shared process, see cosim.execution
     ex = CosimExecution.from_ssp_file(str(ssp), step_size=step_ns)
     ex.step(1)  # initialization and the first step outside the timing
     start = time.perf_counter()
@@ -118,66 +114,104 @@ def libcosim_loop(ssp: Path, step: float, n_steps: int) -> float:
     return elapsed
 
 
+class Stopwatch(Observer):
+    """Times the stepping only: from after initialisation (start) to after the last step (finish)."""
+
+    def start(self, execution, clock):
+        self.t0 = time.perf_counter()
+
+    def finish(self, n, error):
+        self.elapsed = time.perf_counter() - self.t0
+
+
 def master_loop(execution, algorithm: str, step: float, n_steps: int, record: bool) -> float:
-    observers = []
+    """Seconds the master spends in its ``n_steps`` macro steps (initialisation excluded, as in (a) and (b))."""
+    watch = Stopwatch()
+    observers = [watch]
     if record:
-        observers = [TimeSeriesRecorder(list(execution.recorded))]
-    start = time.perf_counter()
+        observers.append(TimeSeriesRecorder(list(execution.recorded)))
     execution.run(make_algorithm(algorithm), step=step, stop=n_steps * step, observers=observers)
-    return time.perf_counter() - start
+    return watch.elapsed
 
 
 def default_ssp(folder: Path) -> Path:
     from fmus.builder import build
 
-    build(folder)
+    build(folder, sets=("pi",))
     return folder / "pi.ssp"
+
+
+def trivial_ssp(folder: Path) -> Path:
+    """The two-lag loop of the master's tests (tests/fmus_for_tests): FMUs that do almost nothing per step."""
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
+    from fmus_for_tests.support import LAG_CONNECTORS, LOOP, LOOP_CONNECTIONS, build_lag_fmu, ssd_text, write_ssp
+
+    fmu = build_lag_fmu(folder / "lag")
+    ssd = ssd_text({"a": "resources/lag.fmu", "b": "resources/lag.fmu"}, LOOP_CONNECTIONS, parameters=LOOP,
+                   connectors=LAG_CONNECTORS)
+    return write_ssp(folder / "lags.ssp", ssd, {"resources/lag.fmu": fmu})
+
+
+def measure(ssp: Path, step: float, stop: float, rounds: int, with_libcosim: bool) -> dict[str, float]:
+    """µs per FMU per macro step of each engine (fastest of ``rounds`` interleaved rounds)."""
+    system = read_system(ssp)
+    n_fmus = len(system.component_names)
+    n_steps = round(stop / step)
+    outputs = [f"{c}.{v.name}" for c in system.component_names
+               for v in system.interfaces[c].variables.values() if v.causality == "output"]
+    execution = Execution(system)  # the bus holds the connected variables only: the same FMI calls as (a)
+    recording = Execution(system, observe=outputs)  # also every output of every FMU, every step
+    recording.recorded = outputs
+    engines = {
+        "bare ctypes loop (a)": lambda: bare_loop(system, step, n_steps),
+        "master jacobi": lambda: master_loop(execution, "jacobi", step, n_steps, False),
+        "master gauss-seidel": lambda: master_loop(execution, "gauss-seidel", step, n_steps, False),
+        "master gauss-seidel + recorder": lambda: master_loop(recording, "gauss-seidel", step, n_steps, True),
+    }
+    if with_libcosim:
+        engines["libcosim (b)"] = lambda: libcosim_loop(system, ssp, step, n_steps)
+    best = {name: float("inf") for name in engines}
+    for _ in range(rounds):
+        for name, run in engines.items():
+            best[name] = min(best[name], run())
+    execution.close()
+    recording.close()
+    return {name: t / (n_steps * n_fmus) * 1e6 for name, t in best.items()}
+
+
+def report(title: str, per: dict[str, float]) -> None:
+    print(title)
+    print(f"  {'engine':34s} {'us/FMU/step':>12s}")
+    for name, v in per.items():
+        print(f"  {name:34s} {v:12.2f}")
+    bare = per["bare ctypes loop (a)"]
+    print(f"  master jacobi / bare loop        = {per['master jacobi'] / bare:.3f}   (target <= 1.3)")
+    print(f"  master gauss-seidel / bare loop  = {per['master gauss-seidel'] / bare:.3f}")
+    if "libcosim (b)" in per:
+        print(f"  libcosim / master jacobi         = {per['libcosim (b)'] / per['master jacobi']:.2f}    "
+              f"(target >= 3)")
 
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--ssp", type=Path, help="SSP file (default: build the pi set)")
-    ap.add_argument("--stop", type=float, default=5.0, help="simulated time per round (s)")
+    ap.add_argument("--ssp", type=Path, help="SSP file of the study system (default: build the pi set)")
+    ap.add_argument("--stop", type=float, default=1.0, help="simulated time per round (s)")
     ap.add_argument("--step", type=float, default=1e-3, help="macro step (s)")
-    ap.add_argument("--rounds", type=int, default=3)
+    ap.add_argument("--rounds", type=int, default=15)
     ap.add_argument("--no-libcosim", action="store_true")
     args = ap.parse_args(argv)
 
     tmp = tempfile.TemporaryDirectory(prefix="bench-master-")
-    ssp = args.ssp or default_ssp(Path(tmp.name))
-    system = read_system(ssp)
-    n_fmus = len(system.component_names)
-    n_steps = round(args.stop / args.step)
-    plant_outputs = [f"{c}.{v.name}" for c in system.component_names
-                     for v in system.interfaces[c].variables.values() if v.causality == "output"]
-    execution = Execution(system, observe=plant_outputs)
-    execution.recorded = plant_outputs
-
-    engines = {
-        "bare ctypes loop (a)": lambda: bare_loop(system, args.step, n_steps),
-        "master jacobi": lambda: master_loop(execution, "jacobi", args.step, n_steps, False),
-        "master gauss-seidel": lambda: master_loop(execution, "gauss-seidel", args.step, n_steps, False),
-        "master gauss-seidel + recorder": lambda: master_loop(execution, "gauss-seidel", args.step, n_steps, True),
-    }
-    if not args.no_libcosim:
-        engines["libcosim (b)"] = lambda: libcosim_loop(ssp, args.step, n_steps)
-    best = {name: float("inf") for name in engines}
-    for _ in range(args.rounds):
-        for name, run in engines.items():
-            best[name] = min(best[name], run())
-    execution.close()
-
-    per = {name: t / (n_steps * n_fmus) * 1e6 for name, t in best.items()}
-    print(f"{ssp.name}: {n_fmus} FMUs, {n_steps} macro steps of {args.step:g} s, best of {args.rounds} rounds")
-    print(f"{'engine':34s} {'us/FMU/step':>12s} {'total s':>9s}")
-    for name in engines:
-        print(f"{name:34s} {per[name]:12.2f} {best[name]:9.3f}")
-    bare = per["bare ctypes loop (a)"]
-    print(f"master jacobi / bare loop            = {per['master jacobi'] / bare:.3f}  (target <= 1.3)")
-    print(f"master gauss-seidel / bare loop      = {per['master gauss-seidel'] / bare:.3f}")
-    if "libcosim (b)" in per:
-        print(f"libcosim / master jacobi             = {per['libcosim (b)'] / per['master jacobi']:.2f}  "
-              f"(target >= 3)")
+    folder = Path(tmp.name)
+    ssp = args.ssp or default_ssp(folder)
+    lags = trivial_ssp(folder)  # build before any FMU runs: pythonfmu puts FMU resources first on sys.path
+    load = os.getloadavg()[0]
+    study = measure(ssp, args.step, args.stop, args.rounds, not args.no_libcosim)
+    trivial = measure(lags, args.step, args.stop, args.rounds, not args.no_libcosim)
+    print(f"{round(args.stop / args.step)} macro steps of {args.step:g} s, fastest of {args.rounds} interleaved "
+          f"rounds, load average {load:.2f} at start")
+    report(f"study system {ssp.name} (plant + 3 controllers)", study)
+    report("trivial system (two first-order lags)", trivial)
     return 0
 
 

@@ -101,6 +101,10 @@ class Jacobi(Algorithm):
         self._plan = [(sim, sim.set_inputs, sim.do_step, sim.c, self._c_steps[sim.name], sim.get_outputs,
                        self.rates[sim.name]) for sim in self.sims]
         self._single_rate = all(m == 1 for m in self.rates.values())
+        self._fast = [(sim, sim.set_inputs, sim.do_step, sim.c, self._c_steps[sim.name], sim.get_outputs,
+                       sim.output_view) for sim in self.sims]
+        self._copies = tuple(p for sim in self.sims for p in sim.pushes)
+        self._plain = all(sim.plain for sim in self.sims)
 
     def step(self, n: int) -> None:
         t = self.clock(n)
@@ -108,7 +112,7 @@ class Jacobi(Algorithm):
         plan = self._plan
         ex = self.ex
         if self._single_rate:
-            for sim, set_inputs, do_step, c, h, get_outputs, m in plan:
+            for sim, set_inputs, do_step, c, h, get_outputs, view in self._fast:
                 status = set_inputs()
                 if status > _ERROR:
                     raise sim.failure("fmi2SetReal", status, t)
@@ -116,13 +120,20 @@ class Jacobi(Algorithm):
                 if status > _ERROR:
                     raise sim.failure("fmi2DoStep", status, t)
             t1 = self.clock(n + 1)
-            for sim, set_inputs, do_step, c, h, get_outputs, m in plan:
+            for sim, set_inputs, do_step, c, h, get_outputs, view in self._fast:
                 status = get_outputs()
                 if status > _ERROR:
                     raise sim.failure("fmi2GetReal", status, t1)
-                ex.check_finite(sim, t1)
-            for sim in self.sims:
-                ex.push(sim)
+                total = sum(view)
+                if total - total != 0.0:
+                    ex.check_finite(sim, t1)
+            if self._plain:
+                bus = ex.bus
+                for d, j in self._copies:
+                    bus[d] = bus[j]
+            else:
+                for sim in self.sims:
+                    ex.push(sim)
             return
         for sim, set_inputs, do_step, c, h, get_outputs, m in plan:
             if n % m == 0:
@@ -166,6 +177,8 @@ class GaussSeidel(Algorithm):
         self._plan = [(sim, sim.set_inputs, sim.do_step, sim.c, self._c_steps[sim.name], sim.get_outputs,
                        self.rates[sim.name]) for sim in self.sequence]
         self._single_rate = all(m == 1 for m in self.rates.values())
+        self._fast = [(sim, sim.set_inputs, sim.do_step, sim.c, self._c_steps[sim.name], sim.get_outputs,
+                       sim.output_view, sim.pushes if sim.plain else None) for sim in self.sequence]
 
     def order(self):
         return self.sequence
@@ -178,7 +191,8 @@ class GaussSeidel(Algorithm):
         check = ex.check_finite
         if self._single_rate:
             t1 = self.clock(n + 1)
-            for sim, set_inputs, do_step, c, h, get_outputs, m in self._plan:
+            bus = ex.bus
+            for sim, set_inputs, do_step, c, h, get_outputs, view, copies in self._fast:
                 status = set_inputs()
                 if status > _ERROR:
                     raise sim.failure("fmi2SetReal", status, t)
@@ -188,8 +202,14 @@ class GaussSeidel(Algorithm):
                 status = get_outputs()
                 if status > _ERROR:
                     raise sim.failure("fmi2GetReal", status, t1)
-                check(sim, t1)
-                push(sim)
+                total = sum(view)
+                if total - total != 0.0:
+                    check(sim, t1)
+                if copies is None:
+                    push(sim)
+                else:
+                    for d, j in copies:
+                        bus[d] = bus[j]
             return
         t1 = self.clock(n + 1)
         late = []

@@ -469,6 +469,11 @@ class Execution:
             sim.set_inputs = _combine(setters)
             sim.get_outputs = _combine(getters)
 
+        # a zero-copy view of each simulator's Real outputs: sum(view) is NaN or infinite iff one of them is
+        whole = memoryview(self.bus)
+        for sim in self.simulators.values():
+            sim.output_view = whole[sim.outputs.start:sim.outputs.stop]
+
         # connections become bus copies, grouped by the simulator whose outputs feed them
         for sim in self.simulators.values():
             sim.pushes, sim.int_pushes, sim.scaled_pushes = [], [], []
@@ -484,6 +489,9 @@ class Execution:
                 sim.pushes.append((dst.index, src.index))
             else:
                 sim.scaled_pushes.append((dst.index, src.index, conn.factor, conn.offset))
+        for sim in self.simulators.values():
+            sim.pushes = tuple(sim.pushes)
+            sim.plain = not (sim.int_pushes or sim.scaled_pushes)  # its connections are all plain Real copies
 
     def _rebind(self, sim: Simulator) -> None:
         """Re-create the hot-path partials after a simulator got a new instance handle."""
@@ -520,6 +528,9 @@ class Execution:
 
     def check_finite(self, sim: Simulator, t: float) -> None:
         """Raise a CosimError naming the variable if ``sim``'s outputs on the bus are not all finite."""
+        total = sum(sim.output_view)
+        if total - total == 0.0:  # NaN or an infinity makes this NaN; a sum that overflowed is checked below
+            return
         bus = self.bus
         for i in sim.outputs:
             if not math.isfinite(bus[i]):
