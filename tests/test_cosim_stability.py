@@ -30,3 +30,15 @@ def test_jacobi_at_1ms_diverges_with_the_published_set(built_fmus):
         result = master.run(stop=16.0, algorithm="jacobi", raise_errors=False)
     assert not result.complete and "component 'plant'" in result.error
     assert result.series.time[-1] < 16.0
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("set_name", available_sets())
+def test_iterative_algorithm_is_stable_at_every_loading(built_fmus, set_name):
+    with Master(built_fmus / f"{set_name}.ssp", record=list(SIGNALS)) as master:
+        for load, code in LOAD_CODES.items():
+            result = master.run(stop=16.0, algorithm="iterative", parameters={"plant.load": code},
+                                raise_errors=False)
+            s = result.series
+            assert result.complete, (load, result.error)
+            assert stability(s.time, {v.split(".")[1]: s[v] for v in SIGNALS}, 1.0).stable, (set_name, load)
