@@ -256,6 +256,10 @@ def _tail_envelope(time, y, t0: float) -> float:
     return float(np.max(np.abs(v[tail] - np.median(v[t >= t[-1] - TAIL_FRACTION * (t[-1] - t0)]))))
 
 
+OSCILLATION_MIN_CROSSINGS = 4
+"""Sign changes of the detrended tail that make it an oscillation (two full swings)."""
+
+
 def _peak_in_late_window(time, y, t0: float) -> bool:
     """True when the last tail window reaches the signal's largest |value| since ``t0`` (to 0.1 %): a drift
     away from the operating point makes new peaks, a drift back after a larger first excursion does not."""
@@ -274,6 +278,10 @@ def _grows_beyond_drift(time, y, t0: float) -> bool:
     t, v = _after(*_arrays(time, y), t0)
     tail = t >= t[-1] - TAIL_FRACTION * (t[-1] - t0)
     trend = np.polyval(np.polyfit(t[tail] - t[-1], v[tail], 1), t - t[-1])
+    residual = v[tail] - trend[tail]
+    # oscillatory growth: the residual swings about the trend (a slow curve left by the line fit crosses it twice)
+    if np.count_nonzero(np.diff(np.signbit(residual))) < OSCILLATION_MIN_CROSSINGS:
+        return False
     growth = envelope_growth(t, np.where(tail, v - trend, 0.0), t0)
     return growth is not None and growth > 1.0 + GROWTH_TOLERANCE
 
@@ -372,7 +380,9 @@ def summarize(time, signals: Mapping[str, np.ndarray], scenario) -> dict:
     dvdc, dw = get_signal(signals, "dVdc"), get_signal(signals, "dw")
     _arrays(t, dvdc), _arrays(t, dw)
     error = pe2_error(t, dpe2, t0, step)
-    verdict = stability(t, {"dPe2": dpe2, "dVdc": dvdc, "dw": dw}, t0, case.clearing_time or t0)
+    # the Pe2 loop is judged on its error (reference - ΔPe2), which decays to 0 when the loop is stable, rather
+    # than on ΔPe2, which rises towards the new reference and makes new peaks on a short record
+    verdict = stability(t, {"Pe2 error": error, "dVdc": dvdc, "dw": dw}, t0, case.clearing_time or t0)
     values = {
         "IAE_Pe2": iae(t, error, t0),
         "ITAE_Pe2": itae(t, error, t0),
