@@ -25,7 +25,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Mapping
+from typing import Mapping, Sequence
 
 import numpy as np
 
@@ -396,23 +396,34 @@ def summarize(time, signals: Mapping[str, np.ndarray], scenario) -> dict:
     return {k: _finite_or_none(values[k]) for k in SUMMARY_KEYS}
 
 
-def compare(time, signals: Mapping[str, np.ndarray], ref_time, ref_signals: Mapping[str, np.ndarray]) -> dict:
+def compare(time, signals: Mapping[str, np.ndarray], ref_time, ref_signals: Mapping[str, np.ndarray],
+            events: Sequence[float] = ()) -> dict:
     """Accuracy of a run against a reference (e.g. the monolithic solution), per signal of :data:`SIGNALS`.
 
-    The reference is interpolated linearly onto ``time`` (it should be sampled at least as finely). Returns
-    ``{name: {"max_abs_error": pu, "relative": max_abs_error / max|reference|}}``.
+    The reference is interpolated linearly onto ``time`` (it should be sampled at least as finely). Samples that
+    fall exactly on an event instant (``events``, s: a reference step, a fault's start or clearing) are left out
+    of ``max_abs_error`` and reported apart as ``at_events``: there the two engines sample the two sides of a
+    discontinuity (the co-simulation's plant output is read before the controllers have reacted, the reference
+    after), which is a matter of sampling convention, not of accuracy. Returns ``{name: {"max_abs_error": pu,
+    "relative": max_abs_error / max|reference|, "at_events": pu or None}}``.
     """
     t = np.asarray(time, dtype=float)
     rt = np.asarray(ref_time, dtype=float)
     inside = (t >= rt[0] - 1e-12) & (t <= rt[-1] + 1e-12)
+    at_event = np.zeros_like(inside)
+    for e in events:
+        at_event |= np.abs(t - e) <= 1e-9 * max(1.0, abs(e))
     out = {}
     for name in SIGNALS:
         y, ry = get_signal(signals, name), get_signal(ref_signals, name)
-        err = float(np.max(np.abs(y[inside] - np.interp(t[inside], rt, ry))))
+        diff = np.abs(y - np.interp(t, rt, ry))
+        err = float(np.max(diff[inside & ~at_event]))
         scale = float(np.max(np.abs(ry)))
         out[name] = {
             "max_abs_error": _finite_or_none(err),
             "relative": _finite_or_none(err / scale) if scale > 0 else None,
+            "at_events": _finite_or_none(float(np.max(diff[inside & at_event]))) if np.any(inside & at_event)
+            else None,
         }
     return out
 

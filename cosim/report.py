@@ -178,14 +178,16 @@ def accuracy_rows(runs: Sequence[RunRecord]) -> list[list]:
     for r in runs:
         if r.reference is None:
             continue
-        acc = compare(r.time, r.signals, *r.reference)
+        events = [r.case.event_time] + ([r.case.clearing_time] if r.case.clearing_time is not None else [])
+        acc = compare(r.time, r.signals, *r.reference, events=events)
         rows.append([r.case.label, r.set_label,
-                     *(acc[s]["max_abs_error"] for s in SIGNALS), *(acc[s]["relative"] for s in SIGNALS)])
+                     *(acc[s]["max_abs_error"] for s in SIGNALS), *(acc[s]["relative"] for s in SIGNALS),
+                     acc["dPe2"]["at_events"]])
     return rows
 
 
 ACCURACY_HEADER = ["case", "set", "max err ΔPe2 (pu)", "max err ΔVdc (pu)", "max err Δω (pu)",
-                   "rel. ΔPe2", "rel. ΔVdc", "rel. Δω"]
+                   "rel. ΔPe2", "rel. ΔVdc", "rel. Δω", "ΔPe2 at event instants (pu)"]
 
 
 def paper_axes_rows(runs: Sequence[RunRecord]) -> tuple[list[str], list[list]]:
@@ -346,7 +348,11 @@ def write_report(out_dir, inputs: ReportInputs) -> Path:
     doc.heading("Accuracy against the monolithic reference")
     acc = accuracy_rows(runs)
     if acc:
-        doc.paragraph("Largest |co-simulation − monolithic| over the run; relative to the reference's peak.")
+        doc.paragraph("Largest |co-simulation − monolithic| over the run, relative to the reference's peak, "
+                      "leaving out the samples exactly at an event instant (the reference step, the fault's start "
+                      "and clearing): there the co-simulation's plant output is read before the controllers and "
+                      "the network have reacted, the reference's after, so the two sample the two sides of a jump. "
+                      "The last column gives that jump-side difference in ΔPe2 for completeness.")
         doc.table(ACCURACY_HEADER, acc)
     else:
         doc.paragraph("No monolithic reference was computed in this run.")

@@ -209,6 +209,14 @@ class RunFailed(CosimError):
 _DEFAULT_RUNNER: CosimRunner | None = None
 
 
+def configure(**settings) -> None:
+    """Settings (``fmu_dir``, ``algorithm``, ``step``, ``steps``, ``ssp_dir``) of the runner behind :func:`run_case`."""
+    global _DEFAULT_RUNNER
+    if _DEFAULT_RUNNER is not None:
+        _DEFAULT_RUNNER.close()
+    _DEFAULT_RUNNER = CosimRunner(**settings)
+
+
 def run_case(case: Case, spec: SetSpec) -> tuple:
     """``(time, signals)`` of a case co-simulated with the default settings (the report's engine)."""
     global _DEFAULT_RUNNER

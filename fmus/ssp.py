@@ -150,7 +150,7 @@ def system_structure(set_name: str | dict, scenario: SspScenario = DEFAULT_SCENA
             plist = SubElement(pset, f"{ssv}Parameters")
             for name, value in params.items():
                 _value_element(SubElement(plist, f"{ssv}Parameter", name=name), "ssv", value)
-    connections = SubElement(system, f"{ssd}Connections")
+    connections = SubElement(system, f"{ssd}Connections") if links else None  # the schema forbids an empty one
     for a, ca, b, cb in links:
         SubElement(connections, f"{ssd}Connection", startElement=a, startConnector=ca, endElement=b,
                    endConnector=cb)

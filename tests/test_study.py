@@ -149,3 +149,20 @@ def test_run_command_bad_input_is_one_line(args, match, tmp_path):
     assert r.returncode == 2
     lines = r.stderr.strip().splitlines()
     assert len(lines) == 1 and match in lines[0] and "Traceback" not in r.stderr
+
+
+def test_reduced_report_builds_on_the_cosimulation(built_fmus, tmp_path):
+    """The CI's reduced grid through the FMUs, with the monolithic accuracy table and the loop-at-a-time table."""
+    out = tmp_path / "report"
+    r = subprocess.run([sys.executable, "-m", "cosim.cli", "report", "--quick", "--stop", "4", "--model", "linear",
+                        "--set", "pi", "--fmu-dir", str(built_fmus), "--out", str(out)],
+                       capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    assert "report: [" in r.stderr                                   # progress while it works
+    text = (out / "report.md").read_text()
+    for heading in ("## Performance indices", "Loop at a time", "monolithic", "Vtd at nominal loading"):
+        assert heading.lower() in text.lower(), heading
+    pngs = sorted(p.name for p in out.glob("*.png"))
+    assert len(pngs) >= 3
+    for name in pngs:
+        assert f"]({name})" in text or f"({name})" in text

@@ -66,6 +66,7 @@ def add_arguments(parser) -> None:
                         help="output (and monolithic sampling) step in s (default 1e-3)")
     parser.add_argument("--no-loops", action="store_true", help="skip the loop-at-a-time table")
     parser.add_argument("--no-reference", action="store_true", help="skip the monolithic reference runs")
+    parser.add_argument("--fmu-dir", default="build/fmus", help="where the FMUs are built (default build/fmus)")
 
 
 def report_grid(quick: bool = False, stop_time: float | None = None, model: str | None = None) -> list[Case]:
@@ -233,12 +234,14 @@ def plant_paper_rows() -> list[PaperRow]:
     return rows
 
 
-def _wired_runner():
+def _wired_runner(fmu_dir=None):
     """``run_case``, ``run_reference`` (or None) and ``paper_rows`` (or None) from :data:`RUNNER_MODULE`."""
     if importlib.util.find_spec(RUNNER_MODULE) is None:
         raise CosimError(f"'upfc-cosim report' needs the co-simulation runner ({RUNNER_MODULE}.run_case), "
                          "which this installation does not have yet")
     module = importlib.import_module(RUNNER_MODULE)
+    if fmu_dir is not None and hasattr(module, "configure"):
+        module.configure(fmu_dir=fmu_dir)
     return module.run_case, getattr(module, "run_reference", None), getattr(module, "paper_rows", None)
 
 
@@ -263,7 +266,7 @@ def run(args) -> int:
     if args.engine == "monolithic":
         run_case, run_reference, paper_rows = monolithic, None, plant_paper_rows
     else:
-        run_case, run_reference, paper_rows = _wired_runner()
+        run_case, run_reference, paper_rows = _wired_runner(args.fmu_dir)
         run_reference = run_reference or monolithic
         paper_rows = paper_rows or plant_paper_rows
     command = "upfc-cosim report " + " ".join(sys.argv[2:]) if sys.argv[1:2] == ["report"] else "upfc-cosim report"
