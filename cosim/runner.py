@@ -206,6 +206,52 @@ class RunFailed(CosimError):
         self.partial = partial
 
 
+def ssp_outputs(system) -> list[str]:
+    """Every Real, Integer and Boolean output of every component (``instance.variable``), in file order."""
+    return [f"{name}.{v.name}" for name in system.component_names
+            for v in system.interfaces[name].variables.values()
+            if v.causality == "output" and v.type in ("Real", "Integer", "Boolean")]
+
+
+def run_ssp(path: Path | str, algorithm: str = DEFAULT_ALGORITHM, step: float | None = None,
+            stop: float | None = None, steps: Mapping[str, float] | None = None) -> CaseRun:
+    """Co-simulate an SSP file as it is (its own parameter bindings), recording every output.
+
+    ``step`` and ``stop`` (s) default to the file's fixed-step annotation (else 1 ms) and DefaultExperiment stop
+    time. Raises a one-line :class:`CosimError` for a file that cannot run, :class:`RunFailed` (with the samples
+    up to the failure) for a run that stops early.
+    """
+    import time as _time
+
+    from cosim.algorithms import make_algorithm
+    from cosim.execution import Execution
+    from cosim.observers import TimeSeriesRecorder
+    from cosim.ssp import read_system
+
+    chosen = make_algorithm(algorithm)
+    system = read_system(path)
+    step = step if step is not None else (system.structure.step_size or DEFAULT_STEP)
+    stop = stop if stop is not None else system.structure.stop_time
+    if stop is None:
+        raise CosimError(f"{system.file}: the file gives no stop time (DefaultExperiment stopTime); pass --stop")
+    columns = ssp_outputs(system)
+    recorder = TimeSeriesRecorder(columns)
+    started = _time.perf_counter()
+    error = None
+    with Execution(system, observe=columns) as ex:
+        try:
+            ex.run(chosen, step=step, stop=stop, start=system.structure.start_time or 0.0, steps=steps,
+                   observers=[recorder])
+        except CosimError as exc:
+            error = exc
+    series = recorder.series()
+    run = CaseRun(series.time, {c: series[c] for c in columns}, Path(path), _time.perf_counter() - started,
+                  series.complete, None if error is None else str(error))
+    if error is not None:
+        raise RunFailed(str(error), run)
+    return run
+
+
 _DEFAULT_RUNNER: CosimRunner | None = None
 
 

@@ -31,7 +31,8 @@ def add_arguments(parser) -> None:
                              "kpe2=pi,kvdc=published,damping=off")
     parser.add_argument("--algorithm", default=None, help="co-simulation algorithm: " + ", ".join(ALGORITHMS)
                         + " (default gauss-seidel)")
-    parser.add_argument("--step", type=float, default=1e-3, help="macro (communication) step in s (default 1e-3)")
+    parser.add_argument("--step", type=float, default=None,
+                        help="macro (communication) step in s (default 1e-3, or with --ssp the file's own)")
     parser.add_argument("--controller-step", action="append", default=[], metavar="SLOT=S",
                         help="own communication step of a controller slot in s (a multiple of --step), repeatable")
     parser.add_argument("--stop", type=float, help="stop time in s (default 16: 15 s after the disturbance at 1 s)")
@@ -41,6 +42,10 @@ def add_arguments(parser) -> None:
     parser.add_argument("--out", default="runs/latest", help="output folder (default runs/latest)")
     parser.add_argument("--fmu-dir", default="build/fmus", help="where the FMUs are built (default build/fmus)")
     parser.add_argument("--no-plot", action="store_true", help="skip the PNG")
+    parser.add_argument("--ssp", metavar="FILE",
+                        help="co-simulate this SSP file as it is (its own parameter bindings; stop time and step "
+                             "from the file unless --stop / --step), writing every output to DIR/results.csv; "
+                             "--scenario, --load, --set and --model do not apply")
 
 
 def _case(args):
@@ -75,9 +80,10 @@ def _steps(args) -> dict[str, float]:
             h = float(value)
         except ValueError:
             raise CosimError(f"--controller-step {item!r}: expected SLOT=SECONDS") from None
-        ratio = h / args.step
+        base = args.step if args.step is not None else 1e-3
+        ratio = h / base
         if not (h > 0 and math.isfinite(h)) or abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
-            raise CosimError(f"--controller-step {item!r}: expected a positive multiple of --step {args.step:g} s")
+            raise CosimError(f"--controller-step {item!r}: expected a positive multiple of --step {base:g} s")
         out[slot] = h
     return out
 
@@ -97,10 +103,47 @@ def default_specs() -> list[str]:
     return [s for s in ("mu", "pi") if s in have] or ["published", "pi"]
 
 
+def run_file(args) -> int:
+    """``--ssp FILE``: run the file as it is; results.csv (also of a failed run, up to the failure) in --out."""
+    from cosim.observers import TimeSeries, write_csv
+    from cosim.runner import RunFailed, run_ssp
+
+    algorithm = args.algorithm or "gauss-seidel"
+    if algorithm not in ALGORITHMS:
+        raise CosimError(f"--algorithm {algorithm!r}: expected one of {', '.join(ALGORITHMS)}")
+    if args.engine != "cosim":
+        raise CosimError("--ssp runs the co-simulation; --engine monolithic needs a scenario, not a file")
+    if args.step is not None and not (math.isfinite(args.step) and args.step > 0):
+        raise CosimError(f"--step {args.step}: expected a positive time in s")
+    steps = _steps(args) if args.controller_step else {}
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    failure = None
+    started = time.perf_counter()
+    try:
+        result = run_ssp(args.ssp, algorithm, args.step, args.stop, steps)
+    except RunFailed as exc:
+        failure, result = exc, exc.partial
+    if failure is not None and not len(result.time):
+        raise CosimError(str(failure))  # refused before the first sample: nothing to write, nothing overwritten
+    columns = tuple(result.signals)
+    path = write_csv(TimeSeries(result.time, columns, _stack(result.signals, columns)), out / "results.csv")
+    if failure is not None:
+        raise CosimError(f"{failure} (results up to the failure, t = {result.time[-1]:g} s, are in {path})")
+    _say(f"{args.ssp}: {algorithm}, {len(result.time) - 1} steps to t = {result.time[-1]:g} s in "
+         f"{time.perf_counter() - started:.2f} s")
+    print(f"results in {path}")
+    return 0
+
+
 def run(args) -> int:
     from cosim.metrics import summarize, summary_document
     from cosim.observers import TimeSeries, write_csv
 
+    if args.ssp is not None:
+        return run_file(args)
+    if args.step is None:
+        args.step = 1e-3
     case = _case(args)
     _check_step(args.step, case.stop_time)
     steps = _steps(args)

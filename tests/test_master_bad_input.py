@@ -1,0 +1,186 @@
+"""Bad input to the master (issue 5, acceptance 4): one-line error naming the file, component, variable and time;
+exit code 2; what was computed before a mid-run failure is written.
+
+Driven through the CLI (``upfc-cosim run --ssp FILE``, in-process through ``cosim.cli.main`` for the refusals
+before any step, in a subprocess for the failures during a run). The small systems use the first-order lag test
+FMU (tests/fmus_for_tests/cosim_test_lag.py), which can fail in ``do_step`` or output NaN from a set time.
+"""
+import os
+import subprocess
+import sys
+import zipfile
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from cosim.accuracy import trajectory_error
+from cosim.cli import main
+from cosim.observers import read_csv
+from fmus_for_tests.support import LOOP, LOOP_CONNECTIONS, build_lag_fmu, loop_reference, ssd_text, write_ssp
+
+ROOT = Path(__file__).resolve().parents[1]
+LAG = "CosimTestLag.fmu"
+
+
+@pytest.fixture(scope="module")
+def lag_fmu(tmp_path_factory):
+    return Path(build_lag_fmu(tmp_path_factory.mktemp("lag")))
+
+
+@pytest.fixture
+def loop_ssp(lag_fmu, tmp_path):
+    """Factory: the two-lag loop as an .ssp, with changes; returns its path."""
+
+    def make(name, connections=LOOP_CONNECTIONS, parameters=None, **kwargs):
+        params = {k: dict(v) for k, v in LOOP.items()}
+        for inst, values in (parameters or {}).items():
+            params[inst].update(values)
+        ssd = ssd_text({"a": LAG, "b": LAG}, connections, params, stop=1.0, step=1e-3, **kwargs)
+        return write_ssp(tmp_path / f"{name}.ssp", ssd, {LAG: lag_fmu})
+
+    return make
+
+
+def _cli(capsys, *argv):
+    code = main(["run", *map(str, argv)])
+    err = capsys.readouterr().err.strip().splitlines()
+    return code, err[-1] if err else ""
+
+
+def _assert_one_line_error(code, line, *words):
+    assert code == 2
+    assert line.startswith("upfc-cosim run: error: ")
+    for w in words:
+        assert w in line, (w, line)
+
+
+def test_a_good_file_runs(capsys, loop_ssp, tmp_path):
+    """The baseline the refusals below differ from: the loop runs and matches its closed-form reference."""
+    code, _ = _cli(capsys, "--ssp", loop_ssp("ok"), "--out", tmp_path / "out")
+    assert code == 0
+    res = read_csv(tmp_path / "out" / "results.csv")
+    assert res.time[-1] == pytest.approx(1.0) and len(res.time) == 1001
+    exact = loop_reference(res.time)
+    error = trajectory_error(res.time, res["a.y"], exact["a.y"], 1.0, 1e-3, events=[LOOP["a"]["step_time"]])
+    assert error.max_settled < 2e-3, error
+
+
+# ---- refused before the run ----------------------------------------------------------------------------------
+def test_malformed_ssp_files(capsys, tmp_path):
+    not_zip = tmp_path / "not-a-zip.ssp"
+    not_zip.write_text("hello")
+    broken = tmp_path / "broken-xml.ssp"
+    with zipfile.ZipFile(broken, "w") as zf:
+        zf.writestr("SystemStructure.ssd", "<ssd:SystemStructureDescription")
+    no_ssd = tmp_path / "no-ssd.ssp"
+    with zipfile.ZipFile(no_ssd, "w") as zf:
+        zf.writestr("readme.txt", "nothing")
+    for path, what in ((not_zip, "not an SSP archive"), (broken, "malformed SystemStructure.ssd"),
+                       (no_ssd, "no SystemStructure.ssd"), (tmp_path / "missing.ssp", "not found")):
+        code, line = _cli(capsys, "--ssp", path, "--out", tmp_path / "out")
+        _assert_one_line_error(code, line, str(path), what)
+    assert not (tmp_path / "out" / "results.csv").exists()
+
+
+def test_connection_to_a_variable_that_does_not_exist(capsys, loop_ssp, tmp_path):
+    ssp = loop_ssp("no-variable", connections=[("a", "y", "b", "nope"), ("b", "y", "a", "u")])
+    code, line = _cli(capsys, "--ssp", ssp, "--out", tmp_path / "out")
+    _assert_one_line_error(code, line, str(ssp), "a.y -> b.nope", "component 'b'", "no variable 'nope'")
+
+
+def test_input_left_unconnected(capsys, loop_ssp, tmp_path):
+    ssp = loop_ssp("unconnected", connections=[("b", "y", "a", "u")])
+    code, line = _cli(capsys, "--ssp", ssp, "--out", tmp_path / "out")
+    _assert_one_line_error(code, line, str(ssp), "input b.u", "neither connected nor given a value")
+
+
+@pytest.mark.parametrize("change,words", [
+    (dict(connectors={"a": [("y", "output", "Integer")]}), ["component 'a'", "connector 'y'", "declared Integer",
+                                                            "Real"]),
+    (dict(parameters={"a": {"T": 1}}), ["component 'a'", "parameter 'T'", "bound as Integer", "Real"]),
+    (dict(connections=[("a", "u", "b", "u"), ("b", "y", "a", "u")]), ["a.u -> b.u", "a.u has causality input",
+                                                                     "must start at an output"]),
+    (dict(connections=[("a", "y", "b", "T"), ("b", "y", "a", "u")]), ["a.y -> b.T", "b.T has causality parameter",
+                                                                     "must end at an input"]),
+    (dict(connectors={"b": [("u", "output", "Real")]}), ["component 'b'", "connector 'u'", "declared output",
+                                                        "causality input"]),
+], ids=["connector-type", "binding-type", "starts-at-input", "ends-at-parameter", "connector-kind"])
+def test_type_or_causality_mismatch(capsys, loop_ssp, tmp_path, change, words):
+    ssp = loop_ssp("mismatch", **change)
+    code, line = _cli(capsys, "--ssp", ssp, "--out", tmp_path / "out")
+    _assert_one_line_error(code, line, str(ssp), *words)
+
+
+def test_stop_time_not_a_multiple_of_the_step(capsys, loop_ssp, tmp_path):
+    ssp = loop_ssp("ok")
+    code, line = _cli(capsys, "--ssp", ssp, "--stop", "0.5005", "--out", tmp_path / "out")
+    _assert_one_line_error(code, line, str(ssp), "stop time 0.5005 s", "steps of 0.001 s")
+    assert not (tmp_path / "out" / "results.csv").exists()     # refused before the first sample: nothing written
+    # and on the study's own cases (the SSP file is written by the command)
+    code, line = _cli(capsys, "--set", "pi", "--stop", "2.0005", "--fmu-dir", tmp_path / "fmus", "--out",
+                      tmp_path / "case")
+    _assert_one_line_error(code, line, "--stop 2.0005 s", "steps of 0.001 s")
+
+
+def test_impossible_plant_parameter(capsys, built_fmus, tmp_path):
+    """The plant FMU refuses a loading code it does not know: its outputs are NaN from initialisation."""
+    from fmus.ssp import DEFAULT_SCENARIO, SspScenario
+    from fmus.ssp import write_ssp as write_set_ssp
+
+    params = {k: dict(v) for k, v in DEFAULT_SCENARIO.parameters.items()}
+    params["plant"]["load"] = 7
+    ssp = write_set_ssp(tmp_path / "load7.ssp", "pi", built_fmus, SspScenario(parameters=params, stop_time=1.0))
+    code, line = _cli(capsys, "--ssp", ssp, "--out", tmp_path / "out")
+    _assert_one_line_error(code, line, str(ssp), "component 'plant'", "variable '", "nan", "t = 0 s")
+
+
+# ---- failures during the run (subprocess: exit code, stderr, files) ------------------------------------------
+def _subprocess(*argv, cwd):
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    return subprocess.run([sys.executable, "-m", "cosim.cli", "run", *map(str, argv)], cwd=cwd, env=env,
+                          capture_output=True, text=True, timeout=300)
+
+
+def _one_line(proc, *words):
+    assert proc.returncode == 2, proc.stderr
+    assert "Traceback" not in proc.stderr
+    line = proc.stderr.strip().splitlines()[-1]
+    _assert_one_line_error(2, line, *words)
+    return line
+
+
+@pytest.mark.parametrize("kind,inst,time,words", [
+    ("fail_time", "a", 0.5, ["component 'a'", "fmi2DoStep failed", "t = 0.5 s"]),
+    ("nan_time", "b", 0.3, ["component 'b'", "variable 'y'", "nan", "t = 0.3 s"]),
+])
+def test_fmu_that_fails_or_returns_nan_mid_run(loop_ssp, tmp_path, kind, inst, time, words):
+    ssp = loop_ssp(kind, parameters={inst: {kind: time}})
+    out = tmp_path / "out"
+    proc = _subprocess("--ssp", ssp, "--out", out, cwd=tmp_path)
+    _one_line(proc, str(ssp), *words, str(out / "results.csv"))
+    res = read_csv(out / "results.csv")
+    # everything up to the failure, and right: the samples equal those of a run that does not fail
+    last = time if kind == "fail_time" else time - 1e-3
+    assert res.time[-1] == pytest.approx(last) and len(res.time) == round(last / 1e-3) + 1
+    assert np.all(np.isfinite(res.values))
+    good = _subprocess("--ssp", loop_ssp("good"), "--out", tmp_path / "good", cwd=tmp_path)
+    assert good.returncode == 0, good.stderr
+    full = read_csv(tmp_path / "good" / "results.csv")
+    assert np.array_equal(res["a.y"], full["a.y"][:len(res.time)])
+
+
+def test_plant_that_diverges_mid_run(built_fmus, tmp_path):
+    """The study's own failure: Jacobi at 1 ms lets the published set diverge under a Pm step at heavy loading
+    until the plant FMU discards a step; the command says where and keeps the record up to there."""
+    out = tmp_path / "out"
+    proc = _subprocess("--scenario", "pm-step", "--load", "heavy", "--set", "published", "--algorithm", "jacobi",
+                       "--stop", "6", "--fmu-dir", built_fmus, "--out", out, "--no-plot", cwd=tmp_path)
+    line = _one_line(proc, "published.ssp", "component 'plant'", "discard", "set published")
+    t_fail = float(line.split(" at t = ")[1].split(" s")[0])
+    assert 3.0 < t_fail < 6.0
+    res = read_csv(out / "results.csv")
+    assert res.time[-1] == pytest.approx(t_fail - 1e-3, abs=1.5e-3)
+    assert np.all(np.isfinite(res["plant.Pe2"]))
+    assert np.max(np.abs(res["plant.dw"])) > 1e-2      # the record shows the growth that led to the failure
+    assert (out / "published.ssp").exists() and (out / "summary.json").exists()
