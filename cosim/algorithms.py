@@ -53,18 +53,23 @@ class Algorithm:
         return self.sims
 
     def initialize(self) -> None:
-        """Make the coupling consistent at t0: sweep set-inputs / get-outputs until the bus stops changing."""
+        """Read the outputs at t0 and pass them to the inputs; then, unless ``initial_sweeps`` is 0, sweep
+        set-inputs / get-outputs until the bus stops changing, so that algebraic loops through direct
+        feed-through start consistent. (libcosim does the single pass only: ``initial_sweeps=0`` matches it.)"""
         ex, t0 = self.ex, self.clock(0)
         ex.read_all(t0)
+        for sim in self.order():
+            ex.push(sim)
+        if self.initial_sweeps == 0:
+            return
         bus = ex.bus
         previous = bus.tobytes()
         for sweep in range(self.initial_sweeps):
             for sim in self.order():
-                ex.push(sim)
-            for sim in self.order():
                 _call(sim.set_inputs, sim, "fmi2SetReal", t0)
                 _call(sim.get_outputs, sim, "fmi2GetReal", t0)
                 ex.check_finite(sim, t0)
+                ex.push(sim)
             now = bus.tobytes()
             if now == previous:
                 return
@@ -220,13 +225,15 @@ class Iterative(Algorithm):
     or ``"fixed-point"`` (with relaxation ``relaxation`` in (0, 1]). Converged when every coupling residual is
     at most ``tolerance * (1 + |value|)``; a step that needs more than ``max_iterations`` raises a CosimError
     naming the time, the worst variable and its residual. Needs ``canGetAndSetFMUstate`` from every FMU.
+    ``extrapolate`` starts each step from the linear extrapolation of the last two converged couplings (else
+    from the last one), which saves one FMU evaluation per step on smooth stretches.
     """
 
     name = "iterative"
     supports_multirate = False
 
     def __init__(self, method: str = "newton", tolerance: float = 1e-10, max_iterations: int = 20,
-                 relaxation: float = 1.0, **kwargs):
+                 relaxation: float = 1.0, extrapolate: bool = True, **kwargs):
         super().__init__(**kwargs)
         if method not in ("newton", "fixed-point"):
             raise CosimError(f"unknown iteration method {method!r}; use 'newton' or 'fixed-point'")
@@ -236,6 +243,7 @@ class Iterative(Algorithm):
         self.tolerance = tolerance
         self.max_iterations = max_iterations
         self.relaxation = relaxation
+        self.extrapolate = extrapolate
         self.iterations = 0  # total over the run (for diagnostics)
         self.jacobians = 0
 
@@ -272,7 +280,9 @@ class Iterative(Algorithm):
         same = np.array([[self.u_source[i] == self.u_owner[j] for j in range(len(order))]
                          for i in range(len(order))], dtype=bool).reshape(len(order), len(order))
         self._same_block = same
-        self._solve = None  # factorised (I - J)^-1, kept while it converges
+        self._solve = None  # (I - J)^-1, kept while it converges
+        self._last_u = None  # converged coupling of the previous step, and of the one before (the predictor)
+        self._history = None
         self.iterations = 0
         self.jacobians = 0
 
@@ -333,6 +343,9 @@ class Iterative(Algorithm):
                 _call(sim.get_outputs, sim, "fmi2GetReal", t1)
                 self.ex.check_finite(sim, t1)
             return
+        if self.extrapolate and self._history is not None:
+            last, before = self._history
+            u = 2.0 * last - before  # linear extrapolation of the converged coupling: O(h^2) first residual
         states = [sim.get_state() for sim in self.sequence]
         try:
             previous = None
@@ -346,6 +359,9 @@ class Iterative(Algorithm):
                 err = np.abs(r) / (1.0 + np.abs(g))
                 worst = float(err.max())
                 if worst <= self.tolerance:
+                    if self._last_u is not None:
+                        self._history = (u, self._last_u)
+                    self._last_u = u
                     return
                 if k == self.max_iterations:
                     break
@@ -360,9 +376,10 @@ class Iterative(Algorithm):
                 previous = worst
                 u = u + self._solve @ r
             j = int(err.argmax())
-            raise CosimError(f"{self.ex.system.file}: the iterative algorithm ({self.method}) did not converge at "
-                             f"t = {t:.6g} s: after {self.max_iterations} iterations the coupling residual of "
-                             f"{self.u_names[j]} is {abs(r[j]):.3g} (tolerance {self.tolerance:g})")
+            raise CosimError(f"{self.ex.system.file}: the iterative algorithm ({self.method}) did not converge in "
+                             f"the step from t = {t:.6g} s to {t1:.6g} s: after {self.max_iterations} iterations "
+                             f"the coupling residual of {self.u_names[j]} is {abs(r[j]):.3g} "
+                             f"(tolerance {self.tolerance:g} relative)")
         finally:
             for sim, state in zip(self.sequence, states):
                 sim.free_state(state)
@@ -373,8 +390,9 @@ def connection_order(system) -> list[str]:
 
     Strongly connected groups are ordered so that every signal between groups flows forward (a topological order
     of the condensation). Inside a group (a feedback loop) the component with the most outgoing connections
-    comes first and the others follow breadth-first along the connections, ties broken by declaration order: in
-    a plant-and-controllers star the plant steps first and every controller then sees its newest outputs.
+    inside the group comes first (then: the most inputs from groups already ordered, then declaration order),
+    and the others follow breadth-first along the connections: in a plant-and-controllers star the plant steps
+    first and every controller then sees its newest outputs.
     """
     names = list(system.component_names)
     position = {n: i for i, n in enumerate(names)}
@@ -434,8 +452,12 @@ def connection_order(system) -> list[str]:
     order: list[str] = []
     for comp in reversed(comps):  # Tarjan emits sinks first
         members = set(comp)
+        done = set(order)
         first = min(comp, key=lambda n: (-sum(1 for c in system.connections
-                                               if c.start_element == n and c.end_element in members), position[n]))
+                                               if c.start_element == n and c.end_element in members),
+                                          -sum(1 for c in system.connections
+                                               if c.end_element == n and c.start_element in done),
+                                          position[n]))
         seen, queue = [first], [first]
         while queue:
             node = queue.pop(0)
