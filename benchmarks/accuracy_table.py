@@ -1,94 +1,66 @@
-"""Error of the co-simulation against the monolithic reference, over macro steps, for each algorithm.
+"""The master's accuracy table: co-simulation vs the monolithic reference over macro steps x algorithms.
 
-    PYTHONPATH=. python benchmarks/accuracy_table.py [--set pi] [--model linear] [--stop 4] [--fmu-dir DIR]
+    PYTHONPATH=. python benchmarks/accuracy_table.py [--stop 6] [--set pi] [--fmu-dir build/fmus]
 
-The scenario is the SSP file's (0.1 pu Pe2 reference step at t = 1 s, nominal loading). For macro steps 10, 5, 2,
-1 and 0.5 ms and each algorithm it prints, for plant.Pe2 (pu):
-
-* ``max``    the largest error over all samples;
-* ``max>``   the largest error from 0.1 s after the reference step on (what remains once the lagged algebraic
-             loop of Jacobi and Gauss-Seidel has rung down);
-* ``L1``     the time-integrated absolute error (pu s);
-
-and the observed order of each (log2 of the ratio to the next finer step; 1 means first order). The reference is
-``cosim.monolithic`` sampled at the same instants (exact zero-order-hold transition for the linear plant, Radau
-at rtol 1e-10 for the nonlinear one). Prints a Markdown table (docs/master.md holds its output).
+Case: 0.1 pu Pe2-reference step at 1 s, nominal loading, the pi set, linear and nonlinear plant FMU. Errors of
+plant.Pe2 as % of the step, at the same instants t_n (``cosim.accuracy``): ``max`` over all t_n, ``max settled``
+leaving out the 10 macro steps from the step instant, ``mean`` over the run, and the order observed in ``mean``
+between this step and the one above it. Prints Markdown (the table in docs/master.md).
 """
 from __future__ import annotations
 
 import argparse
-import math
 import sys
-import tempfile
 import time
 from pathlib import Path
 
-import numpy as np
-
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from cosim.master import Master  # noqa: E402
+from cosim.accuracy import SETTLE_STEPS, observed_order, trajectory_error  # noqa: E402
+from cosim.commands.report import monolithic_run_case  # noqa: E402
+from cosim.runner import CosimRunner  # noqa: E402
+from cosim.scenarios import cases  # noqa: E402
+from cosim.setspec import SetSpec  # noqa: E402
 
-STEPS = (0.01, 0.005, 0.002, 0.001, 0.0005)
+STEPS_MS = (10, 5, 2, 1, 0.5)
 ALGORITHMS = ("jacobi", "gauss-seidel", "iterative")
-EVENT, SETTLED = 1.0, 0.1
-
-
-def reference(master, set_name: str, model: str, stop: float, step: float):
-    from controllers.definitions import controller_set
-    from cosim import monolithic
-
-    params = {f"{c}.{k}": v for c, d in master.system.start_values.items() for k, v in d.items()}
-    params["plant.linear"] = model == "linear"
-    return monolithic.simulate(controller_set(set_name), params, stop=stop, step=step, model=model).signals
 
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--stop", type=float, default=6.0, help="stop time in s (default 6: 5 s after the step)")
     ap.add_argument("--set", default="pi")
-    ap.add_argument("--model", default="linear", choices=("linear", "nonlinear"))
-    ap.add_argument("--stop", type=float, default=4.0)
-    ap.add_argument("--fmu-dir", type=Path, help="built FMUs and SSP files (default: build them into a temp dir)")
+    ap.add_argument("--fmu-dir", default="build/fmus")
     args = ap.parse_args(argv)
-
-    tmp = None
-    fmu_dir = args.fmu_dir
-    if fmu_dir is None:
-        from fmus.builder import build
-
-        tmp = tempfile.TemporaryDirectory(prefix="accuracy-")
-        fmu_dir = Path(tmp.name)
-        build(fmu_dir, sets=(args.set,))
-    rows = {}
-    with Master(fmu_dir / f"{args.set}.ssp", record=["plant.Pe2"]) as master:
-        finest = min(STEPS)
-        ref = reference(master, args.set, args.model, args.stop, finest)["plant.Pe2"]
-        for alg in ALGORITHMS:
-            for h in STEPS:
-                started = time.perf_counter()
-                s = master.run(stop=args.stop, step=h, algorithm=alg,
-                               parameters={"plant.linear": args.model == "linear"}).series
-                wall = time.perf_counter() - started
-                e = np.abs(s["plant.Pe2"] - ref[::round(h / finest)])
-                late = s.time > EVENT + SETTLED
-                rows[alg, h] = (e.max(), e[late].max(), e.sum() * h, wall)
-
-    print(f"plant.Pe2 error of the '{args.set}' set against the monolithic reference, {args.model} plant, "
-          f"0.1 pu Pe2 reference step at {EVENT:g} s, {args.stop:g} s simulated (pu; L1 in pu s; order = "
-          f"log2 of the ratio to the next finer step)\n")
-    print("| algorithm | step (ms) | max | order | max> | order | L1 | order | wall (s) |")
-    print("|---|---:|---:|---:|---:|---:|---:|---:|---:|")
-    for alg in ALGORITHMS:
-        for k, h in enumerate(STEPS):
-            cells = []
-            for i in range(3):
-                v = rows[alg, h][i]
-                order = ""
-                if k + 1 < len(STEPS):
-                    finer = rows[alg, STEPS[k + 1]][i]
-                    order = f"{math.log(v / finer) / math.log(h / STEPS[k + 1]):.2f}" if finer > 0 else ""
-                cells += [f"{v:.2e}", order]
-            print(f"| {alg} | {h * 1e3:g} | " + " | ".join(cells) + f" | {rows[alg, h][3]:.2f} |")
+    spec = SetSpec.uniform(args.set)
+    started = time.perf_counter()
+    print(f"Pe2 error vs the monolithic reference, % of the 0.1 pu step ({args.set} set, Pe2-reference step at "
+          f"1 s, nominal loading, {args.stop:g} s). *max settled* leaves out the {SETTLE_STEPS} macro steps from "
+          f"the step instant; *order* is observed in *mean* against the step above.\n")
+    for model in ("linear", "nonlinear"):
+        case = cases("pe2-step", "nominal")[0].with_stop_time(args.stop).with_model(model)
+        refs = {h: monolithic_run_case(case, spec, h * 1e-3) for h in STEPS_MS}
+        print(f"**{model} plant**\n")
+        print("| algorithm | step (ms) | max | max settled | mean | order | wall (s) |")
+        print("|---|---:|---:|---:|---:|---:|---:|")
+        for algorithm in ALGORITHMS:
+            runner = CosimRunner(args.fmu_dir, algorithm, 1e-3, ssp_dir=Path(args.fmu_dir) / "accuracy")
+            rows, means = [], {}
+            for h in STEPS_MS:
+                runner.step = h * 1e-3
+                run = runner.run(case, spec)
+                t, ref = refs[h]
+                e = trajectory_error(t, run.signals["plant.Pe2"], ref["plant.Pe2"], 0.1, h * 1e-3, events=[1.0])
+                means[h] = e.mean
+                rows.append((h, e, run.wall_s))
+            runner.close()
+            order = observed_order(means)
+            for h, e, wall in rows:
+                p = f"{order[h]:.2f}" if h in order else ""
+                print(f"| {algorithm} | {h:g} | {100 * e.max:.3g} | {100 * e.max_settled:.3g} | "
+                      f"{100 * e.mean:.3g} | {p} | {wall:.2f} |")
+        print()
+    print(f"(produced by `PYTHONPATH=. python benchmarks/accuracy_table.py` in {time.perf_counter() - started:.0f} s)")
     return 0
 
 
