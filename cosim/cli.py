@@ -22,13 +22,16 @@ COMMANDS = {
 }
 
 
-def _parser() -> argparse.ArgumentParser:
+def _parser(only: str | None = None) -> argparse.ArgumentParser:
+    """The parser; with ``only`` the options of that command alone are loaded (its module's imports cost up to
+    2 s: python-control, scipy.signal), the other commands are listed without theirs."""
     parser = argparse.ArgumentParser(prog="upfc-cosim", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     for name, help_text in COMMANDS.items():
         p = sub.add_parser(name, help=help_text, description=help_text)
         p.set_defaults(_module=name)
-        _command_module(name).add_arguments(p)
+        if only is None or name == only:
+            _command_module(name).add_arguments(p)
     return parser
 
 
@@ -40,13 +43,14 @@ def _command_module(name: str):
 
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
-    parser = _parser()
+    first = next((a for a in argv if not a.startswith("-")), None)
+    parser = _parser(first if first in COMMANDS else None)
     args = parser.parse_args(argv)
     if not getattr(args, "command", None):
         if argv:
             parser.print_help()
             return 2
-        args = parser.parse_args(["run"])
+        args = _parser("run").parse_args(["run"])
     from plant.errors import UserInputError
     from cosim.errors import CosimError
 

@@ -55,11 +55,39 @@ def case_parameters(case: Case, spec: SetSpec) -> dict[str, object]:
     return {k: v for k, v in case.fmu_parameters().items() if k.split(".", 1)[0] in active}
 
 
-def ensure_fmus(fmu_dir: Path, spec: SetSpec, say=None):
-    """Build the FMUs (and the per-set SSP files) the slot filling needs if they are missing or stale."""
+def _sources_newer_than(stamp: Path) -> bool:
+    """Whether any source an FMU is built from (plant/, controllers/, fmus/, the designs) changed after ``stamp``."""
+    import controllers
+    import fmus
+    import plant
+
+    when = stamp.stat().st_mtime
+    for package in (plant, controllers, fmus):
+        root = Path(package.__file__).parent
+        for path in root.rglob("*"):
+            if path.suffix in (".py", ".json") and "__pycache__" not in path.parts and path.stat().st_mtime > when:
+                return True
+    return False
+
+
+def ensure_fmus(fmu_dir: Path, spec: SetSpec, say=None) -> bool:
+    """Build the FMUs (and the per-set SSP files) the slot filling needs if they are missing or stale.
+
+    Quick test first, make-style: every set's SSP file and the build manifest exist and no source is newer than
+    the manifest; only otherwise the builder runs (it compares exact fingerprints and rebuilds what changed; its
+    fingerprints need python-control, a 2 s import the main job otherwise never pays). Returns True if it built.
+    """
+    from fmus.builder import MANIFEST
+
+    sets = spec.sets_used or ("pi",)
+    manifest = Path(fmu_dir) / MANIFEST
+    if manifest.is_file() and all((Path(fmu_dir) / f"{s}.ssp").is_file() for s in sets) \
+            and not _sources_newer_than(manifest):
+        return False
     from fmus.builder import build
 
-    return build(fmu_dir, sets=spec.sets_used or ("pi",), log=say)
+    build(fmu_dir, sets=sets, log=say)
+    return True
 
 
 def write_case_ssp(path: Path, case: Case, spec: SetSpec, fmu_dir: Path, step: float) -> Path:

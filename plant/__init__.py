@@ -2,16 +2,34 @@
 
 Physics only: parameters and assumptions, the exact network solve, the operating point, the nonlinear state
 equations (with a terminal three-phase fault) and the closed-form linearisation. Knows no FMI and no controllers.
+
+The names below are loaded on first use (PEP 562), so ``import plant.errors`` (which every command needs for its
+error type) does not pull in SciPy.
 """
-from .errors import UserInputError
-from .params import LOADINGS, UNCERTAINTY_REGION, Loading, PlantParams, resolve_loading
-from .model import PlantModel, PlantOutputs
-from .operating_point import OperatingPoint, operating_point
+from importlib import import_module
 
-__all__ = ["UserInputError", "LOADINGS", "UNCERTAINTY_REGION", "Loading", "PlantParams", "resolve_loading",
-           "PlantModel", "PlantOutputs", "OperatingPoint", "operating_point"]
+_EXPORTS = {
+    "UserInputError": "errors",
+    "LOADINGS": "params", "UNCERTAINTY_REGION": "params", "Loading": "params", "PlantParams": "params",
+    "resolve_loading": "params",
+    "PlantModel": "model", "PlantOutputs": "model",
+    "OperatingPoint": "operating_point", "operating_point": "operating_point",
+    "LinearPlant": "linear", "LinearPlantModel": "linear", "electromechanical_mode": "linear",
+    "linearise": "linear",
+    "PlantStepper": "stepper", "Scenario": "stepper",
+}
+__all__ = list(_EXPORTS)
 
-from .linear import LinearPlant, LinearPlantModel, electromechanical_mode, linearise  # noqa: E402
-from .stepper import PlantStepper, Scenario  # noqa: E402
 
-__all__ += ["LinearPlant", "LinearPlantModel", "electromechanical_mode", "linearise", "PlantStepper", "Scenario"]
+def __getattr__(name: str):
+    try:
+        module = _EXPORTS[name]
+    except KeyError:
+        raise AttributeError(f"module 'plant' has no attribute {name!r}") from None
+    value = getattr(import_module(f".{module}", __name__), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__():
+    return sorted(set(globals()) | set(__all__))

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import sys
 import time
 from pathlib import Path
@@ -97,10 +98,14 @@ def _check_step(step: float, stop: float) -> None:
 
 
 def default_specs() -> list[str]:
-    from controllers.definitions import available_sets
+    """mu and pi, or published and pi while the mu design file does not exist (checked without importing
+    controllers.definitions, whose python-control import costs seconds)."""
+    from pathlib import Path
 
-    have = available_sets()
-    return [s for s in ("mu", "pi") if s in have] or ["published", "pi"]
+    import controllers
+
+    designed = (Path(controllers.__file__).parent / "designs" / "mu.json").is_file()
+    return ["mu", "pi"] if designed else ["published", "pi"]
 
 
 def run_file(args) -> int:
@@ -163,15 +168,23 @@ def run(args) -> int:
         runner = CosimRunner(args.fmu_dir, algorithm, args.step, steps, ssp_dir=out, say=say)
     say(f"{case.title}: {case.model} plant, {args.engine} engine"
         + (f", {algorithm} at {args.step * 1e3:g} ms" if args.engine == "cosim" else ""))
+    parallel = {}
+    if args.engine == "cosim" and len(specs) > 1 and (os.cpu_count() or 1) > 1:
+        parallel = _cosim_in_parallel(args, algorithm, steps, case, specs, out, say)
     try:
         for spec in specs:
             started = time.perf_counter()
             if args.engine == "cosim":
-                try:
-                    result = runner.run(case, spec, ssp_path=out / f"{spec.slug}.ssp")
-                except RunFailed as exc:
-                    failure = (spec, exc)
-                    result = exc.partial
+                if spec.label in parallel:
+                    result, error, wall = parallel[spec.label]
+                    if error is not None:
+                        failure = (spec, RunFailed(error, result))
+                else:
+                    try:
+                        result = runner.run(case, spec, ssp_path=out / f"{spec.slug}.ssp")
+                    except RunFailed as exc:
+                        failure = (spec, exc)
+                        result = exc.partial
                 if failure is None:
                     from cosim.ssp import read_system
 
@@ -182,7 +195,7 @@ def run(args) -> int:
                 from cosim.commands.report import monolithic_run_case
 
                 t, signals = monolithic_run_case(case, spec, args.step)
-            walls[spec.label] = time.perf_counter() - started
+            walls[spec.label] = parallel[spec.label][2] if spec.label in parallel else time.perf_counter() - started
             runs[spec.label] = (t, signals)
             name = "results.csv" if len(specs) == 1 else f"results-{spec.slug}.csv"
             columns = tuple(signals)
@@ -207,6 +220,42 @@ def run(args) -> int:
         raise CosimError(f"set {spec.label}: {exc} (results up to the failure are in {out})")
     _print_table(case, per_set, walls, out)
     return 0
+
+
+def _cosim_one(fmu_dir, algorithm, step, steps, case_label, stop, model, spec_label, ssp_path):
+    """One set's co-simulation in a worker process: (CaseRun, error message or None, wall time in s)."""
+    from cosim.runner import CosimRunner, RunFailed
+    from cosim.scenarios import get_case
+    from cosim.setspec import parse_set_spec
+
+    case = get_case(case_label).with_stop_time(stop).with_model(model)
+    runner = CosimRunner(fmu_dir, algorithm, step, steps, ssp_dir=Path(ssp_path).parent)
+    started = time.perf_counter()
+    try:
+        return runner.run(case, parse_set_spec(spec_label), ssp_path=Path(ssp_path)), None, \
+            time.perf_counter() - started
+    except RunFailed as exc:
+        return exc.partial, str(exc), time.perf_counter() - started
+    finally:
+        runner.close()
+
+
+def _cosim_in_parallel(args, algorithm, steps, case, specs, out, say) -> dict:
+    """Co-simulate the sets side by side, one process each (at most one per core): the sets are independent,
+    and each run is single-threaded Python inside pythonfmu. The FMUs are built first, in this process."""
+    from concurrent.futures import ProcessPoolExecutor
+    from multiprocessing import get_context
+
+    from cosim.runner import ensure_fmus
+
+    for spec in specs:
+        ensure_fmus(Path(args.fmu_dir), spec, say)
+    workers = min(len(specs), os.cpu_count() or 1)
+    with ProcessPoolExecutor(max_workers=workers, mp_context=get_context("fork")) as pool:
+        futures = {spec.label: pool.submit(_cosim_one, args.fmu_dir, algorithm, args.step, steps, case.label,
+                                           case.stop_time, case.model, spec.label, out / f"{spec.slug}.ssp")
+                   for spec in specs}
+        return {label: f.result() for label, f in futures.items()}
 
 
 def _stack(signals, columns):
