@@ -151,12 +151,13 @@ class CaseRun:
 class CosimRunner:
     """Co-simulates cases through the master, one reusable Execution per slot filling.
 
-    ``steps`` gives controller slots their own communication step (s, a multiple of ``step``).
+    ``steps`` gives controller slots their own communication step (s, a multiple of ``step``); ``built`` says the
+    FMUs in ``fmu_dir`` are known to be up to date (a worker process after its parent built them).
     """
 
     def __init__(self, fmu_dir: Path | str = DEFAULT_FMU_DIR, algorithm: str = DEFAULT_ALGORITHM,
                  step: float = DEFAULT_STEP, steps: Mapping[str, float] | None = None,
-                 ssp_dir: Path | str | None = None, say=None):
+                 ssp_dir: Path | str | None = None, say=None, built: bool = False):
         from cosim.algorithms import make_algorithm
 
         make_algorithm(algorithm)                    # an unknown name fails now, in one line
@@ -168,6 +169,7 @@ class CosimRunner:
         self.say = say
         self._executions: dict[SetSpec, object] = {}
         self._built: set[str] = set()
+        self._all_built = built        # the caller has built the FMUs already: skip the staleness check
 
     def _execution(self, case: Case, spec: SetSpec, ssp: Path):
         from cosim.execution import Execution
@@ -190,7 +192,7 @@ class CosimRunner:
         from cosim.observers import TimeSeriesRecorder
 
         missing = [s for s in spec.sets_used if s not in self._built]
-        if missing:
+        if missing and not self._all_built:
             ensure_fmus(self.fmu_dir, spec, self.say)
             self._built.update(spec.sets_used)
         ssp = ssp_path or self.ssp_dir / f"{spec.slug}.ssp"

@@ -85,11 +85,6 @@ def _value_element(parent: Element, prefix: str, value) -> None:
 SLOT_ACTUATOR = {"kpe2": "dmB_kpe2", "kvdc": "ddeltaE", "damping": "dmB_damping"}
 
 
-def slot_fmus_of(set_name: str) -> dict[str, str]:
-    """Instance -> FMU name when every slot is filled from the set ``set_name``."""
-    return set_fmu_names(set_name)
-
-
 def system_structure(set_name: str | dict, scenario: SspScenario = DEFAULT_SCENARIO) -> bytes:
     """The SystemStructure.ssd document of one controller set, or of any slot filling.
 

@@ -18,7 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .model import PlantModel, PlantOutputs, source_phasors
+from .model import PlantModel, PlantOutputs, converter_power, source_phasors
 from .network import NetworkCoefficients
 from .params import PlantParams
 
@@ -79,7 +79,7 @@ def gradients(params: PlantParams, op) -> Gradients:
     dPe2 = (dat * np.conj(net.i_B) + at * np.conj(diB)).real
     dPE = (dVE * np.conj(net.i_E) + src.V_E * np.conj(diE)).real
     dPB = -p.s * (dVB * np.conj(net.i_B) + src.V_B * np.conj(diB)).real
-    dc_power = (src.V_E * net.i_E.conjugate()).real - p.s * (src.V_B * net.i_B.conjugate()).real
+    dc_power = converter_power(p, src, net)
     k = p.dc_scale / (p.Cdc * Vdc)
     dVdc_dt = k * (dPE + dPB) - k * dc_power / Vdc * unit(Z_VDC).real
     return Gradients(dPe, dEq, dVt_abs, dPe2, dVdc_dt)

@@ -148,5 +148,10 @@ class PlantModel:
 
     def dc_power(self, x, u, faulted: bool = False) -> float:
         """P_E,in + P_B,in (pu): the real power the AC side delivers into the converters (zero in steady state)."""
-        src, net = self.solve(x, u, faulted)
-        return (src.V_E * net.i_E.conjugate()).real - self.p.s * (src.V_B * net.i_B.conjugate()).real
+        return converter_power(self.p, *self.solve(x, u, faulted))
+
+
+def converter_power(p: PlantParams, src: Sources, net: NetworkSolution) -> float:
+    """P_E,in + P_B,in = Re(V_E i_E*) - s Re(V_B i_B*) (pu): the real power the AC side delivers into the two
+    converters, for the source phasors and network solution of one operating state."""
+    return (src.V_E * net.i_E.conjugate()).real - p.s * (src.V_B * net.i_B.conjugate()).real

@@ -19,8 +19,8 @@ import numpy as np
 from scipy.optimize import root
 
 from .errors import UserInputError
-from .model import PlantModel, source_phasors
-from .network import NetworkCoefficients
+from .model import PlantModel, converter_power, source_phasors
+from .network import NetworkCoefficients, solve_network
 from .params import LOADINGS, Loading, PlantParams, resolve_loading
 
 RESIDUAL_TOL = 1e-10
@@ -102,8 +102,7 @@ def _solve(p: PlantParams, loading: Loading, unknowns: tuple[str, str, str], fix
         W = src.Vb - p.s * src.V_B
         V_th = c.cE * src.V_E + c.cW * W + c.cb * src.Vb
         err = V_th - target
-        model = _probe_model(p, v["Vb"])
-        dc = model.dc_power((v["delta"], 0.0, Eqp, Efd, p.Vdc0), (v["mE"], v["deltaE"], v["mB"], v["deltaB"]))
+        dc = converter_power(p, src, solve_network(p, c, Eqp, *src))
         return [err.real, err.imag, dc]
 
     sol = root(residual, guess, method="hybr", options={"xtol": 1e-13})

@@ -188,12 +188,12 @@ def monolithic_run_case(case: Case, spec: SetSpec, step: float = 1e-3) -> tuple:
     """
     from controllers.definitions import controller_set
     from cosim.monolithic import simulate
+    from cosim.runner import case_parameters
 
     sources = spec.sources()
     sets = {name: controller_set(name) for name in spec.sets_used}
     slots = {slot: (sets[src][slot] if src else None) for slot, src in sources.items()}
-    parameters = {k: v for k, v in case.fmu_parameters().items()
-                  if k.split(".")[0] == "plant" or sources.get(k.split(".")[0])}
+    parameters = case_parameters(case, spec)
     run = simulate(slots, parameters, stop=case.stop_time, step=step, model=case.model)
     return run.time, run.signals
 

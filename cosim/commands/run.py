@@ -229,7 +229,7 @@ def _cosim_one(fmu_dir, algorithm, step, steps, case_label, stop, model, spec_la
     from cosim.setspec import parse_set_spec
 
     case = get_case(case_label).with_stop_time(stop).with_model(model)
-    runner = CosimRunner(fmu_dir, algorithm, step, steps, ssp_dir=Path(ssp_path).parent)
+    runner = CosimRunner(fmu_dir, algorithm, step, steps, ssp_dir=Path(ssp_path).parent, built=True)
     started = time.perf_counter()
     try:
         return runner.run(case, parse_set_spec(spec_label), ssp_path=Path(ssp_path)), None, \
