@@ -66,6 +66,8 @@ for k in range(n_steps):
     assert lib.fmi2DoStep(c, k * 1e-3, 1e-3, 1) == 0, messages
     rows.append([getr(o) for o in outs])
 lib.fmi2Terminate(c)
+lib.fmi2FreeInstance.restype, lib.fmi2FreeInstance.argtypes = None, [c_void_p]
+lib.fmi2FreeInstance(c)
 import numpy, scipy
 print(json.dumps({"rows": rows, "numpy": numpy.__file__, "errors": [m for s, m in messages if s >= 3]}))
 '''
@@ -106,11 +108,9 @@ def test_fmu_runs_without_upfc_cosim_installed(built_fmus, clean_python, name, s
     env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "PYTHONHOME", "VIRTUAL_ENV")}
     proc = subprocess.run([str(py), "-c", HOST, str(unzip), name, "100", json.dumps(starts), ",".join(outputs)],
                           capture_output=True, text=True, cwd=root, env=env, timeout=120)
-    # The host's results are printed before it exits; a known pythonfmu 0.7 fault can then corrupt the heap at
-    # interpreter exit (SIGABRT "free(): corrupted ...", seen in up to 40 % of runs of this host). The results
-    # are checked either way; the exit status alone is reported as that known failure (see the end of this test).
-    exit_crash = proc.returncode in (-6, -11) and ("corrupted" in proc.stderr or "double free" in proc.stderr)
-    assert proc.returncode == 0 or exit_crash, proc.stderr[-2000:]
+    # pythonfmu 0.7.0's native library frees its interpreter guard twice at exit (heap corruption: SIGABRT "free():
+    # corrupted unsorted chunks" after correct results, in every run of this host before the slaves defused it).
+    assert proc.returncode == 0, proc.stderr[-2000:]
     out = json.loads(proc.stdout.strip().splitlines()[-1])
     assert out["errors"] == [] and str(root / "deps") in out["numpy"]
     ref = simulate_fmu(str(built_fmus / f"{name}.fmu"), stop_time=0.1, output_interval=1e-3,
@@ -119,9 +119,6 @@ def test_fmu_runs_without_upfc_cosim_installed(built_fmus, clean_python, name, s
     for i, o in enumerate(outputs):  # the host's time points are k * 1e-3, FMPy's differ in the last bits
         assert np.allclose(got[:, i], ref[o], rtol=1e-12, atol=1e-15), o
     assert np.ptp(got[:, 0]) > 1e-6  # the scenario moved the output
-    if proc.returncode != 0:
-        pytest.xfail(f"results correct, but the host crashed at exit (rc {proc.returncode}: "
-                     f"{proc.stderr.strip()[-80:]}): pythonfmu 0.7 heap fault at interpreter exit, not fixed yet")
 
 
 C_HOST = r"""

@@ -15,7 +15,11 @@ What it adds to :class:`pythonfmu.Fmi2Slave`:
 """
 from __future__ import annotations
 
+import ctypes
 import math
+import os
+import sys
+from pathlib import Path
 from xml.etree.ElementTree import Element, SubElement
 
 from pythonfmu import Boolean, Fmi2Causality, Fmi2Initial, Fmi2Slave, Fmi2Variability, Integer, Real, String
@@ -50,6 +54,41 @@ def pin_module_globals(namespace: dict) -> None:
     _PINNED_GLOBALS.append(namespace)
 
 
+def defuse_pythonfmu_exit_fault(resources: str | None) -> bool:
+    """Work around a use-after-free of pythonfmu 0.7.0's native library at process exit; True when applied.
+
+    The library keeps its interpreter guard in a static ``std::shared_ptr<PyState>``. At ``exit()`` the C++ runtime
+    destroys that static (freeing the 128-byte block of the guard), and *afterwards* the library's ELF destructor
+    ``finalizePythonInterpreter`` assigns ``nullptr`` to the destroyed pointer, decrementing a reference count inside
+    the freed block. glibc then aborts with "free(): corrupted unsorted chunks" (valgrind: "Invalid read of size 4
+    ... in finalizePythonInterpreter ... 8 bytes inside a block of size 128 free'd ... alloc'd in createInstance").
+    Whether it aborts depends on the heap layout, so hosts crash in some runs, or always, after correct results.
+
+    The guard only matters when pythonfmu itself started the interpreter (a C host): then it must finalize Python at
+    exit and is left alone. When the host started Python (``sys.orig_argv`` is set: a Python program, an FMPy or
+    libcosimpy host), the guard's thread has already finished, and releasing the guard now, through the library's
+    own exported ``finalizePythonInterpreter``, leaves an empty pointer behind that exit can destroy twice harmlessly.
+    """
+    if not resources or sys.platform != "linux" or not sys.orig_argv:
+        return False
+    try:
+        from pythonfmu import __version__ as pythonfmu_version
+    except ImportError:
+        return False
+    if pythonfmu_version != "0.7.0":
+        return False
+    for library in sorted((Path(resources).parent / "binaries" / "linux64").glob("*.so")):
+        try:  # RTLD_NOLOAD: only the library that is running this slave, never load one
+            native = ctypes.CDLL(str(library), mode=os.RTLD_NOLOAD | os.RTLD_LOCAL)
+            release = native.finalizePythonInterpreter
+        except (OSError, AttributeError):
+            continue
+        release.restype, release.argtypes = None, []
+        release()
+        return True
+    return False
+
+
 class _UnitReal(Real):
     """A Real variable that writes its unit into the modelDescription."""
 
@@ -76,6 +115,7 @@ class UpfcSlave(Fmi2Slave):
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
+        self.exit_fault_defused = defuse_pythonfmu_exit_fault(kwargs.get("resources"))
         self._failure: str | None = None
         self._configured = False
         self._frozen = False  # parameters are fixed once initialisation is over: no need to re-check them
