@@ -12,7 +12,9 @@ import json
 import math
 import os
 import sys
+import threading
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 from cosim.errors import CosimError
@@ -110,7 +112,6 @@ def default_specs() -> list[str]:
 
 def run_file(args) -> int:
     """``--ssp FILE``: run the file as it is; results.csv (also of a failed run, up to the failure) in --out."""
-    from cosim.observers import TimeSeries, write_csv
     from cosim.runner import RunFailed, run_ssp
 
     algorithm = args.algorithm or "gauss-seidel"
@@ -131,8 +132,7 @@ def run_file(args) -> int:
         failure, result = exc, exc.partial
     if failure is not None and not len(result.time):
         raise CosimError(str(failure))  # refused before the first sample: nothing to write, nothing overwritten
-    columns = tuple(result.signals)
-    path = write_csv(TimeSeries(result.time, columns, _stack(result.signals, columns)), out / "results.csv")
+    path = _write_results(result.time, result.signals, out / "results.csv")
     if failure is not None:
         raise CosimError(f"{failure} (results up to the failure, t = {result.time[-1]:g} s, are in {path})")
     _say(f"{args.ssp}: {algorithm}, {len(result.time) - 1} steps to t = {result.time[-1]:g} s in "
@@ -143,7 +143,6 @@ def run_file(args) -> int:
 
 def run(args) -> int:
     from cosim.metrics import summarize, summary_document
-    from cosim.observers import TimeSeries, write_csv
 
     if args.ssp is not None:
         return run_file(args)
@@ -163,7 +162,7 @@ def run(args) -> int:
     runner = None
     failure = None
     if args.engine == "cosim":
-        from cosim.runner import CosimRunner, RunFailed, check_local_inputs
+        from cosim.runner import CosimRunner, RunFailed
 
         runner = CosimRunner(args.fmu_dir, algorithm, args.step, steps, ssp_dir=out, say=say)
     say(f"{case.title}: {case.model} plant, {args.engine} engine"
@@ -173,33 +172,35 @@ def run(args) -> int:
         parallel = _cosim_in_parallel(args, algorithm, steps, case, specs, out, say)
     try:
         for spec in specs:
+            name = "results.csv" if len(specs) == 1 else f"results-{spec.slug}.csv"
+            if spec.label in parallel:  # run, written and summarised in its own process
+                done = parallel[spec.label]
+                runs[spec.label], walls[spec.label] = (done.time, done.signals), done.wall
+                for line in done.notes:
+                    say(f"  [{spec.label}] {line}")
+                if done.error is not None:
+                    failure = (spec, done.error)
+                    break
+                per_set[spec.label] = done.summary
+                continue
             started = time.perf_counter()
             if args.engine == "cosim":
-                if spec.label in parallel:
-                    result, error, wall = parallel[spec.label]
-                    if error is not None:
-                        failure = (spec, RunFailed(error, result))
-                else:
-                    try:
-                        result = runner.run(case, spec, ssp_path=out / f"{spec.slug}.ssp")
-                    except RunFailed as exc:
-                        failure = (spec, exc)
-                        result = exc.partial
+                try:
+                    result = runner.run(case, spec, ssp_path=out / f"{spec.slug}.ssp")
+                except RunFailed as exc:
+                    failure = (spec, exc)
+                    result = exc.partial
                 if failure is None:
-                    from cosim.ssp import read_system
-
-                    for slot, line in check_local_inputs(read_system(result.ssp)).items():
-                        say(f"  [{spec.label}] {slot}: {line}")
+                    for line in _local_input_notes(result):
+                        say(f"  [{spec.label}] {line}")
                 t, signals = result.time, result.signals
             else:
                 from cosim.commands.report import monolithic_run_case
 
                 t, signals = monolithic_run_case(case, spec, args.step)
-            walls[spec.label] = parallel[spec.label][2] if spec.label in parallel else time.perf_counter() - started
+            walls[spec.label] = time.perf_counter() - started
             runs[spec.label] = (t, signals)
-            name = "results.csv" if len(specs) == 1 else f"results-{spec.slug}.csv"
-            columns = tuple(signals)
-            write_csv(TimeSeries(t, columns, _stack(signals, columns)), out / name)
+            _write_results(t, signals, out / name)
             if failure is not None:
                 break
             per_set[spec.label] = summarize(t, signals, case)
@@ -222,8 +223,37 @@ def run(args) -> int:
     return 0
 
 
-def _cosim_one(fmu_dir, algorithm, step, steps, case_label, stop, model, spec_label, ssp_path):
-    """One set's co-simulation in a worker process: (CaseRun, error message or None, wall time in s)."""
+@dataclass
+class _SetDone:
+    """What a worker process hands back for one set: the signals (for the plot), its summary (None after a
+    failure), the run's wall time (s), its notes on local inputs and the error message or None. The worker has
+    already written the set's results CSV, the partial one too."""
+
+    time: object
+    signals: dict
+    summary: dict | None
+    wall: float
+    notes: list
+    error: str | None
+
+
+def _write_results(t, signals, path: Path) -> Path:
+    from cosim.observers import TimeSeries, write_csv
+
+    columns = tuple(signals)
+    return write_csv(TimeSeries(t, columns, _stack(signals, columns)), path)
+
+
+def _local_input_notes(result) -> list[str]:
+    from cosim.runner import check_local_inputs
+    from cosim.ssp import read_system
+
+    return [f"{slot}: {line}" for slot, line in check_local_inputs(read_system(result.ssp)).items()]
+
+
+def _cosim_one(fmu_dir, algorithm, step, steps, case_label, stop, model, spec_label, ssp_path, csv_path):
+    """One set's co-simulation in a worker process, its results CSV written there too: a :class:`_SetDone`."""
+    from cosim.metrics import summarize
     from cosim.runner import CosimRunner, RunFailed
     from cosim.scenarios import get_case
     from cosim.setspec import parse_set_spec
@@ -231,13 +261,19 @@ def _cosim_one(fmu_dir, algorithm, step, steps, case_label, stop, model, spec_la
     case = get_case(case_label).with_stop_time(stop).with_model(model)
     runner = CosimRunner(fmu_dir, algorithm, step, steps, ssp_dir=Path(ssp_path).parent, built=True)
     started = time.perf_counter()
+    error = None
     try:
-        return runner.run(case, parse_set_spec(spec_label), ssp_path=Path(ssp_path)), None, \
-            time.perf_counter() - started
+        result = runner.run(case, parse_set_spec(spec_label), ssp_path=Path(ssp_path))
     except RunFailed as exc:
-        return exc.partial, str(exc), time.perf_counter() - started
+        result, error = exc.partial, str(exc)
     finally:
         runner.close()
+    wall = time.perf_counter() - started
+    _write_results(result.time, result.signals, Path(csv_path))
+    if error is not None:
+        return _SetDone(result.time, result.signals, None, wall, [], error)
+    return _SetDone(result.time, result.signals, summarize(result.time, result.signals, case), wall,
+                    _local_input_notes(result), None)
 
 
 def _cosim_in_parallel(args, algorithm, steps, case, specs, out, say) -> dict:
@@ -253,9 +289,19 @@ def _cosim_in_parallel(args, algorithm, steps, case, specs, out, say) -> dict:
     workers = min(len(specs), os.cpu_count() or 1)
     with ProcessPoolExecutor(max_workers=workers, mp_context=get_context("fork")) as pool:
         futures = {spec.label: pool.submit(_cosim_one, args.fmu_dir, algorithm, args.step, steps, case.label,
-                                           case.stop_time, case.model, spec.label, out / f"{spec.slug}.ssp")
+                                           case.stop_time, case.model, spec.label, out / f"{spec.slug}.ssp",
+                                           out / f"results-{spec.slug}.csv")
                    for spec in specs}
+        if not args.no_plot:  # this process idles meanwhile: load the plotting stack now, not after the runs
+            threading.Thread(target=_load_plotting, daemon=True).start()
         return {label: f.result() for label, f in futures.items()}
+
+
+def _load_plotting() -> None:
+    try:
+        import cosim.plots  # noqa: F401
+    except Exception:  # noqa: BLE001 - the real import, after the runs, reports any problem
+        pass
 
 
 def _stack(signals, columns):
