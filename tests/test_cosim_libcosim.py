@@ -1,15 +1,12 @@
-"""Cross-engine: the master's Jacobi algorithm and libcosim (a second FMI engine, C++) run the same SSP file at
-the same step and give the same trajectories to 1e-9."""
+"""Cross-engine initialisation: libcosim passes the initial outputs once, and the master's Jacobi matches it exactly
+when told to (``initial_sweeps=0``). The per-set cross-engine check (every set's case SSP file, to 1e-9) is in
+tests/test_master_engines.py."""
 import numpy as np
-import pytest
 
-from controllers.definitions import available_sets
 from cosim.execution import before_foreign_instantiation
 from cosim.master import Master
 from cosim.algorithms import Jacobi
 from fmus_for_tests.support import lag_fmu, loop_ssp  # noqa: F401
-
-OUTPUTS = ("Pe2", "Vdc", "dw")
 
 
 def _libcosim(system, seconds, step, outputs, instance="plant"):
@@ -42,21 +39,6 @@ def _run_libcosim_instance(ssp, seconds, step, outputs, instance):
         t_ns, _, values = obs.time_series_real_samples(index, refs[name], from_step=1, sample_count=n)
         out[name] = np.asarray(values)
     return np.asarray(t_ns) * 1e-9, out
-
-
-@pytest.mark.parametrize("set_name", available_sets())
-def test_jacobi_equals_libcosim(built_fmus, set_name):
-    seconds, step = 2.0, 1e-3  # the 0.1 pu Pe2 reference step at t = 1 s is inside
-    with Master(built_fmus / f"{set_name}.ssp", record=[f"plant.{o}" for o in OUTPUTS]) as master:
-        ours = master.run(stop=seconds, step=step, algorithm="jacobi").series
-        times, theirs = _libcosim(master.system, seconds, step, OUTPUTS)
-    assert np.allclose(times, ours.time[1:], rtol=0, atol=1e-12)
-    for name in OUTPUTS:
-        mine = ours[f"plant.{name}"][1:]
-        scale = max(1.0, np.max(np.abs(mine)))
-        assert np.max(np.abs(theirs[name] - mine)) <= 1e-9 * scale, name
-    moved = ours["plant.Pe2"] - ours["plant.Pe2"][0]
-    assert np.max(np.abs(moved)) > 1e-6  # the comparison saw the loop respond, not just the operating point
 
 
 def test_jacobi_with_libcosim_initialisation_equals_libcosim_on_a_loop_with_a_nonzero_start(loop_ssp):
