@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import array
 import math
+import time as _time
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Sequence
@@ -34,6 +35,26 @@ class Observer:
 
     def finish(self, n: int, error: Exception | None) -> None:
         pass
+
+
+class WallClockLimit(Observer):
+    """Stops a run that has spent more than ``seconds`` of wall-clock time since its start (a co-simulation that
+    crawls, e.g. an iterative step that keeps iterating): raises a CosimError naming the limit and the simulated
+    time reached. Checks the clock every ``every`` macro steps (a few nanoseconds per step)."""
+
+    def __init__(self, seconds: float, every: int = 64):
+        if not (isinstance(seconds, (int, float)) and math.isfinite(seconds) and seconds > 0):
+            raise CosimError(f"wall-clock limit {seconds!r}: expected a positive number of seconds")
+        self.seconds, self.every = float(seconds), max(1, int(every))
+        self._deadline, self._clock = math.inf, None
+
+    def start(self, execution, clock) -> None:
+        self._deadline, self._clock = _time.perf_counter() + self.seconds, clock
+
+    def step_complete(self, n: int) -> None:
+        if n % self.every == 0 and _time.perf_counter() > self._deadline:
+            raise CosimError(f"wall-clock limit of {self.seconds:g} s reached at t = {self._clock(n):g} s of "
+                             f"{self._clock.stop:g} s")
 
 
 @dataclass(frozen=True)

@@ -1,6 +1,7 @@
 """The sweep's co-simulation engine: the FMUs through the master, shipped to workers, instances reused."""
 from __future__ import annotations
 
+import dataclasses
 import os
 import shutil
 import zipfile
@@ -159,3 +160,22 @@ def test_a_diverging_cosimulation_is_a_row_and_the_set_is_loaded_afresh(tmp_path
     assert "fmi2DoStep" in rows[1.15]["error"]
     assert rows[0.7]["status"] == "ok" and rows[0.7]["ITAE_Pe2"] > 0
     assert get_evaluator(fast, bundle).loads == 2          # the failed execution was dropped, then reloaded
+
+
+def test_a_point_over_its_wall_clock_limit_is_a_failed_row_and_the_sweep_goes_on(tmp_path, bundle):
+    """The limit is checked every 64 macro steps: with 1 us, each point stops at its first check, t = 64 ms."""
+    tasks = plan_tasks([Point(0.9, 0.2), Point(0.8, 0.15)], ["pi"], ["pe2-step"])
+    tight = dataclasses.replace(COSIM, point_timeout=1e-6)
+    res = run_sweep(tasks, tight, tmp_path / "t.csv", serial=True, bundle=bundle, progress=False)
+    assert res.computed == 2 and res.failed == 2
+    for r in res.rows:
+        assert r["status"] == "failed" and r["ITAE_Pe2"] is None
+        assert "wall-clock limit of 1e-06 s reached at t = 0.064 s of 3 s" in r["error"]
+    # the limit is not a stored setting: the same file resumes without it (failed rows are not retried)
+    assert run_sweep(tasks, COSIM, tmp_path / "t.csv", serial=True, bundle=bundle, progress=False).skipped == 2
+    roomy = dataclasses.replace(COSIM, point_timeout=600.0)
+    ok = run_sweep(tasks[:1], roomy, tmp_path / "ok.csv", serial=True, bundle=bundle, progress=False)
+    plain = run_sweep(tasks[:1], COSIM, tmp_path / "plain.csv", serial=True, bundle=bundle, progress=False)
+    assert ok.rows[0]["status"] == "ok" and _indices(ok.rows) == _indices(plain.rows)
+    with pytest.raises(CosimError, match="--point-timeout 0"):
+        Settings(engine="cosim", point_timeout=0)

@@ -303,6 +303,7 @@ def test_maps_one_column_per_set(tmp_path):
     (["--spread", "M=0.1"], "needs --samples"),
     (["--grid", "3x3", "--samples", "4"], "give --spread"),
     (["--workers", "0"], "at least 1"),
+    (["--point-timeout", "5"], "applies to --engine cosim"),
 ])
 def test_cli_bad_input(tmp_path, capsys, argv, message):
     from cosim.cli import main

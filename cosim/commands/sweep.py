@@ -48,6 +48,9 @@ def add_arguments(parser) -> None:
                       help="worker processes of the local Dask cluster (default: one per core)")
     mode.add_argument("--scheduler", metavar="ADDRESS", help="use a running Dask cluster, e.g. tcp://host:8786")
     mode.add_argument("--serial", action="store_true", help="no Dask: every point in this process, in order")
+    run.add_argument("--point-timeout", type=float, default=None, metavar="S",
+                     help="wall-clock limit of one co-simulated point in s; a point over it becomes a failed row "
+                          "(default: none)")
     run.add_argument("--out", default=DEFAULT_OUT,
                      help=f"results file, .parquet or .csv (default {DEFAULT_OUT}); rerunning resumes it")
     run.add_argument("--no-maps", action="store_true", help="skip the robustness maps")
@@ -120,7 +123,10 @@ def run(args) -> int:
         algorithm = algorithm or default_algorithm()
     elif algorithm is not None:
         raise CosimError("--algorithm is a co-simulation option; the monolithic engine has none")
-    settings = Settings(engine=args.engine, model=args.model, step=step, stop=args.stop, algorithm=algorithm)
+    if args.point_timeout is not None and args.engine != "cosim":
+        raise CosimError("--point-timeout applies to --engine cosim (the monolithic engine has no time limit)")
+    settings = Settings(engine=args.engine, model=args.model, step=step, stop=args.stop, algorithm=algorithm,
+                        point_timeout=args.point_timeout)
     scenarios = _scenarios(args.scenario)
     for label in scenarios:
         scenario_case(label, settings)

@@ -180,7 +180,7 @@ class CosimEvaluator:
 
     def _run(self, set_label: str, parameters: Mapping, scales: Mapping[str, float], stop: float):
         from cosim.algorithms import make_algorithm
-        from cosim.observers import TimeSeriesRecorder
+        from cosim.observers import TimeSeriesRecorder, WallClockLimit
 
         execution, nominal = self._execution(set_label)
         params = dict(parameters)
@@ -191,9 +191,12 @@ class CosimEvaluator:
                 raise CosimError(f"the plant FMU has no Real parameter '{name}' to spread")
             params[f"plant.{name}"] = nominal[name] * float(scale)
         recorder = TimeSeriesRecorder(OBSERVED)
+        observers = [recorder]
+        if self.settings.point_timeout is not None:
+            observers.append(WallClockLimit(self.settings.point_timeout))
         try:
             execution.run(make_algorithm(self.algorithm), step=self.settings.step, stop=stop, parameters=params,
-                          observers=[recorder])
+                          observers=observers)
         except BaseException:
             self._drop(set_label)
             raise

@@ -39,6 +39,9 @@ class Settings:
     """Stop time (s); ``None``: the scenario's own (16 s, 15 s after the disturbance)."""
     algorithm: str | None = None
     """Co-simulation algorithm (the master's default if ``None``); unused by the monolithic engine."""
+    point_timeout: float | None = None
+    """Wall-clock limit (s) of one co-simulated point: a point over it is a failed row. Not stored with the
+    results (it does not change what a finished row holds), so a rerun may change it. Cosim engine only."""
 
     def __post_init__(self):
         if self.engine not in ENGINES:
@@ -49,6 +52,9 @@ class Settings:
             raise CosimError(f"--step {self.step!r}: expected a positive number of seconds")
         if self.stop is not None and not (math.isfinite(self.stop) and self.stop > 0):
             raise CosimError(f"--stop {self.stop!r}: expected a positive number of seconds")
+        if self.point_timeout is not None and not (isinstance(self.point_timeout, (int, float))
+                                                   and math.isfinite(self.point_timeout) and self.point_timeout > 0):
+            raise CosimError(f"--point-timeout {self.point_timeout!r}: expected a positive number of seconds")
 
     def as_dict(self) -> dict:
         return {"engine": self.engine, "model": self.model, "step": self.step, "stop": self.stop,
