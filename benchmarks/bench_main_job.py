@@ -19,17 +19,10 @@ import tempfile
 import time
 from pathlib import Path
 
+from machine import stolen_cpu_s
+
 ROOT = Path(__file__).resolve().parents[1]
 TARGET_S = 5.0
-
-
-def _stolen_cpu_s() -> float:
-    """CPU seconds stolen by the hypervisor since boot, summed over cores (0 where /proc/stat has no steal)."""
-    try:
-        fields = Path("/proc/stat").read_text().split("\n", 1)[0].split()
-        return int(fields[8]) / os.sysconf("SC_CLK_TCK")
-    except (OSError, IndexError, ValueError):
-        return 0.0
 
 
 def _command(*args: str) -> list[str]:
@@ -47,11 +40,11 @@ def main() -> int:
         print(f"upfc-cosim run (FMUs built), {args.rounds} rounds, load average {os.getloadavg()[0]:.2f} at start")
         walls = []
         for k in range(args.rounds):
-            stolen, started = _stolen_cpu_s(), time.perf_counter()
+            stolen, started = stolen_cpu_s(), time.perf_counter()
             subprocess.run(_command("run"), cwd=scratch, env=env, check=True, stdout=subprocess.DEVNULL,
                            stderr=subprocess.DEVNULL)
             walls.append(time.perf_counter() - started)
-            print(f"  round {k + 1}: {walls[-1]:.2f} s   (CPU stolen by the hypervisor: {_stolen_cpu_s() - stolen:.2f} s)")
+            print(f"  round {k + 1}: {walls[-1]:.2f} s   (CPU stolen by the hypervisor: {stolen_cpu_s() - stolen:.2f} s)")
     for label, value in (("fastest", min(walls)), ("median", statistics.median(walls)), ("slowest", max(walls))):
         print(f"  {label:8s} {value:5.2f} s = {value / TARGET_S:.2f} x the {TARGET_S:g} s target")
     return 0

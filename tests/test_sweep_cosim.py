@@ -179,3 +179,40 @@ def test_a_point_over_its_wall_clock_limit_is_a_failed_row_and_the_sweep_goes_on
     assert ok.rows[0]["status"] == "ok" and _indices(ok.rows) == _indices(plain.rows)
     with pytest.raises(CosimError, match="--point-timeout 0"):
         Settings(engine="cosim", point_timeout=0)
+
+
+def test_default_step_is_5ms_only_where_it_was_measured_to_stay_within_one_percent():
+    from cosim.sweep.steps import default_step
+
+    assert default_step("cosim", ["mu", "pi"], ["pe2-step", "pm-step"])[0] == 5e-3
+    step, why = default_step("cosim", ["pi", "published"], ["pe2-step"])
+    assert step == 1e-3 and "published" in why
+    assert default_step("cosim", ["pi"], ["pe2-step", "fault-15ms"])[0] == 1e-3
+    assert default_step("monolithic", ["published"], ["fault"])[0] == 1e-2
+
+
+@pytest.mark.parametrize("set_name", ["pi", "mu"])
+def test_five_ms_keeps_every_index_within_one_percent_of_one_ms(built_fmus, set_name):
+    """The claim behind the 5 ms default, on the whole 16 s Pe2 step at the heaviest corner of the region."""
+    from controllers.definitions import available_sets
+    from cosim.metrics import summarize
+    from cosim.sweep.engines import get_evaluator
+    from cosim.sweep.tasks import parameters, scenario_case
+
+    if set_name not in available_sets():
+        pytest.skip(f"the {set_name} set is not available")
+    point, got = Point(1.15, 0.3), {}
+    for step in (1e-3, 5e-3):
+        settings = Settings(engine="cosim", step=step)
+        evaluator = get_evaluator(settings, prepare_bundle(settings, [set_name], {set_name: built_fmus /
+                                                                                  f"{set_name}.ssp"}))
+        case = scenario_case("pe2-step", settings)
+        t, signals = evaluator.run(set_name, parameters(case, point), {}, case.stop_time)
+        got[step] = summarize(t, signals, case)
+    fine, coarse = got[1e-3], got[5e-3]
+    assert coarse["stable"] is fine["stable"] is True
+    for key in ("IAE_Pe2", "ITAE_Pe2", "overshoot_Pe2_pct", "max_abs_dw", "max_abs_dVdc", "ITAE_dw"):
+        assert coarse[key] == pytest.approx(fine[key], rel=1e-2), key
+        assert coarse[key] != fine[key]  # a different run, not a cached one
+    if fine["settling_time_Pe2_s"] is not None:  # this corner is not one where the response grazes the band
+        assert coarse["settling_time_Pe2_s"] == pytest.approx(fine["settling_time_Pe2_s"], rel=1e-2)

@@ -36,8 +36,8 @@ def add_arguments(parser) -> None:
                       help="co-simulate the FMUs (default) or solve the monolithic reference (quick screens)")
     what.add_argument("--model", choices=("nonlinear", "linear"), default="nonlinear", help="plant model")
     what.add_argument("--step", type=float, default=None,
-                      help="communication step (cosim, default 1e-3 s) or sample interval (monolithic, "
-                           "default 1e-2 s)")
+                      help="communication step in s (cosim; default 5e-3, or 1e-3 with the published set or a "
+                           "fault scenario: see docs/sweep.md) or sample interval (monolithic, default 1e-2)")
     what.add_argument("--stop", type=float, default=None, help="stop time (s, default the scenario's 16 s)")
     what.add_argument("--algorithm", default=None, help="co-simulation algorithm (the master's default)")
     what.add_argument("--fmus", metavar="DIR", default="build/fmus",
@@ -114,7 +114,13 @@ def run(args) -> int:
 
     points = _points(args)
     sets = list(dict.fromkeys(check_set(s) for s in (args.set or _default_sets())))
-    step = args.step if args.step is not None else (1e-3 if args.engine == "cosim" else 1e-2)
+    scenarios = _scenarios(args.scenario)
+    if args.step is not None:
+        step, why = args.step, "--step"
+    else:
+        from cosim.sweep.steps import default_step
+
+        step, why = default_step(args.engine, sets, scenarios)
     algorithm = args.algorithm
     if args.engine == "cosim":
         from cosim.sweep.cosim_engine import check_sets, default_algorithm
@@ -127,7 +133,6 @@ def run(args) -> int:
         raise CosimError("--point-timeout applies to --engine cosim (the monolithic engine has no time limit)")
     settings = Settings(engine=args.engine, model=args.model, step=step, stop=args.stop, algorithm=algorithm,
                         point_timeout=args.point_timeout)
-    scenarios = _scenarios(args.scenario)
     for label in scenarios:
         scenario_case(label, settings)
     out = Path(args.out)
@@ -145,7 +150,8 @@ def run(args) -> int:
         bundle = prepare_bundle(settings, sets, ssp) if pending else None
         where = "serial" if args.serial else (args.scheduler or "local cluster")
         print(f"sweep: {len(points)} points x {len(sets)} sets x {len(scenarios)} scenarios = {len(tasks)} runs, "
-              f"{len(tasks) - pending} already done ({settings.engine}, {settings.model} plant, {where}) -> {out}", file=sys.stderr)
+              f"{len(tasks) - pending} already done ({settings.engine}, {settings.model} plant, step {settings.step * 1e3:g} ms: "
+              f"{why}; {where}) -> {out}", file=sys.stderr)
         outcome = run_sweep(tasks, settings, out, serial=args.serial, client=client, bundle=bundle,
                             progress=not args.no_progress)
         outcome.where = where
