@@ -5,6 +5,7 @@ then write the robustness maps and the worst-case table beside the results file.
 """
 from __future__ import annotations
 
+import math
 import sys
 from pathlib import Path
 
@@ -112,6 +113,11 @@ def run(args) -> int:
     from cosim.sweep.store import check_output
     from cosim.sweep.tasks import Settings, check_set, scenario_case
 
+    if args.point_timeout is not None:
+        if args.engine != "cosim":
+            raise CosimError("--point-timeout applies to --engine cosim (the monolithic engine has no time limit)")
+        if not (math.isfinite(args.point_timeout) and args.point_timeout > 0):
+            raise CosimError(f"--point-timeout {args.point_timeout!r}: expected a positive number of seconds")
     points = _points(args)
     sets = list(dict.fromkeys(check_set(s) for s in (args.set or _default_sets())))
     scenarios = _scenarios(args.scenario)
@@ -129,8 +135,6 @@ def run(args) -> int:
         algorithm = algorithm or default_algorithm()
     elif algorithm is not None:
         raise CosimError("--algorithm is a co-simulation option; the monolithic engine has none")
-    if args.point_timeout is not None and args.engine != "cosim":
-        raise CosimError("--point-timeout applies to --engine cosim (the monolithic engine has no time limit)")
     settings = Settings(engine=args.engine, model=args.model, step=step, stop=args.stop, algorithm=algorithm,
                         point_timeout=args.point_timeout)
     for label in scenarios:
