@@ -26,3 +26,33 @@ def test_stop_time_not_a_multiple_of_the_step(built_fmus, tmp_path, capsys):
                  "--out", str(tmp_path / "x")])
     err = capsys.readouterr().err.strip().splitlines()
     assert code == 2 and len(err) == 1 and "not a whole number of steps of 0.003 s" in err[0]
+
+
+def test_a_set_whose_process_is_killed_is_one_line_and_exit_2(built_fmus, tmp_path):
+    """Two sets run in two worker processes; SIGKILL one of them mid-run: the command still ends with one line."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+    from pathlib import Path
+
+    import psutil
+
+    root = Path(__file__).resolve().parents[1]
+    env = dict(os.environ, PYTHONPATH=str(root))
+    proc = subprocess.Popen([sys.executable, "-m", "cosim.cli", "run", "--no-plot", "--set", "pi", "--set",
+                             "published", "--fmu-dir", str(built_fmus), "--out", str(tmp_path / "run")],
+                            env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 60
+    children = []
+    while not children and time.monotonic() < deadline and proc.poll() is None:
+        children = psutil.Process(proc.pid).children()
+        time.sleep(0.05)
+    assert children, "the sets did not get worker processes"
+    os.kill(children[0].pid, signal.SIGKILL)
+    out, err = proc.communicate(timeout=120)
+    last = err.strip().splitlines()[-1]
+    assert proc.returncode == 2, err[-2000:]
+    assert last.startswith("upfc-cosim run: error: set ") and "process ended abnormally" in last
+    assert "Traceback" not in err

@@ -175,7 +175,9 @@ def run(args) -> int:
             name = "results.csv" if len(specs) == 1 else f"results-{spec.slug}.csv"
             if spec.label in parallel:  # run, written and summarised in its own process
                 done = parallel[spec.label]
-                runs[spec.label], walls[spec.label] = (done.time, done.signals), done.wall
+                walls[spec.label] = done.wall
+                if len(done.time):
+                    runs[spec.label] = (done.time, done.signals)
                 for line in done.notes:
                     say(f"  [{spec.label}] {line}")
                 if done.error is not None:
@@ -218,7 +220,8 @@ def run(args) -> int:
         plot_case(runs, out / f"{case.label.replace('@', '_')}.png", case)
     if failure is not None:
         spec, exc = failure
-        raise CosimError(f"set {spec.label}: {exc} (results up to the failure are in {out})")
+        where = f"results up to the failure are in {out}" if spec.label in runs else f"no results for it in {out}"
+        raise CosimError(f"set {spec.label}: {exc} ({where})")
     _print_table(case, per_set, walls, out)
     return 0
 
@@ -294,7 +297,14 @@ def _cosim_in_parallel(args, algorithm, steps, case, specs, out, say) -> dict:
                    for spec in specs}
         if not args.no_plot:  # this process idles meanwhile: load the plotting stack now, not after the runs
             threading.Thread(target=_load_plotting, daemon=True).start()
-        return {label: f.result() for label, f in futures.items()}
+        done = {}
+        for label, future in futures.items():
+            try:
+                done[label] = future.result()
+            except Exception as exc:  # the process died under the set (e.g. killed): one line, not a traceback
+                done[label] = _SetDone((), {}, None, 0.0, [], f"its co-simulation process ended abnormally "
+                                                               f"({type(exc).__name__}: {exc})")
+        return done
 
 
 def _load_plotting() -> None:
