@@ -19,6 +19,7 @@ import ctypes
 import math
 import os
 import sys
+import threading
 from pathlib import Path
 from xml.etree.ElementTree import Element, SubElement
 
@@ -87,6 +88,31 @@ def defuse_pythonfmu_exit_fault(resources: str | None) -> bool:
         release()
         return True
     return False
+
+
+_KEPT_THREAD_STATES: set[int] = set()
+
+
+def keep_foreign_thread_state() -> bool:
+    """Keep the Python thread state of a host thread that Python did not start alive across FMI calls; True when
+    this call made it so.
+
+    pythonfmu wraps every FMI call in ``PyGILState_Ensure``/``Release``. Called from a thread without a Python
+    thread state (libcosim's worker threads, a C++ tool's threads), Ensure creates one and Release destroys it
+    again, on every call. Measured with libcosim running the pi set (benchmarks/bench_master.py, same minute):
+    40-71 µs per FMU per step with this, 139-148 µs without. One extra ``PyGILState_Ensure``, never released
+    (nested: it only raises the thread's count), lets the state outlive each call, so later calls take the fast
+    path. One state per host thread is kept until the interpreter finalizes. Python threads (FMPy in the main
+    thread, Dask's workers) keep their own states already and are left alone.
+    """
+    ident = threading.get_ident()
+    if ident in _KEPT_THREAD_STATES:
+        return False
+    _KEPT_THREAD_STATES.add(ident)
+    if not isinstance(threading.current_thread(), threading._DummyThread):  # a thread Python started
+        return False
+    ctypes.pythonapi.PyGILState_Ensure()
+    return True
 
 
 class _UnitReal(Real):
@@ -278,6 +304,8 @@ class UpfcSlave(Fmi2Slave):
             super().set_real(vrs, values)
 
     def do_step(self, current_time, step_size):
+        if threading.get_ident() not in _KEPT_THREAD_STATES:
+            keep_foreign_thread_state()
         if self._failure is not None:
             self.log(f"{self.instance_name}: doStep refused, the instance failed earlier: {self._failure}",
                      Fmi2Status.error)
