@@ -60,3 +60,19 @@ def test_libcosim_equals_fmpy_jacobi(built_fmus, open_fmu, set_name):
     dpe2 = reference[:, 0] - reference[0, 0]
     assert np.max(np.abs(dpe2[times > 1.0])) > (1e-5 if set_name == "published" else 1e-2)
     assert np.max(np.abs(dpe2[times < 1.0])) < 1e-12
+
+
+def test_libcosim_threads_keep_their_python_thread_state(built_fmus):
+    """libcosim steps the FMUs from worker threads Python did not start; each slave keeps one thread state per such
+    thread (instead of pythonfmu creating and destroying one per FMI call), registered on its first doStep."""
+    import sys
+    import threading
+
+    run_libcosim(built_fmus / "pi.ssp", 0.05, STEP, OUTPUTS)
+    kept = set()
+    for name, module in list(sys.modules.items()):
+        if name.startswith("upfc_rt_") and name.endswith(".fmu_base"):
+            kept |= getattr(module, "_KEPT_THREAD_STATES", set())
+    foreign = [i for i in kept if isinstance(threading._active.get(i), threading._DummyThread)]
+    assert foreign, f"no libcosim worker thread kept its state (kept: {sorted(kept)})"
+    assert threading.get_ident() not in foreign   # this (Python) thread is not one of them
