@@ -86,9 +86,22 @@ class Algorithm:
 
 
 def _call(fn, sim, what, t):
+    """One FMI call without arguments (a prepared get/set); a status worse than warning raises, naming it and t."""
     status = fn()
     if status > _ERROR:
         raise sim.failure(what, status, t)
+
+
+def _advance(sim, set_inputs, do_step, c, ct, h, t) -> None:
+    """fmi2SetReal of a component's inputs, then fmi2DoStep from t (s, also as the c_double ``ct``) over its step
+    ``h``; a status worse than warning raises, naming the call and t. (The single-rate paths of Jacobi and
+    Gauss-Seidel write these calls out instead: they are the hot loop the master's speed is measured on.)"""
+    status = set_inputs()
+    if status > _ERROR:
+        raise sim.failure("fmi2SetReal", status, t)
+    status = do_step(c, ct, h, 1)
+    if status > _ERROR:
+        raise sim.failure("fmi2DoStep", status, t)
 
 
 class Jacobi(Algorithm):
@@ -112,6 +125,8 @@ class Jacobi(Algorithm):
         plan = self._plan
         ex = self.ex
         if self._single_rate:
+            # the single-rate path is the hot one (its cost is benchmarked against a bare ctypes loop): the
+            # calls are written out here, not through _advance/_call, to save two Python calls per FMU per step
             for sim, set_inputs, do_step, c, h, get_outputs, view in self._fast:
                 status = set_inputs()
                 if status > _ERROR:
@@ -137,18 +152,11 @@ class Jacobi(Algorithm):
             return
         for sim, set_inputs, do_step, c, h, get_outputs, m in plan:
             if n % m == 0:
-                status = set_inputs()
-                if status > _ERROR:
-                    raise sim.failure("fmi2SetReal", status, t)
-                status = do_step(c, ct, h, 1)
-                if status > _ERROR:
-                    raise sim.failure("fmi2DoStep", status, t)
+                _advance(sim, set_inputs, do_step, c, ct, h, t)
         t1 = self.clock(n + 1)
         done = [entry for entry in plan if (n + 1) % entry[-1] == 0]
         for sim, set_inputs, do_step, c, h, get_outputs, m in done:
-            status = get_outputs()
-            if status > _ERROR:
-                raise sim.failure("fmi2GetReal", status, t1)
+            _call(get_outputs, sim, "fmi2GetReal", t1)
             ex.check_finite(sim, t1)
         for entry in done:
             ex.push(entry[0])
@@ -192,7 +200,7 @@ class GaussSeidel(Algorithm):
         if self._single_rate:
             t1 = self.clock(n + 1)
             bus = ex.bus
-            for sim, set_inputs, do_step, c, h, get_outputs, view, copies in self._fast:
+            for sim, set_inputs, do_step, c, h, get_outputs, view, copies in self._fast:  # hot path: see Jacobi
                 status = set_inputs()
                 if status > _ERROR:
                     raise sim.failure("fmi2SetReal", status, t)
@@ -218,22 +226,13 @@ class GaussSeidel(Algorithm):
                 if (n + 1) % m == 0:
                     late.append((sim, get_outputs))
                 continue
-            status = set_inputs()
-            if status > _ERROR:
-                raise sim.failure("fmi2SetReal", status, t)
-            status = do_step(c, ct, h, 1)
-            if status > _ERROR:
-                raise sim.failure("fmi2DoStep", status, t)
+            _advance(sim, set_inputs, do_step, c, ct, h, t)
             if m == 1:
-                status = get_outputs()
-                if status > _ERROR:
-                    raise sim.failure("fmi2GetReal", status, t1)
+                _call(get_outputs, sim, "fmi2GetReal", t1)
                 check(sim, t1)
                 push(sim)
         for sim, get_outputs in late:  # slower components publish when they reach t_(n+1)
-            status = get_outputs()
-            if status > _ERROR:
-                raise sim.failure("fmi2GetReal", status, t1)
+            _call(get_outputs, sim, "fmi2GetReal", t1)
             check(sim, t1)
             push(sim)
 
@@ -317,10 +316,7 @@ class Iterative(Algorithm):
         for k, i in enumerate(idx):
             bus[i] = u[k]
         for sim in self.sequence:
-            _call(sim.set_inputs, sim, "fmi2SetReal", t)
-            status = sim.do_step(sim.c, ct, self._c_steps[sim.name], 1)
-            if status > _ERROR:
-                raise sim.failure("fmi2DoStep", status, t)
+            _advance(sim, sim.set_inputs, sim.do_step, sim.c, ct, self._c_steps[sim.name], t)
             _call(sim.get_outputs, sim, "fmi2GetReal", t1)
             ex.check_finite(sim, t1)
         for sim in self.sequence:
@@ -354,12 +350,9 @@ class Iterative(Algorithm):
         ct = ctypes.c_double(t)
         bus = self.ex.bus
         u = np.array([bus[i] for i in self.u_index])
-        if u.size == 0:
+        if u.size == 0:  # no Real coupling: one pass, nothing to iterate on
             for sim in self.sequence:
-                _call(sim.set_inputs, sim, "fmi2SetReal", t)
-                status = sim.do_step(sim.c, ct, self._c_steps[sim.name], 1)
-                if status > _ERROR:
-                    raise sim.failure("fmi2DoStep", status, t)
+                _advance(sim, sim.set_inputs, sim.do_step, sim.c, ct, self._c_steps[sim.name], t)
                 _call(sim.get_outputs, sim, "fmi2GetReal", t1)
                 self.ex.check_finite(sim, t1)
             return
