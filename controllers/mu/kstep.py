@@ -69,22 +69,22 @@ def invariant_zeros(A, B, C, D) -> np.ndarray:
     return la.eigvals(Af[:nu, :nu], Bf[:nu, :nu])
 
 
+def _require_full_rank(name: str, D: np.ndarray, rank: int, scale: float, remedy: str) -> None:
+    """Raise :class:`RankDeficientError` unless ``D`` has ``rank`` singular values above RANK_RTOL * scale."""
+    sv = np.linalg.svd(D, compute_uv=False)
+    if sv.size < rank or sv[-1] < RANK_RTOL * scale:
+        raise RankDeficientError(
+            f"{name} ({D.shape[0]}x{D.shape[1]}) is rank-deficient: smallest singular value "
+            f"{(sv[-1] if sv.size else 0):.3g} < {RANK_RTOL:g}·{scale:.3g}. {remedy}")
+
+
 def check_assumptions(P: Lti, nmeas: int, ncon: int) -> None:
     """Raise :class:`RankDeficientError` naming the violated H∞ assumption."""
     B1, B2, C1, C2, D11, D12, D21, D22 = _parts(P, nmeas, ncon)
     scale = max(1.0, float(np.linalg.norm(P.D, 2)))
-    s12 = np.linalg.svd(D12, compute_uv=False)
-    if s12.size < ncon or s12[-1] < RANK_RTOL * scale:
-        raise RankDeficientError(
-            f"D12 ({D12.shape[0]}x{D12.shape[1]}) is rank-deficient: smallest singular value "
-            f"{(s12[-1] if s12.size else 0):.3g} < {RANK_RTOL:g}·{scale:.3g}. Every control input needs a "
-            "direct path to a performance output (a proper, non-strictly-proper control weight).")
-    s21 = np.linalg.svd(D21, compute_uv=False)
-    if s21.size < nmeas or s21[-1] < RANK_RTOL * scale:
-        raise RankDeficientError(
-            f"D21 ({D21.shape[0]}x{D21.shape[1]}) is rank-deficient: smallest singular value "
-            f"{(s21[-1] if s21.size else 0):.3g} < {RANK_RTOL:g}·{scale:.3g}. Every measurement needs direct "
-            "noise (a non-zero noise weight).")
+    _require_full_rank("D12", D12, ncon, scale, "Every control input needs a direct path to a performance output "
+                                                "(a proper, non-strictly-proper control weight).")
+    _require_full_rank("D21", D21, nmeas, scale, "Every measurement needs direct noise (a non-zero noise weight).")
     for name, zs in (("(A, B2, C1, D12)", invariant_zeros(P.A, B2, C1, D12)),
                      ("(A, B1, C2, D21)", invariant_zeros(P.A, B1, C2, D21))):
         on_axis = zs[np.abs(zs.real) <= AXIS_RTOL * np.maximum(1.0, np.abs(zs))]
