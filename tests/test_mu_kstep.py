@@ -14,6 +14,7 @@ from controllers.mu.norms import hinf_norm
 
 
 def test_guard_abandons_a_call_that_overruns_and_recovers():
+    guarded("sleep", 0.0, timeout=5.0)   # the worker is up (its first call allows 10 s more for its imports)
     t = time.perf_counter()
     with pytest.raises(GuardTimeout):
         guarded("sleep", 30.0, timeout=0.5)
