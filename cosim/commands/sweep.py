@@ -5,7 +5,6 @@ then write the robustness maps and the worst-case table beside the results file.
 """
 from __future__ import annotations
 
-import math
 import sys
 from pathlib import Path
 
@@ -111,13 +110,12 @@ def run(args) -> int:
     from cosim.sweep.maps import format_worst_case, robustness_maps, worst_case, write_worst_case
     from cosim.sweep.runner import connect, plan_tasks, run_sweep
     from cosim.sweep.store import check_output
-    from cosim.sweep.tasks import Settings, check_set, scenario_case
+    from cosim.sweep.tasks import Settings, check_point_timeout, check_set, scenario_case
 
     if args.point_timeout is not None:
         if args.engine != "cosim":
             raise CosimError("--point-timeout applies to --engine cosim (the monolithic engine has no time limit)")
-        if not (math.isfinite(args.point_timeout) and args.point_timeout > 0):
-            raise CosimError(f"--point-timeout {args.point_timeout!r}: expected a positive number of seconds")
+        check_point_timeout(args.point_timeout)   # before the points are planned: fail fast
     points = _points(args)
     sets = list(dict.fromkeys(check_set(s) for s in (args.set or _default_sets())))
     scenarios = _scenarios(args.scenario)

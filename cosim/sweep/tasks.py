@@ -27,6 +27,12 @@ STATUS_OK, STATUS_FAILED, STATUS_LOST = "ok", "failed", "lost"
 """Row outcomes: computed; the point itself failed (kept, not retried); the worker was lost (retried on rerun)."""
 
 
+def check_point_timeout(seconds) -> None:
+    """Raise a one-line CosimError unless ``seconds`` is None or a positive finite number (``--point-timeout``)."""
+    if seconds is not None and not (isinstance(seconds, (int, float)) and math.isfinite(seconds) and seconds > 0):
+        raise CosimError(f"--point-timeout {seconds!r}: expected a positive number of seconds")
+
+
 @dataclass(frozen=True)
 class Settings:
     """Engine settings shared by every row of one results file (a rerun must use the same)."""
@@ -52,9 +58,7 @@ class Settings:
             raise CosimError(f"--step {self.step!r}: expected a positive number of seconds")
         if self.stop is not None and not (math.isfinite(self.stop) and self.stop > 0):
             raise CosimError(f"--stop {self.stop!r}: expected a positive number of seconds")
-        if self.point_timeout is not None and not (isinstance(self.point_timeout, (int, float))
-                                                   and math.isfinite(self.point_timeout) and self.point_timeout > 0):
-            raise CosimError(f"--point-timeout {self.point_timeout!r}: expected a positive number of seconds")
+        check_point_timeout(self.point_timeout)
 
     def as_dict(self) -> dict:
         return {"engine": self.engine, "model": self.model, "step": self.step, "stop": self.stop,

@@ -141,7 +141,7 @@ class UpfcSlave(Fmi2Slave):
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
-        self.exit_fault_defused = defuse_pythonfmu_exit_fault(kwargs.get("resources"))
+        defuse_pythonfmu_exit_fault(kwargs.get("resources"))
         self._failure: str | None = None
         self._configured = False
         self._frozen = False  # parameters are fixed once initialisation is over: no need to re-check them
