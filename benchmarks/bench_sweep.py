@@ -68,14 +68,9 @@ def bare(tasks, settings, bundle) -> float:
 
 def per_row_overhead(tasks, settings, bundle) -> tuple[float, float, float]:
     """(seconds bare, seconds through ``evaluate``, their ratio - 1): each row both ways, back to back."""
-    ev = get_evaluator(settings, bundle)
     t_bare = t_eval = 0.0
     for t in tasks:
-        case = scenario_case(t.scenario, settings)
-        start = time.perf_counter()
-        time_s, signals = ev.run(t.set, parameters(case, t.point), dict(t.point.scales), case.stop_time)
-        summarize(time_s, signals, case)
-        t_bare += time.perf_counter() - start
+        t_bare += bare([t], settings, bundle)
         start = time.perf_counter()
         row = evaluate(t, settings, bundle)
         t_eval += time.perf_counter() - start
