@@ -3,14 +3,14 @@
 A co-simulated point costs what the FMUs spend per macro step (pythonfmu: about 15 µs per FMU per step on this
 2-core machine, whatever the model), so the step sets the price of a sweep: 16 s at 1 ms is about 2 s per point
 here, at 5 ms about 0.7 s (the plant FMU still sub-steps its RK4 at 1 ms inside). Measured against 1 ms
-(Gauss-Seidel, nonlinear plant, 16 s; docs/sweep.md "Speed and the macro step"):
+(Gauss-Seidel, nonlinear plant, 16 s, 3x3 grid; ``python benchmarks/sweep_step_accuracy.py``):
 
 * ``pe2-step`` and ``pm-step`` with the ``mu`` and ``pi`` sets at 5 ms: IAE, ITAE and overshoot of Pe2, the
   peaks of Δω and ΔVdc and ITAE of Δω within 0.7 %, the same stability verdicts. The settling time moves by
   0.2 % except where the response grazes the ±2 % band, where it jumps by a period of the residual oscillation
   at any step (also between 1 ms and 2 ms);
 * the ``published`` set: its Δω and ΔVdc (about 1e-7 pu, as the printed Kpe2 hardly acts) are at the level of
-  the 5 ms coupling error: peaks off by a factor of 3.5;
+  the 5 ms coupling error: peaks off by 350-400 % (4.5-5 times the 1 ms value);
 * the ``fault`` scenarios at 5 ms: IAE of Pe2 and ITAE of Δω within 2 %, not 1 %.
 
 So the default is 5 ms, and 1 ms (the reference) as soon as the published set or a fault scenario is swept.
