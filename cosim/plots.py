@@ -22,6 +22,7 @@ from matplotlib.figure import Figure
 
 from cosim.errors import CosimError
 from cosim.metrics import get_signal
+from cosim.outputs import atomic_file
 
 PAPER_SIGNALS = ("dPe2", "dVdc", "dw")
 """Rows of Figs. 13-15: (a) power-flow deviation on line 2, (b) DC-voltage deviation, (c) speed deviation."""
@@ -140,8 +141,8 @@ def grid_figure(columns: Sequence[tuple[str, Runs]], title: str, signals: Sequen
 def save(fig: Figure, path) -> Path:
     """Write ``fig`` as PNG to ``path`` (folders created) and return the path."""
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, format="png", dpi=DPI)
+    with atomic_file(path) as tmp:
+        fig.savefig(tmp, format="png", dpi=DPI)
     return path
 
 

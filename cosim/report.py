@@ -20,6 +20,7 @@ import numpy as np
 
 from cosim import plots
 from cosim.metrics import SIGNALS, SUMMARY_KEYS, compare, get_signal
+from cosim.outputs import write_text
 from cosim.scenarios import SCENARIOS
 
 DASH = "—"
@@ -367,6 +368,4 @@ def write_report(out_dir, inputs: ReportInputs) -> Path:
     doc.heading("Definitions")
     doc.paragraph(DEFINITIONS)
 
-    path = out_dir / "report.md"
-    path.write_text(doc.text(), encoding="utf-8")
-    return path
+    return write_text(out_dir / "report.md", doc.text())

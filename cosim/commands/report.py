@@ -252,7 +252,16 @@ def default_sets() -> tuple[str, ...]:
     return tuple(s for s in DEFAULT_SETS if s in available_sets())
 
 
+REPORT_FILES = ("report.md", "*.png")
+"""What the report writes into its folder; an existing --out folder must hold nothing else (it is replaced whole)."""
+
+
 def run(args) -> int:
+    from cosim.outputs import check_output, staged_folder
+
+    out = check_output(args.out, "folder", "--out", owned=REPORT_FILES)
+    if args.engine == "cosim":
+        check_output(args.fmu_dir, "folder", "--fmu-dir")
     specs = parse_set_specs(args.set, default=default_sets())
     if args.stop is not None and not (math.isfinite(args.stop) and args.stop > 0):
         raise CosimError(f"--stop must be a positive time in s, got {args.stop:g}")
@@ -270,15 +279,16 @@ def run(args) -> int:
         run_reference = run_reference or monolithic
         paper_rows = paper_rows or plant_paper_rows
     command = "upfc-cosim report " + " ".join(sys.argv[2:]) if sys.argv[1:2] == ["report"] else "upfc-cosim report"
-    path = build_report(
-        args.out,
-        run_case,
-        sets=specs,
-        cases=grid,
-        loop_cases=[] if args.no_loops else None,
-        reference=None if args.no_reference else run_reference,
-        paper_rows=paper_rows() if paper_rows else (),
-        command=command.strip(),
-    )
-    print(path)
+    with staged_folder(out) as stage:
+        path = build_report(
+            stage,
+            run_case,
+            sets=specs,
+            cases=grid,
+            loop_cases=[] if args.no_loops else None,
+            reference=None if args.no_reference else run_reference,
+            paper_rows=paper_rows() if paper_rows else (),
+            command=command.strip(),
+        )
+    print(out / path.name)
     return 0

@@ -25,8 +25,8 @@ ALGORITHMS = ("jacobi", "gauss-seidel", "iterative")
 
 
 def add_arguments(parser) -> None:
-    parser.add_argument("--scenario", default="pe2-step", help="one of " + ", ".join(SCENARIO_NAMES))
-    parser.add_argument("--load", default="nominal", help="loading: " + ", ".join(LOADINGS))
+    parser.add_argument("--scenario", help="one of " + ", ".join(SCENARIO_NAMES) + " (default pe2-step)")
+    parser.add_argument("--load", help="loading: " + ", ".join(LOADINGS) + " (default nominal)")
     parser.add_argument("--fault-ms", type=float, help="fault duration in ms (the fault scenario's cases: "
                         "10 or 15 at nominal, 12 at heavy; default the first)")
     parser.add_argument("--set", action="append", dest="set", metavar="SPEC",
@@ -48,10 +48,26 @@ def add_arguments(parser) -> None:
     parser.add_argument("--ssp", metavar="FILE",
                         help="co-simulate this SSP file as it is (its own parameter bindings; stop time and step "
                              "from the file unless --stop / --step), writing every output to DIR/results.csv; "
-                             "--scenario, --load, --set and --model do not apply")
+                             "--scenario, --load, --fault-ms, --set, --model and --engine monolithic are refused")
+
+
+RUN_FILES = ("results.csv", "results-*.csv", "summary.json", "*.png", "*.ssp")
+"""What a run writes into its folder; an existing --out folder must hold nothing else (it is replaced whole)."""
+
+
+def check_outputs(args) -> Path:
+    """The output folders, checked before any work (:func:`cosim.outputs.check_output`); returns --out."""
+    from cosim.outputs import check_output
+
+    out = check_output(args.out, "folder", "--out", owned=RUN_FILES)
+    if args.ssp is None and args.engine == "cosim":
+        check_output(args.fmu_dir, "folder", "--fmu-dir")
+    return out
 
 
 def _case(args):
+    args.scenario = args.scenario or "pe2-step"
+    args.load = args.load or "nominal"
     chosen = cases(args.scenario, args.load)
     if args.fault_ms is not None:
         if args.scenario != "fault":
@@ -112,8 +128,14 @@ def default_specs() -> list[str]:
 
 def run_file(args) -> int:
     """``--ssp FILE``: run the file as it is; results.csv (also of a failed run, up to the failure) in --out."""
+    from cosim.outputs import staged_folder
     from cosim.runner import RunFailed, run_ssp
 
+    ignored = [opt for opt, value in (("--scenario", args.scenario), ("--load", args.load), ("--set", args.set),
+                                      ("--fault-ms", args.fault_ms), ("--model", args.model)) if value is not None]
+    if ignored:
+        raise CosimError(f"--ssp {args.ssp} runs the file as it is: {ignored[0]} does not apply (edit the file's "
+                         "parameter bindings, or run a scenario without --ssp)")
     algorithm = args.algorithm or "gauss-seidel"
     if algorithm not in ALGORITHMS:
         raise CosimError(f"--algorithm {algorithm!r}: expected one of {', '.join(ALGORITHMS)}")
@@ -123,7 +145,6 @@ def run_file(args) -> int:
         raise CosimError(f"--step {args.step}: expected a positive time in s")
     steps = _steps(args) if args.controller_step else {}
     out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
     failure = None
     started = time.perf_counter()
     try:
@@ -132,7 +153,9 @@ def run_file(args) -> int:
         failure, result = exc, exc.partial
     if failure is not None and not len(result.time):
         raise CosimError(str(failure))  # refused before the first sample: nothing to write, nothing overwritten
-    path = _write_results(result.time, result.signals, out / "results.csv")
+    with staged_folder(out) as stage:
+        _write_results(result.time, result.signals, stage / "results.csv")
+    path = out / "results.csv"
     if failure is not None:
         raise CosimError(f"{failure} (results up to the failure, t = {result.time[-1]:g} s, are in {path})")
     _say(f"{args.ssp}: {algorithm}, {len(result.time) - 1} steps to t = {result.time[-1]:g} s in "
@@ -142,10 +165,26 @@ def run_file(args) -> int:
 
 
 def run(args) -> int:
-    from cosim.metrics import summarize, summary_document
-
+    out = check_outputs(args)
     if args.ssp is not None:
         return run_file(args)
+    from cosim.outputs import staged_folder
+
+    with staged_folder(out) as stage:
+        failure, per_set, walls = _run_cases(args, stage)
+    if failure is not None:
+        spec, exc, written = failure
+        where = f"results up to the failure are in {out}" if written else f"no results for it in {out}"
+        raise CosimError(f"set {spec.label}: {exc} ({where})")
+    _print_table(_case(args), per_set, walls, out)
+    return 0
+
+
+def _run_cases(args, out: Path):
+    """Every set's run, written into the folder ``out``; returns (failure or None, summaries, wall times).
+    A failure is (spec, error, whether its partial results were written)."""
+    from cosim.metrics import summarize, summary_document
+
     if args.step is None:
         args.step = 1e-3
     case = _case(args)
@@ -155,8 +194,6 @@ def run(args) -> int:
     algorithm = args.algorithm or "gauss-seidel"
     if algorithm not in ALGORITHMS:
         raise CosimError(f"--algorithm {algorithm!r}: expected one of {', '.join(ALGORITHMS)}")
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
     say = _say
     runs, per_set, walls = {}, {}, {}
     runner = None
@@ -220,10 +257,8 @@ def run(args) -> int:
         plot_case(runs, out / f"{case.label.replace('@', '_')}.png", case)
     if failure is not None:
         spec, exc = failure
-        where = f"results up to the failure are in {out}" if spec.label in runs else f"no results for it in {out}"
-        raise CosimError(f"set {spec.label}: {exc} ({where})")
-    _print_table(case, per_set, walls, out)
-    return 0
+        return (spec, exc, spec.label in runs), per_set, walls
+    return None, per_set, walls
 
 
 @dataclass
