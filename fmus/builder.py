@@ -21,6 +21,8 @@ import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from cosim.outputs import atomic_file, write_text
+
 from . import components as comp
 from .ssp import DEFAULT_SCENARIO, SspScenario, system_structure, write_ssp
 
@@ -77,11 +79,10 @@ def _build_fmu(component: comp.Component, out_dir: Path) -> Path:
         try:
             script, files = _stage(component, Path(tmp))
             dest = out_dir / f"{component.name}.fmu"
-            partial = out_dir / f"{component.name}.partial.fmu"  # never leave a half-written FMU under its name
-            FmuBuilder.build_FMU(script, dest=partial, project_files=files, canGetAndSetFMUstate=True,
-                                 canSerializeFMUstate=True)
-            _add_documentation(partial)
-            partial.replace(dest)
+            with atomic_file(dest) as partial:  # never leave a half-written FMU under its name
+                FmuBuilder.build_FMU(script, dest=partial, project_files=files, canGetAndSetFMUstate=True,
+                                     canSerializeFMUstate=True)
+                _add_documentation(partial)
             return dest
         finally:
             sys.path[:] = saved_path
@@ -171,11 +172,12 @@ def build(out_dir: Path | str, sets=None, force: bool = False, scenario: SspScen
             result.skipped.append(ssp.name)
         else:
             say(f"writing {ssp.name}")
-            write_ssp(ssp, set_name, out_dir, scenario)
+            with atomic_file(ssp) as partial:
+                write_ssp(partial, set_name, out_dir, scenario)
             manifest[f"ssp:{set_name}"] = fp
             result.built.append(ssp.name)
         result.ssp[set_name] = ssp
-    (out_dir / MANIFEST).write_text(json.dumps(manifest, indent=1, sort_keys=True))
+    write_text(out_dir / MANIFEST, json.dumps(manifest, indent=1, sort_keys=True))
     return result
 
 

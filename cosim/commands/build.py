@@ -18,10 +18,14 @@ def add_arguments(parser) -> None:
 
 
 def run(args) -> int:
+    from cosim.outputs import check_output, created_folders
+
+    check_output(args.out, "folder", "--out")
     from fmus.builder import build
 
     log = None if args.quiet else (lambda msg: print(f"  {msg}", flush=True))
-    result = build(args.out, sets=args.sets, force=args.force, log=log)
+    with created_folders(args.out):       # a failed build leaves no empty folder behind
+        result = build(args.out, sets=args.sets, force=args.force, log=log)
     print(f"{len(result.fmus)} FMUs and {len(result.ssp)} SSP files in {result.out_dir} "
           f"({len(result.built)} written, {len(result.skipped)} up to date): "
           + ", ".join(sorted(p.name for p in [*result.fmus.values(), *result.ssp.values()])))

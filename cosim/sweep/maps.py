@@ -19,6 +19,8 @@ from collections import defaultdict
 from pathlib import Path
 from typing import Iterable, Sequence
 
+from cosim.outputs import atomic_file
+
 
 MAP_ROWS = (
     ("ITAE_Pe2", "ITAE of Pe2 (pu s$^2$)", "max"),
@@ -132,7 +134,8 @@ def robustness_maps(rows: Sequence[dict], out_stem: str | Path, sets: Sequence[s
                     ax.set_ylabel(f"Q (pu)\n{title.split(' (')[0]}")
         fig.suptitle(f"Robustness over the P-Q plane: {scenario}")
         path = out_stem.with_name(f"{out_stem.name}-maps-{scenario}.png")
-        fig.savefig(path, dpi=110)
+        with atomic_file(path) as tmp:
+            fig.savefig(tmp, dpi=110)
         plt.close(fig)
         written.append(path)
     return written
@@ -167,7 +170,7 @@ def worst_case(rows: Sequence[dict]) -> list[dict]:
 
 def write_worst_case(table: Sequence[dict], path: str | Path) -> Path:
     path = Path(path)
-    with open(path, "w", newline="", encoding="utf-8") as fh:
+    with atomic_file(path) as tmp, open(tmp, "w", newline="", encoding="utf-8") as fh:
         w = csv.DictWriter(fh, fieldnames=WORST_COLUMNS, lineterminator="\n")
         w.writeheader()
         for entry in table:

@@ -28,6 +28,7 @@ from pathlib import Path
 from typing import Iterable, Mapping
 
 from cosim.errors import CosimError
+from cosim.outputs import atomic_file
 from cosim.metrics import SUMMARY_KEYS
 from cosim.sweep.grid import SPREAD_PARAMETERS
 from cosim.sweep.tasks import STATUS_FAILED, STATUS_OK
@@ -376,13 +377,11 @@ def _csv_line(fields) -> str:
 
 
 def _write_csv(path: Path, rows, settings) -> None:
-    tmp = path.with_name(path.name + ".tmp")
-    with open(tmp, "w", encoding="utf-8", newline="") as fh:
+    with atomic_file(path) as tmp, open(tmp, "w", encoding="utf-8", newline="") as fh:
         fh.write(f"# {FORMAT_TAG} {json.dumps(_metadata(settings))}\n")
         fh.write(_csv_line(COLUMNS))
         for row in rows:
             fh.write(_csv_line(_to_text(c, row[c]) for c in COLUMNS))
-    os.replace(tmp, path)
 
 
 def _schema(settings):
@@ -400,6 +399,5 @@ def _write_parquet(path: Path, rows, settings) -> None:
     import pyarrow.parquet as pq
 
     table = pa.Table.from_pylist(list(rows), schema=_schema(settings))
-    tmp = path.with_name(path.name + ".tmp")
-    pq.write_table(table, tmp)
-    os.replace(tmp, path)
+    with atomic_file(path) as tmp:
+        pq.write_table(table, tmp)
