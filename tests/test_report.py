@@ -229,7 +229,7 @@ def test_command_mistakes_are_cosim_errors():
     # the CLI turns CosimError into one line on stderr and exit code 2
     with pytest.raises(CosimError, match="unknown controller set 'pid'"):
         command.run(parse(["--set", "pid"]))
-    with pytest.raises(CosimError, match="--stop must be a positive time"):
+    with pytest.raises(CosimError, match="--stop -1"):
         command.run(parse(["--stop", "-1"]))
     with pytest.raises(CosimError, match="at least one set"):
         command.build_report("x", SyntheticPlant(), sets=[], cases=cases())

@@ -24,19 +24,20 @@ def add_arguments(parser) -> None:
     parser.add_argument("--Vt", type=float, default=None, help="design-point terminal voltage (pu, default 1.032)")
     parser.add_argument("--max-iter", type=int, default=12, help="D-K iterations per loop at most (default 12)")
     parser.add_argument("--tune-seconds", type=float, default=120.0,
-                        help="safety time limit of the fixed-order tuning of a reduced controller (0 disables tuning)")
+                        help="safety time limit in s of the fixed-order tuning of a reduced controller (0 disables tuning)")
     parser.add_argument("--robustness", action="store_true",
                         help="also tabulate mu of each loop at every loading and corner, other loop open/closed")
     parser.add_argument("--quiet", action="store_true", help="print only the summary")
 
 
 def run(args) -> int:
+    from cosim.commands.options import check_numbers
+    from cosim.outputs import atomic_file, check_output
+
+    check_output(args.out, "file", "--out")      # before the imports and the minutes of D-K iteration
+    check_numbers(args, finite=("P", "Q"), positive=("Vt",), count=("max_iter",), non_negative=("tune_seconds",))
     from controllers.mu import design as mu_design
     from controllers.mu.errors import SynthesisError
-    from plant.errors import UserInputError
-
-    if args.max_iter < 1:
-        raise UserInputError(f"--max-iter {args.max_iter}: expected at least 1")
     point = dict(mu_design.DESIGN_POINT)
     for key in ("P", "Q", "Vt"):
         if getattr(args, key) is not None:
@@ -51,9 +52,11 @@ def run(args) -> int:
     except SynthesisError as exc:
         raise CosimError(f"synthesis failed: {exc}") from None
     try:
-        path = mu_design.write(result, args.out)
+        with atomic_file(args.out) as tmp:
+            mu_design.write(result, tmp)
     except OSError as exc:
         raise CosimError(f"cannot write {args.out}: {exc}") from None
+    path = Path(args.out)
     print(f"\n{'loop':6s} {'full order':>10s} {'mu full':>9s} {'order':>6s} {'mu reduced':>11s} {'paper mu':>9s}  reduction")
     for loop in loops:
         d = result.loops[loop]

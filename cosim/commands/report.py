@@ -19,20 +19,21 @@ from __future__ import annotations
 
 import importlib
 import importlib.util
-import math
 import sys
 import time
 from pathlib import Path
-from typing import Callable, Mapping, Sequence
+from typing import TYPE_CHECKING, Callable, Mapping, Sequence
 
 import numpy as np
 
 from cosim.errors import CosimError
 from cosim.metrics import summarize
 from cosim.progress import Progress, format_duration
-from cosim.report import LoopRecord, PaperRow, ReportInputs, RunRecord, write_report
 from cosim.scenarios import SCENARIO_NAMES, SCENARIOS, Case, cases, get_case
 from cosim.setspec import SETS, SLOTS, SetSpec, parse_set_specs
+
+if TYPE_CHECKING:   # cosim.report loads matplotlib (0.5 s): imported where used, after --out is checked
+    from cosim.report import PaperRow, RunRecord
 
 RunCase = Callable[[Case, SetSpec], tuple]
 
@@ -109,6 +110,8 @@ class _Runs:
         self.done: dict[tuple[Case, SetSpec], RunRecord] = {}
 
     def get(self, case: Case, spec: SetSpec, reference: RunCase | None = None) -> RunRecord:
+        from cosim.report import RunRecord
+
         key = (case, spec)
         if key not in self.done:
             with self.progress.item(f"{case.label}, set {spec.label}"):
@@ -144,6 +147,8 @@ def build_report(
     given as one plain name (not for slot mixes). The progress line goes to ``progress_stream`` (stderr by default)
     unless a ``progress`` is given.
     """
+    from cosim.report import LoopRecord, ReportInputs, write_report
+
     started = time.perf_counter()
     sets, cases = list(sets), list(cases)
     if not sets or not cases:
@@ -208,6 +213,7 @@ def plant_paper_rows() -> list[PaperRow]:
 
     from controllers.definitions import controller_set
     from cosim.monolithic import _controllers, closed_loop_matrices, plant_setup
+    from cosim.report import PaperRow
     from plant import PlantParams, operating_point
     from plant.linear import electromechanical_mode
 
@@ -257,16 +263,14 @@ REPORT_FILES = ("report.md", "*.png")
 
 
 def run(args) -> int:
+    from cosim.commands.options import check_numbers
     from cosim.outputs import check_output, staged_folder
 
     out = check_output(args.out, "folder", "--out", owned=REPORT_FILES)
     if args.engine == "cosim":
         check_output(args.fmu_dir, "folder", "--fmu-dir")
+    check_numbers(args, positive=("step", "stop"))
     specs = parse_set_specs(args.set, default=default_sets())
-    if args.stop is not None and not (math.isfinite(args.stop) and args.stop > 0):
-        raise CosimError(f"--stop must be a positive time in s, got {args.stop:g}")
-    if not (math.isfinite(args.step) and args.step > 0):
-        raise CosimError(f"--step must be a positive time in s, got {args.step:g}")
     grid = report_grid(args.quick, args.stop, args.model)
 
     def monolithic(case, spec):

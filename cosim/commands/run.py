@@ -165,7 +165,10 @@ def run_file(args) -> int:
 
 
 def run(args) -> int:
+    from cosim.commands.options import check_numbers
+
     out = check_outputs(args)
+    check_numbers(args, positive=("step", "stop", "fault_ms"))
     if args.ssp is not None:
         return run_file(args)
     from cosim.outputs import staged_folder

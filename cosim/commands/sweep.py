@@ -106,6 +106,18 @@ def _default_sets():
 
 
 def run(args) -> int:
+    from cosim.commands.options import check_numbers
+    from cosim.outputs import check_output, created_folders
+
+    check_output(args.out, "file", "--out")
+    if args.engine == "cosim":
+        check_output(args.fmus, "folder", "--fmus")
+    check_numbers(args, positive=("step", "stop", "Vt"), non_negative=("seed",))
+    with created_folders(Path(args.out).parent):     # a sweep that fails before its first row leaves no folder
+        return _sweep(args)
+
+
+def _sweep(args) -> int:
     from cosim.sweep.engines import check_engine_available, prepare_bundle
     from cosim.sweep.maps import format_worst_case, robustness_maps, worst_case, write_worst_case
     from cosim.sweep.runner import connect, plan_tasks, run_sweep
