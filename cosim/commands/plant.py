@@ -1,8 +1,14 @@
-"""``upfc-cosim plant``: operating point, Heffron-Phillips constants, A/B/C/D and modes of the plant."""
+"""``upfc-cosim plant``: operating point, Heffron-Phillips constants, A/B/C/D and modes of the plant.
+
+The model is documented in ``docs/model.md``. An operating point whose linearisation has an eigenvalue with
+positive real part (e.g. P < 0, the machine motoring) is printed with a warning line on stderr naming it, not
+refused: the linear analysis of such a point is valid and its unstable mode is the answer.
+"""
 from __future__ import annotations
 
 import json
 import math
+import sys
 
 import numpy as np
 
@@ -23,7 +29,7 @@ def add_arguments(parser) -> None:
 
 def add_plant_options(parser) -> None:
     """The assumption options A1-A9 as flags, shared by every command that builds a plant."""
-    g = parser.add_argument_group("plant conventions (shared/spec/model.md §8)")
+    g = parser.add_argument_group("plant conventions (docs/model.md §8)")
     g.add_argument("--topology", default="terminal", help="A1: " + " | ".join(TOPOLOGIES))
     g.add_argument("--series", default="rise", help="A3: series source " + " | ".join(SERIES_CONVENTIONS))
     g.add_argument("--angle-reference", default="infinite-bus", help="A4: " + " | ".join(ANGLE_REFERENCES))
@@ -60,6 +66,18 @@ def plant_report(params: PlantParams, load: str, P=None, Q=None, Vt=None) -> dic
     }
 
 
+def warnings(report: dict, P: float) -> list[str]:
+    """The warning line for a point whose linearisation has eigenvalues with positive real part (1/s), saying
+    why when P (pu) < 0: the machine is motoring. Empty for a stable point."""
+    unstable = [(re_, im) for re_, im in report["eigenvalues"] if re_ > 0]
+    if not unstable:
+        return []
+    eigs = ", ".join(f"{re_:.5g}{im:+.5g}j" for re_, im in unstable)
+    why = (f"P = {P:g} pu < 0 is motoring (the machine absorbs active power), outside the study's generating "
+           "region; " if P < 0 else "")
+    return [f"warning: {why}the linearised plant is unstable at this point (eigenvalue {eigs} 1/s)"]
+
+
 def _table(report: dict, title: str) -> str:
     op = report["operating_point"]
     lines = [title, "", "Operating point"]
@@ -91,8 +109,13 @@ def _table(report: dict, title: str) -> str:
 
 
 def run(args) -> int:
+    from cosim.commands.options import check_numbers
+
+    check_numbers(args, finite=("P", "Q"), positive=("Vt",))   # x_tl, x_BV, f0: PlantParams checks them
     params = params_from_args(args)
     report = plant_report(params, args.load, args.P, args.Q, args.Vt)
+    for line in warnings(report, args.P if args.P is not None else LOADINGS[args.load].P):
+        print(f"upfc-cosim plant: {line}", file=sys.stderr)
     if args.json:
         print(json.dumps(report, indent=1))
     else:

@@ -142,6 +142,8 @@ def evaluate(task: Task, settings: Settings, bundle=None) -> dict:
     start = time.perf_counter()
     try:
         case = scenario_case(task.scenario, settings)
+        if settings.engine == "cosim":     # the monolithic engine solves the operating point itself
+            check_steady_state(task.point)
         evaluator = get_evaluator(settings, bundle)
         time_s, signals = evaluator.run(task.set, parameters(case, task.point), dict(task.point.scales),
                                         case.stop_time)
@@ -153,6 +155,16 @@ def evaluate(task: Task, settings: Settings, bundle=None) -> dict:
     row["elapsed_s"] = time.perf_counter() - start
     row["worker"] = worker_name()
     return row
+
+
+def check_steady_state(point: Point) -> None:
+    """Raise the plant's one-line error ("no steady state") for a point the network cannot carry, the check of
+    ``upfc-cosim plant``, before an FMU turns that point into NaN outputs at t = 0 s."""
+    from plant import PlantParams, operating_point
+
+    nominal = PlantParams()
+    changed = {k: getattr(nominal, k) * float(v) for k, v in dict(point.scales).items() if float(v) != 1.0}
+    operating_point(nominal.with_options(**changed) if changed else nominal, P=point.P, Q=point.Q, Vt=point.Vt)
 
 
 def evaluate_batch(tasks, settings: Settings, bundle=None) -> list[dict]:
