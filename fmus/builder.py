@@ -172,8 +172,7 @@ def build(out_dir: Path | str, sets=None, force: bool = False, scenario: SspScen
             result.skipped.append(ssp.name)
         else:
             say(f"writing {ssp.name}")
-            with atomic_file(ssp) as partial:
-                write_ssp(partial, set_name, out_dir, scenario)
+            write_ssp(ssp, set_name, out_dir, scenario)      # atomic: see fmus.ssp.write_ssp
             manifest[f"ssp:{set_name}"] = fp
             result.built.append(ssp.name)
         result.ssp[set_name] = ssp

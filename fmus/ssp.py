@@ -164,12 +164,12 @@ def write_ssp(path: Path | str, set_name: str | dict, fmu_dir: Path | str,
               scenario: SspScenario = DEFAULT_SCENARIO) -> Path:
     """Write ``path`` (a .ssp archive) with the SystemStructure.ssd of a set (or of a slot filling, see
     :func:`system_structure`) and its FMUs from ``fmu_dir``."""
+    from cosim.outputs import atomic_file
+
     path, fmu_dir = Path(path), Path(fmu_dir)
-    tmp = path.with_suffix(".ssp.tmp")
     slot_fmus = set_fmu_names(set_name) if isinstance(set_name, str) else dict(set_name)
-    with zipfile.ZipFile(tmp, "w", compression=zipfile.ZIP_DEFLATED) as zf:
+    with atomic_file(path) as tmp, zipfile.ZipFile(tmp, "w", compression=zipfile.ZIP_DEFLATED) as zf:
         zf.writestr("SystemStructure.ssd", system_structure(slot_fmus, scenario))
         for fmu in sorted({f for f in slot_fmus.values() if f is not None}):
             zf.write(fmu_dir / f"{fmu}.fmu", f"resources/{fmu}.fmu")
-    tmp.replace(path)
     return path

@@ -1,0 +1,223 @@
+"""Outputs are never half-written and output paths are checked first; bad numeric options are refused (issue 12,
+items 3, 4 and 9). Everything about a command goes through the installed ``upfc-cosim`` in a subprocess and reads
+exit codes, files and JSON, not message wording."""
+from __future__ import annotations
+
+import csv
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from cosim.outputs import atomic_file, staged_folder
+
+UPFC = str(Path(sys.executable).with_name("upfc-cosim"))
+ROOT = Path(__file__).resolve().parents[1]
+
+# a short monolithic run: about 1 s of solving, its four files (two CSVs, summary.json, PNG) in about 3 s
+QUICK_RUN = ["run", "--engine", "monolithic", "--model", "linear", "--stop", "2"]
+
+
+def cli(*args, cwd, timeout=120):
+    return subprocess.run([UPFC, *map(str, args)], cwd=cwd, capture_output=True, text=True, timeout=timeout)
+
+
+def one_line_error(proc):
+    lines = proc.stderr.strip().splitlines()
+    assert proc.returncode == 2, proc.stderr
+    assert len(lines) == 1 and "Traceback" not in proc.stderr, proc.stderr
+    return lines[0]
+
+
+def tree(folder: Path) -> dict:
+    """Every file under ``folder`` (hidden ones included) with its bytes."""
+    return {str(p.relative_to(folder)): p.read_bytes() for p in sorted(folder.rglob("*")) if p.is_file()}
+
+
+def entries(folder: Path) -> set:
+    return {str(p.relative_to(folder)) for p in folder.rglob("*")}
+
+
+# ---- item 4: output paths checked before any work -------------------------------------------------------------------
+
+FOLDER_OUTPUTS = [("run", "--out"), ("run", "--fmu-dir"), ("report", "--out"), ("report", "--fmu-dir"),
+                  ("build", "--out"), ("sweep", "--fmus")]
+FILE_OUTPUTS = [("design", "--out"), ("sweep", "--out")]
+
+
+def _bad_paths(tmp_path: Path, kind: str) -> list[Path]:
+    a_file = tmp_path / "a-file"
+    a_file.write_text("not a folder")
+    (tmp_path / "a-folder").mkdir()
+    wrong = tmp_path / ("a-file" if kind == "folder" else "a-folder")
+    return [Path("/proc/upfc-x"), a_file / "below", wrong]
+
+
+@pytest.mark.parametrize("command,option", FOLDER_OUTPUTS + FILE_OUTPUTS)
+def test_an_unusable_output_path_is_one_line_exit_2_and_nothing_is_done(tmp_path, command, option):
+    kind = "file" if (command, option) in FILE_OUTPUTS else "folder"
+    fmus = tmp_path / "fmus"          # where the command would build FMUs if it started working
+    for bad in _bad_paths(tmp_path, kind):
+        before = tree(tmp_path)
+        extra = [] if option == "--fmu-dir" or option == "--fmus" or command in ("design", "build") else (
+            ["--fmus" if command == "sweep" else "--fmu-dir", fmus])
+        proc = cli(command, option, bad, *extra, cwd=tmp_path)
+        one_line_error(proc)
+        assert tree(tmp_path) == before         # no FMU built, no folder, no probe or temporary file left
+        assert not fmus.exists()
+
+
+# ---- item 3: a re-run never destroys the previous complete run ------------------------------------------------------
+
+def test_a_rerun_killed_mid_write_leaves_the_earlier_run_intact(tmp_path):
+    out = tmp_path / "runs" / "latest"
+    first = cli(*QUICK_RUN, "--out", out, cwd=tmp_path)
+    assert first.returncode == 0, first.stderr
+    complete = tree(out)
+    assert {"results-mu.csv", "results-pi.csv", "summary.json"} <= set(complete)
+
+    # a different run into the same folder (one set, so other file names), killed as soon as a new file appears
+    # anywhere beside or inside it (its first output, being written): SIGKILL, no clean-up of any kind
+    files_before = {p for p in out.parent.rglob("*") if p.is_file()}
+    proc = subprocess.Popen([UPFC, *QUICK_RUN, "--set", "pi", "--stop", "3", "--out", str(out)], cwd=tmp_path,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    deadline = time.monotonic() + 60
+    written = set()
+    while time.monotonic() < deadline and proc.poll() is None and not written:
+        written = {p for p in out.parent.rglob("*") if p.is_file()} - files_before
+        time.sleep(0.002)
+    assert written and proc.poll() is None, "the re-run wrote nothing before it ended"
+    proc.send_signal(signal.SIGKILL)
+    proc.wait(timeout=10)
+    assert proc.returncode == -signal.SIGKILL
+
+    assert tree(out) == complete                # same files, same bytes: the earlier complete run
+    # the next run clears what the killed one left and holds exactly the new run
+    again = cli(*QUICK_RUN, "--set", "pi", "--out", out, cwd=tmp_path)
+    assert again.returncode == 0, again.stderr
+    assert sorted(p.name for p in out.parent.iterdir()) == ["latest"]
+    assert {"results.csv", "summary.json"} <= set(tree(out)) and "results-mu.csv" not in tree(out)
+    summary = json.loads((out / "summary.json").read_text())
+    assert "pi" in summary and "mu" not in summary         # the new run's summary, not a mix of the two
+
+
+@pytest.mark.parametrize("error", [KeyboardInterrupt, RuntimeError])
+def test_an_exception_while_writing_leaves_no_partial_file_or_folder(tmp_path, error):
+    out = tmp_path / "run"
+    with staged_folder(out) as stage:
+        (stage / "results.csv").write_text("old\n")
+    target = tmp_path / "design.json"
+    target.write_text("old design")
+    before = tree(tmp_path)
+    with pytest.raises(error):
+        with staged_folder(out) as stage:
+            (stage / "results.csv").write_text("new, half")
+            raise error()
+    with pytest.raises(error):
+        with atomic_file(target) as tmp:
+            tmp.write_text("new, ha")
+            raise error()
+    with pytest.raises(error):
+        with atomic_file(tmp_path / "new" / "deeper" / "x.png") as tmp:
+            tmp.write_bytes(b"\x89PNG")
+            raise error()
+    assert tree(tmp_path) == before and entries(tmp_path) == {"run", "run/results.csv", "design.json"}
+
+
+def test_a_run_folder_holding_other_files_is_refused_not_replaced(tmp_path):
+    mine = tmp_path / "notes.txt"
+    mine.write_text("keep me")
+    proc = cli(*QUICK_RUN, "--out", tmp_path, cwd=tmp_path)
+    one_line_error(proc)
+    assert tree(tmp_path) == {"notes.txt": b"keep me"}
+
+
+# ---- item 9: the smaller ones ---------------------------------------------------------------------------------------
+
+@pytest.mark.parametrize("args", [
+    ["plant", "--Vt", "0"], ["plant", "--P", "nan"], ["plant", "--Q", "inf"],
+    ["run", "--step", "0"], ["run", "--stop", "-1"], ["run", "--stop", "inf"],
+    ["run", "--scenario", "fault", "--fault-ms", "nan"],
+    ["report", "--step", "-0.001"], ["report", "--stop", "0"],
+    ["sweep", "--step", "nan"], ["sweep", "--stop", "-1"], ["sweep", "--seed", "-1"], ["sweep", "--Vt", "inf"],
+    ["sweep", "--samples", "0"], ["sweep", "--workers", "0"], ["sweep", "--point-timeout", "-5"],
+    ["design", "--tune-seconds", "-1"], ["design", "--tune-seconds", "nan"], ["design", "--max-iter", "0"],
+    ["design", "--P", "inf"], ["design", "--Vt", "-1"],
+])
+def test_a_non_positive_or_non_finite_number_is_refused_before_any_work(tmp_path, args):
+    out = {"plant": [], "design": ["--out", tmp_path / "o.json"], "sweep": ["--out", tmp_path / "o.csv"]}.get(
+        args[0], ["--out", tmp_path / "o"])
+    one_line_error(cli(*args, *out, cwd=tmp_path))
+    assert entries(tmp_path) == set()
+
+
+def test_design_refuses_a_negative_tuning_time_and_writes_nothing(tmp_path):
+    out = tmp_path / "d" / "mu.json"
+    one_line_error(cli("design", "--tune-seconds", "-1", "--out", out, cwd=tmp_path))
+    assert not out.parent.exists()
+
+
+def test_plant_warns_at_a_motoring_point_with_its_unstable_eigenvalue(tmp_path):
+    motoring = cli("plant", "--P", "-1", "--json", cwd=tmp_path)
+    assert motoring.returncode == 0, motoring.stderr
+    eig = json.loads(motoring.stdout)["eigenvalues"]
+    unstable = [re_ for re_, _ in eig if re_ > 0]
+    assert len(unstable) == 1                                    # a real eigenvalue, about +0.049 1/s
+    assert len(motoring.stderr.strip().splitlines()) == 1        # one warning line, stdout still pure JSON
+    assert f"{unstable[0]:.5g}" in motoring.stderr               # it names that eigenvalue
+    generating = cli("plant", "--P", "0.5", "--json", cwd=tmp_path)
+    assert generating.returncode == 0 and generating.stderr == ""
+    assert all(re_ < 0 for re_, _ in json.loads(generating.stdout)["eigenvalues"])
+
+
+def test_sweep_over_a_loading_without_steady_state_stores_the_plants_verdict(built_fmus, tmp_path):
+    from plant import operating_point
+    from plant.errors import UserInputError
+
+    with pytest.raises(UserInputError) as verdict:
+        operating_point(P=3.0, Q=0.2, Vt=1.032)
+    out = tmp_path / "s.csv"
+    proc = cli("sweep", "--serial", "--grid", "1x1", "--P", "3:3", "--Q", "0.2:0.2", "--set", "pi", "--stop",
+               "1.5", "--fmus", built_fmus, "--out", out, "--no-progress", "--no-maps", cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    with open(out, newline="") as fh:
+        rows = list(csv.DictReader(line for line in fh if not line.startswith("#")))
+    assert len(rows) == 1 and rows[0]["status"] == "failed"
+    assert rows[0]["error"] == str(verdict.value)       # the plant's own check, not a NaN out of the FMU
+
+
+@pytest.mark.parametrize("extra", [["--set", "pi"], ["--scenario", "pm-step"], ["--load", "heavy"],
+                                   ["--model", "linear"]])
+def test_run_ssp_refuses_what_it_would_ignore(built_fmus, tmp_path, extra):
+    out = tmp_path / "out"
+    one_line_error(cli("run", "--ssp", built_fmus / "pi.ssp", *extra, "--out", out, cwd=tmp_path))
+    assert not out.exists()
+
+
+@pytest.mark.parametrize("args", [
+    [*QUICK_RUN, "--scenario", "blackout"],                 # refused after the output check
+    ["sweep", "--engine", "monolithic", "--set", "nope"],
+    ["build", "--set", "nope"],
+    ["run", "--ssp", "missing.ssp"],                        # used to create --out, then fail
+])
+def test_a_failing_command_leaves_no_output_folder(tmp_path, args):
+    out = tmp_path / "new" / "deeper" / ("s.csv" if args[0] == "sweep" else "out")
+    proc = cli(*args, "--out", out, cwd=tmp_path)
+    assert proc.returncode == 2, proc.stderr
+    assert entries(tmp_path) == set()
+
+
+def test_the_model_documentation_is_in_the_repository():
+    model = ROOT / "docs" / "model.md"
+    assert model.is_file()
+    help_text = subprocess.run([UPFC, "plant", "--help"], capture_output=True, text=True).stdout
+    for text in (help_text, (ROOT / "README.md").read_text(encoding="utf-8")):
+        assert "shared/spec" not in text and "docs/model.md" in text
+    # the assumption register plant --help points to (§8) is there, with the assumptions A1-A11 of plant/params.py
+    register = model.read_text(encoding="utf-8").split("## 8.")[1]
+    assert all(f"| A{i} |" in register for i in range(1, 12))
