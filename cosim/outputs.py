@@ -13,7 +13,10 @@ One concept, three tools, used by every command that writes:
 On any exception, KeyboardInterrupt included, the temporary file or folder is removed and the previous output is
 left as it was; folders created for the output are removed again. A process killed outright (SIGKILL) cannot clean
 up: the next :func:`staged_folder` on the same name removes such leftovers of dead processes (and puts back an old
-folder a kill caught mid-swap).
+folder a kill caught mid-swap); the next :func:`atomic_file` on a name removes its dead temporaries.
+
+A caller that stops a run early (an interrupt turned into exit 130) must leave the ``with`` block by an exception,
+or the incomplete run is swapped in as if complete.
 """
 from __future__ import annotations
 
@@ -130,6 +133,7 @@ def atomic_file(path) -> Iterator[Path]:
     (atomic on POSIX); on any exception it is removed and ``path`` keeps its old content."""
     path = Path(path)
     with created_folders(path.parent):
+        clean_leftovers(path, ("tmp",))
         tmp = temporary_name(path)
         try:
             yield tmp
@@ -174,13 +178,13 @@ def _alive(pid: int) -> bool:
     return True
 
 
-def clean_leftovers(path: Path) -> None:
+def clean_leftovers(path: Path, kinds: Sequence[str] = ("old", "new", "tmp")) -> None:
     """Remove temporary siblings of ``path`` left by processes that were killed; if a kill came between the two
     renames of a swap (``path`` missing, its old version set aside), put the old version back."""
     path = Path(path)
     if not path.parent.is_dir():
         return
-    for kind in ("old", "new"):
+    for kind in kinds:
         for entry in sorted(path.parent.glob(f".{path.name}.{kind}-*")):
             pid = _pid_of(entry.name)
             if pid is None or pid == os.getpid() or _alive(pid):
@@ -201,7 +205,7 @@ def staged_folder(path) -> Iterator[Path]:
     """
     path = Path(path)
     with created_folders(path.parent):
-        clean_leftovers(path)
+        clean_leftovers(path, ("old", "new"))
         tmp = temporary_name(path, "new")
         tmp = tmp.with_suffix("") if path.suffix else tmp
         tmp.mkdir()

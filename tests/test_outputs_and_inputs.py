@@ -221,3 +221,39 @@ def test_the_model_documentation_is_in_the_repository():
     # the assumption register plant --help points to (§8) is there, with the assumptions A1-A11 of plant/params.py
     register = model.read_text(encoding="utf-8").split("## 8.")[1]
     assert all(f"| A{i} |" in register for i in range(1, 12))
+
+
+def test_temporaries_of_a_killed_process_are_removed_by_the_next_write(tmp_path):
+    dead = subprocess.Popen([sys.executable, "-c", "pass"])
+    dead.wait()                                  # a pid that no longer runs
+    leftovers = [tmp_path / f".mu.json.tmp-{dead.pid}-0.json", tmp_path / f".latest.new-{dead.pid}-1"]
+    leftovers[0].write_text("half a des")
+    leftovers[1].mkdir()
+    (leftovers[1] / "results.csv").write_text("time,a\n0.0,")
+    with atomic_file(tmp_path / "mu.json") as tmp:
+        tmp.write_text("{}")
+    with staged_folder(tmp_path / "latest") as stage:
+        (stage / "summary.json").write_text("{}")
+    assert entries(tmp_path) == {"mu.json", "latest", "latest/summary.json"}
+
+
+def test_an_interrupt_between_the_two_renames_of_a_swap_puts_the_old_run_back(tmp_path, monkeypatch):
+    import cosim.outputs as outputs
+
+    out = tmp_path / "latest"
+    with staged_folder(out) as stage:
+        (stage / "results.csv").write_text("old run\n")
+    real, calls = os.replace, []
+
+    def replace(src, dst):            # the second rename (new folder in) is interrupted
+        calls.append(dst)
+        if len(calls) == 2:
+            raise KeyboardInterrupt
+        real(src, dst)
+
+    monkeypatch.setattr(outputs.os, "replace", replace)
+    with pytest.raises(KeyboardInterrupt):
+        with staged_folder(out) as stage:
+            (stage / "results.csv").write_text("new run\n")
+    assert calls[1:] == [out, out]     # new in: interrupted; then the old folder back in
+    assert tree(tmp_path) == {"latest/results.csv": b"old run\n"}
