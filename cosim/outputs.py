@@ -35,13 +35,16 @@ _counter = itertools.count()
 
 # ---- checks --------------------------------------------------------------------------------------------------------
 
-def check_output(path, kind: str, option: str = "--out", owned: Sequence[str] | None = None) -> Path:
+def check_output(path, kind: str, option: str = "--out", owned: Sequence[str] | None = None,
+                 cache: bool = False) -> Path:
     """Check that ``path`` can receive a ``kind`` ("file" or "folder") output; return it as a Path.
 
     Refused (one line: option, path, what was expected): an existing entry of the other kind, an ancestor that is
     a file, a nearest existing folder that does not take a new file (probed by creating and removing one there).
     ``owned`` (glob patterns) makes an existing folder acceptable only if every entry in it matches one of them:
-    a folder that will be replaced as a whole must hold nothing but outputs of the same command.
+    a folder that will be replaced as a whole must hold nothing but outputs of the same command. ``cache``: an
+    existing folder is accepted unprobed (the FMU folder, written only when its FMUs are missing or stale, may be
+    read-only).
     """
     path = Path(path)
     where = f"{option} {path}"
@@ -56,6 +59,8 @@ def check_output(path, kind: str, option: str = "--out", owned: Sequence[str] | 
             if foreign:
                 raise CosimError(f"{where}: holds {foreign[0]!r}, which this command does not write; expected a new "
                                  f"or empty folder, or one it wrote before (it is replaced as a whole)")
+    if cache and path.is_dir():
+        return path
     # the folder the output (or its temporary sibling) is created in: its nearest existing ancestor
     parent = path.parent if kind == "file" or owned is not None or not path.is_dir() else path
     probe_dir = parent

@@ -1,4 +1,4 @@
-"""The SMIB + UPFC plant of Taher et al. (2008), as reconstructed in ``shared/spec/model.md``.
+"""The SMIB + UPFC plant of Taher et al. (2008), as reconstructed in ``docs/model.md``.
 
 Physics only: parameters and assumptions, the exact network solve, the operating point, the nonlinear state
 equations (with a terminal three-phase fault) and the closed-form linearisation. Knows no FMI and no controllers.

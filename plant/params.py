@@ -1,4 +1,4 @@
-"""Plant data (paper Tables 1-2) and the modelling assumptions A1-A11 of ``shared/spec/model.md`` as named options.
+"""Plant data (paper Tables 1-2) and the modelling assumptions A1-A11 of ``docs/model.md`` as named options.
 
 All reactances and voltages are per unit on the machine base, times in s, angles in rad unless a name ends in
 ``_deg``. The defaults are the spec's; every alternative the spec names can be selected by keyword.

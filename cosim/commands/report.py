@@ -268,7 +268,7 @@ def run(args) -> int:
 
     out = check_output(args.out, "folder", "--out", owned=REPORT_FILES)
     if args.engine == "cosim":
-        check_output(args.fmu_dir, "folder", "--fmu-dir")
+        check_output(args.fmu_dir, "folder", "--fmu-dir", cache=True)
     check_numbers(args, positive=("step", "stop"))
     specs = parse_set_specs(args.set, default=default_sets())
     grid = report_grid(args.quick, args.stop, args.model)

@@ -61,7 +61,7 @@ def check_outputs(args) -> Path:
 
     out = check_output(args.out, "folder", "--out", owned=RUN_FILES)
     if args.ssp is None and args.engine == "cosim":
-        check_output(args.fmu_dir, "folder", "--fmu-dir")
+        check_output(args.fmu_dir, "folder", "--fmu-dir", cache=True)
     return out
 
 

@@ -111,7 +111,7 @@ def run(args) -> int:
 
     check_output(args.out, "file", "--out")
     if args.engine == "cosim":
-        check_output(args.fmus, "folder", "--fmus")
+        check_output(args.fmus, "folder", "--fmus", cache=True)
     check_numbers(args, positive=("step", "stop", "Vt"), non_negative=("seed",))
     with created_folders(Path(args.out).parent):     # a sweep that fails before its first row leaves no folder
         return _sweep(args)
