@@ -19,10 +19,7 @@ from __future__ import annotations
 import array
 import ctypes
 import math
-import os
-import shutil
 import sys
-import tempfile
 from dataclasses import dataclass
 from functools import partial
 from pathlib import Path
@@ -37,42 +34,31 @@ _ERROR = 1  # statuses above fmi2Warning are failures
 _extracted: dict[tuple[str, int, int], Path] = {}
 
 
-def _cache_root() -> Path:
-    base = os.environ.get("UPFC_COSIM_CACHE") or os.path.join(tempfile.gettempdir(), f"upfc-cosim-{os.getuid()}")
-    return Path(base) / "fmus"
-
-
 def _unzip(fmu_path: Path) -> Path:
-    """The FMU's extracted folder, from a cache keyed by the archive's content (extracted once, reused by later
-    processes).
+    """The FMU's extracted folder, from the bounded cache keyed by the archive's content (:mod:`cosim.cache`:
+    extracted once, reused by later processes, never evicted while a live process uses it).
 
     The folder is never deleted while the process runs: removing the files of a loaded pythonfmu FMU at exit
     made the interpreter abort in its exit handlers about one run in ten here ('corrupted double-linked list').
     """
-    import hashlib
-
-    from fmpy import extract
+    from cosim import cache
 
     st = fmu_path.stat()
     key = (str(fmu_path.resolve()), st.st_size, st.st_mtime_ns)
     if key in _extracted:
         return _extracted[key]
-    digest = hashlib.sha256(fmu_path.read_bytes()).hexdigest()[:20]
-    target = _cache_root() / f"{fmu_path.stem}-{digest}"
-    if not (target / "modelDescription.xml").is_file():
-        target.parent.mkdir(parents=True, exist_ok=True)
-        tmp = Path(tempfile.mkdtemp(prefix=f".{fmu_path.stem}-", dir=target.parent))
-        try:
-            extract(str(fmu_path), str(tmp))
-            try:
-                tmp.rename(target)
-            except OSError:  # another process won the race: use its copy
-                shutil.rmtree(tmp, True)
-        except Exception as exc:
-            shutil.rmtree(tmp, True)
-            raise CosimError(f"{fmu_path}: cannot extract FMU: {' '.join(str(exc).split())}") from None
+    try:
+        target = cache.entry("fmus", fmu_path, _extract_fmu)
+    except Exception as exc:
+        raise CosimError(f"{fmu_path}: cannot extract FMU: {' '.join(str(exc).split())}") from None
     _extracted[key] = target
     return target
+
+
+def _extract_fmu(fmu_path: Path, folder: Path) -> None:
+    from fmpy import extract
+
+    extract(str(fmu_path), str(folder))
 
 
 def _donate_pythonfmu_module_reference(interface, unzip_dir: Path) -> None:

@@ -12,10 +12,6 @@ The result is an unvalidated :class:`~cosim.structure.SystemStructure`; :func:`r
 """
 from __future__ import annotations
 
-import atexit
-import hashlib
-import shutil
-import tempfile
 import zipfile
 from pathlib import Path
 from urllib.parse import unquote, urlparse
@@ -34,8 +30,6 @@ SSD_NAME = "SystemStructure.ssd"
 FMU_MIME = "application/x-fmu-sharedlibrary"
 OSP_ANNOTATION = "com.opensimulationplatform"
 _TYPES = ("Real", "Integer", "Boolean", "String", "Enumeration", "Binary")
-
-_extract_root: Path | None = None
 
 
 def read_system(path: str | Path) -> System:
@@ -65,27 +59,29 @@ def read_structure(path: str | Path) -> SystemStructure:
 
 
 def _extract(archive: Path) -> Path:
-    """Unpack ``archive`` once per content into a private temporary folder (removed at exit)."""
-    global _extract_root
-    if _extract_root is None:
-        _extract_root = Path(tempfile.mkdtemp(prefix="upfc-cosim-ssp-"))
-        atexit.register(shutil.rmtree, _extract_root, True)
-    digest = hashlib.sha1(archive.read_bytes()).hexdigest()[:16]
-    folder = _extract_root / f"{archive.stem}-{digest}"
-    if not folder.is_dir():
-        tmp = Path(tempfile.mkdtemp(dir=_extract_root))
-        try:
-            with zipfile.ZipFile(archive) as zf:
-                for name in zf.namelist():
-                    target = (tmp / name).resolve()
-                    if not str(target).startswith(str(tmp.resolve())):
-                        raise CosimError(f"{archive}: archive member '{name}' escapes the archive")
-                zf.extractall(tmp)
-        except zipfile.BadZipFile as exc:
-            shutil.rmtree(tmp, True)
-            raise CosimError(f"{archive}: broken SSP archive: {exc}") from None
-        tmp.rename(folder)
-    return folder
+    """The archive unpacked once per content into the bounded unzip cache (:mod:`cosim.cache`, kind ``ssp``):
+    nothing per process, nothing in ``$TMPDIR``."""
+    from cosim import cache
+
+    try:
+        return cache.entry("ssp", archive, _unpack)
+    except CosimError:
+        raise
+    except zipfile.BadZipFile as exc:
+        raise CosimError(f"{archive}: broken SSP archive: {exc}") from None
+    except OSError as exc:
+        raise CosimError(f"{archive}: cannot unpack the SSP archive into the cache {cache.root()}: "
+                         f"{exc.strerror or exc}") from None
+
+
+def _unpack(archive: Path, folder: Path) -> None:
+    with zipfile.ZipFile(archive) as zf:
+        inside = folder.resolve()
+        for name in zf.namelist():
+            target = (folder / name).resolve()
+            if target != inside and inside not in target.parents:
+                raise CosimError(f"{archive}: archive member '{name}' escapes the archive")
+        zf.extractall(folder)
 
 
 def _schema():
