@@ -19,6 +19,7 @@ COMMANDS = {
     "design": "mu-synthesis (D-K iteration), reduction and mu-analysis of Kpe2 and Kvdc",
     "report": "run every scenario for every set and write one report",
     "sweep": "many co-simulations over the uncertainty region, on Dask",
+    "cache": "where the FMU/SSP unzip cache lives, its size, and 'cache clear' to empty it",
 }
 
 

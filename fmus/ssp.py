@@ -19,6 +19,8 @@ from pathlib import Path
 from xml.etree.ElementTree import Element, SubElement, tostring
 from xml.dom.minidom import parseString
 
+from cosim.scenarios import EVENT_TIME, STOP_TIME
+
 from .components import set_fmu_names
 
 NS = {
@@ -38,36 +40,71 @@ CONNECTIONS = (
     ("damping", "y", "plant", "dmB_damping"),
 )
 
-#: Units of the connected variables.
-CONNECTOR_UNITS = {
-    ("plant", "dPe2"): "pu", ("plant", "dVdc"): "pu", ("plant", "dw"): "pu",
-    ("plant", "dmB_kpe2"): "pu", ("plant", "ddeltaE"): "rad", ("plant", "dmB_damping"): "pu",
-    ("kpe2", "u"): "pu", ("kpe2", "y"): "pu", ("kvdc", "u"): "pu", ("kvdc", "y"): "rad",
-    ("damping", "u"): "pu", ("damping", "y"): "pu", ("plant", "dmE"): "pu", ("plant", "ddeltaB"): "rad",
-}
+_BASE_EXPONENTS = ("kg", "m", "s", "A", "K", "mol", "cd", "rad")
 
-UNITS = {"pu": {}, "rad": {"rad": "1"}, "s": {"s": "1"}}
+
+def declared_units(fmu_path: Path) -> tuple[dict[str, str | None], dict[str, dict[str, str]]]:
+    """(variable -> unit, unit -> SSP BaseUnit attributes) as ``fmu_path``'s modelDescription.xml declares them
+    (a variable's own ``unit``, else its declared type's): the SSD copies them, never restates them."""
+    from fmpy import read_model_description
+
+    md = read_model_description(str(fmu_path), validate=False)
+    units = {v.name: v.unit or (v.declaredType.unit if v.declaredType is not None else None)
+             for v in md.modelVariables}
+    bases = {}
+    for u in md.unitDefinitions or ():
+        b = u.baseUnit
+        attrs = {} if b is None else {k: str(getattr(b, k)) for k in _BASE_EXPONENTS if getattr(b, k, 0)}
+        if b is not None and getattr(b, "factor", 1.0) not in (None, 1.0):
+            attrs["factor"] = repr(float(b.factor))
+        if b is not None and getattr(b, "offset", 0.0) not in (None, 0.0):
+            attrs["offset"] = repr(float(b.offset))
+        bases[u.name] = attrs
+    return units, bases
+
+
+def set_label(set_name: str | dict) -> str:
+    """A readable name for a set or a slot filling: ``pi``, or ``kpe2=upfc_pi_kpe2,kvdc=...,damping=off``."""
+    if isinstance(set_name, str):
+        return set_name
+    return ",".join(f"{inst}={fmu or 'off'}" for inst, fmu in set_name.items() if inst != "plant")
+
+
+#: The communication step each set's SSP file gives libcosim (osp:FixedStepAlgorithm, s). libcosim's fixed-step
+#: master is Jacobi; measured on a 16 s pe2-step run (fmus.validation.check_libcosim): published diverges at 1 ms
+#: (non-finite plant state at t = 9.08 s) and settles at 0.5 ms (the dPe2 envelope falls from 1.4e-5 to 1.6e-6
+#: pu over 2..16 s, as at 0.25 ms); pi and mu run at 1 ms.
+ENGINE_STEP = {"published": 5e-4}
+DEFAULT_ENGINE_STEP = 1e-3
 
 
 @dataclass(frozen=True)
 class SspScenario:
-    """The run an SSP file describes: FMU parameter values per instance and the experiment (s)."""
+    """The run an SSP file describes: FMU parameter values per instance and the experiment (s).
+
+    ``step_size`` None means the set's :data:`ENGINE_STEP` (a step libcosim's Jacobi can run to the stop time)."""
 
     parameters: dict = field(default_factory=dict)  # instance -> {parameter: value}
-    stop_time: float = 15.0
-    step_size: float = 1e-3
+    stop_time: float = STOP_TIME
+    step_size: float | None = None
     name: str = "pe2-step"
 
+    def step_for(self, set_name: str | dict) -> float:
+        if self.step_size is not None:
+            return self.step_size
+        return ENGINE_STEP.get(set_name, DEFAULT_ENGINE_STEP) if isinstance(set_name, str) else DEFAULT_ENGINE_STEP
 
-#: The main job: 0.1 pu Pe2 reference step at t = 1 s, nominal loading, 15 s.
+
+#: The main job: 0.1 pu Pe2 reference step at t = 1 s, nominal loading, to the run command's stop time.
 DEFAULT_SCENARIO = SspScenario(
     parameters={
-        "plant": {"load": 0, "pm_step_time": 1.0, "pm_step_size": 0.0, "fault_start": 1.0, "fault_duration": 0.0},
-        "kpe2": {"ref_step_time": 1.0, "ref_step_size": 0.1},
-        "kvdc": {"ref_step_time": 1.0, "ref_step_size": 0.0},
-        "damping": {"ref_step_time": 1.0, "ref_step_size": 0.0},
+        "plant": {"load": 0, "pm_step_time": EVENT_TIME, "pm_step_size": 0.0, "fault_start": EVENT_TIME,
+                  "fault_duration": 0.0},
+        "kpe2": {"ref_step_time": EVENT_TIME, "ref_step_size": 0.1},
+        "kvdc": {"ref_step_time": EVENT_TIME, "ref_step_size": 0.0},
+        "damping": {"ref_step_time": EVENT_TIME, "ref_step_size": 0.0},
     },
-    stop_time=15.0, step_size=1e-3, name="pe2-step")
+    stop_time=STOP_TIME, name="pe2-step")
 
 
 def _value_element(parent: Element, prefix: str, value) -> None:
@@ -85,25 +122,42 @@ def _value_element(parent: Element, prefix: str, value) -> None:
 SLOT_ACTUATOR = {"kpe2": "dmB_kpe2", "kvdc": "ddeltaE", "damping": "dmB_damping"}
 
 
-def system_structure(set_name: str | dict, scenario: SspScenario = DEFAULT_SCENARIO) -> bytes:
+def system_structure(set_name: str | dict, scenario: SspScenario = DEFAULT_SCENARIO,
+                     fmu_dir: Path | str | None = None) -> bytes:
     """The SystemStructure.ssd document of one controller set, or of any slot filling.
 
     ``set_name`` is a set name, or a mapping instance -> FMU name with ``None`` for a controller slot that is
     switched off: that instance and its two connections are left out and the plant input it drove is bound to 0,
     so every input stays connected or given a value (loop independence: one slot changes, nothing else).
+    With ``fmu_dir`` (the built FMUs) every Real connector carries the unit its FMU declares for that variable,
+    and the units used are defined as the FMUs define them; without it, connectors carry no unit.
     """
     from xml.etree.ElementTree import register_namespace
 
     for prefix, uri in NS.items():
         register_namespace(prefix, uri)
     ssd, ssc, ssv, osp = (f"{{{NS[p]}}}" for p in ("ssd", "ssc", "ssv", "osp"))
-    root = Element(f"{ssd}SystemStructureDescription", version="1.0", name=f"upfc-{set_name}")
+    label = set_label(set_name)
+    root = Element(f"{ssd}SystemStructureDescription", version="1.0", name=f"upfc-{label}")
     system = SubElement(root, f"{ssd}System", name="smib_upfc",
-                        description=f"SMIB + UPFC closed loop with the '{set_name}' controller set "
+                        description=f"SMIB + UPFC closed loop with the '{label}' controller set "
                                     f"(scenario {scenario.name})")
     elements = SubElement(system, f"{ssd}Elements")
     slot_fmus = set_fmu_names(set_name) if isinstance(set_name, str) else dict(set_name)
     fmus = {inst: fmu for inst, fmu in slot_fmus.items() if fmu is not None}
+    declared = {inst: declared_units(Path(fmu_dir) / f"{fmu}.fmu") for inst, fmu in fmus.items()} \
+        if fmu_dir is not None else {}
+    used_units: dict[str, dict[str, str]] = {}
+
+    def real(connector: Element, inst: str, name: str) -> None:
+        units, bases = declared.get(inst, ({}, {}))
+        unit = units.get(name)
+        if unit is None:
+            SubElement(connector, f"{ssc}Real")
+            return
+        SubElement(connector, f"{ssc}Real", unit=unit)
+        used_units[unit] = bases.get(unit, {})
+
     links = [c for c in CONNECTIONS if c[0] in fmus and c[2] in fmus]
     # plant inputs no controller drives are bound to 0 (no modulation deviation): ΔmE and ΔδB always, and the
     # actuator input of every slot that is switched off
@@ -118,16 +172,14 @@ def system_structure(set_name: str | dict, scenario: SspScenario = DEFAULT_SCENA
                           source=f"resources/{fmu}.fmu")
         conns = SubElement(comp, f"{ssd}Connectors")
         for name, kind in sorted(connectors[inst], key=lambda c: (c[1], c[0])):
-            c = SubElement(conns, f"{ssd}Connector", name=name, kind=kind)
-            SubElement(c, f"{ssc}Real", unit=CONNECTOR_UNITS[(inst, name)])
+            real(SubElement(conns, f"{ssd}Connector", name=name, kind=kind), inst, name)
         for name in (off_inputs if inst == "plant" else ()):
-            c = SubElement(conns, f"{ssd}Connector", name=name, kind="input")
-            SubElement(c, f"{ssc}Real", unit=CONNECTOR_UNITS[(inst, name)])
+            real(SubElement(conns, f"{ssd}Connector", name=name, kind="input"), inst, name)
         params = dict(scenario.parameters.get(inst, {}))
-        declared = dict(params)
+        given = dict(params)
         if inst == "plant":
             params.update(off_inputs)
-        for name, value in declared.items():
+        for name, value in given.items():
             c = SubElement(conns, f"{ssd}Connector", name=name, kind="parameter")
             if isinstance(value, bool):
                 SubElement(c, f"{ssc}Boolean")
@@ -136,7 +188,7 @@ def system_structure(set_name: str | dict, scenario: SspScenario = DEFAULT_SCENA
             elif isinstance(value, str):
                 SubElement(c, f"{ssc}String")
             else:
-                SubElement(c, f"{ssc}Real", unit="s" if "time" in name or "duration" in name else "pu")
+                real(c, inst, name)
         if params:
             bindings = SubElement(comp, f"{ssd}ParameterBindings")
             binding = SubElement(bindings, f"{ssd}ParameterBinding")
@@ -149,27 +201,31 @@ def system_structure(set_name: str | dict, scenario: SspScenario = DEFAULT_SCENA
     for a, ca, b, cb in links:
         SubElement(connections, f"{ssd}Connection", startElement=a, startConnector=ca, endElement=b,
                    endConnector=cb)
-    units = SubElement(root, f"{ssd}Units")
-    for name, base in UNITS.items():
-        u = SubElement(units, f"{ssc}Unit", name=name)
-        SubElement(u, f"{ssc}BaseUnit", base)
+    if used_units:
+        units = SubElement(root, f"{ssd}Units")
+        for name in sorted(used_units):
+            u = SubElement(units, f"{ssc}Unit", name=name)
+            SubElement(u, f"{ssc}BaseUnit", used_units[name])
     exp = SubElement(root, f"{ssd}DefaultExperiment", startTime="0.0", stopTime=repr(float(scenario.stop_time)))
     ann = SubElement(SubElement(exp, f"{ssd}Annotations"), f"{ssc}Annotation", type="com.opensimulationplatform")
     algo = SubElement(ann, f"{osp}Algorithm")
-    SubElement(algo, f"{osp}FixedStepAlgorithm", baseStepSize=repr(float(scenario.step_size)))
+    SubElement(algo, f"{osp}FixedStepAlgorithm", baseStepSize=repr(float(scenario.step_for(set_name))))
     return parseString(tostring(root, encoding="UTF-8")).toprettyxml(indent="  ", encoding="UTF-8")
 
 
 def write_ssp(path: Path | str, set_name: str | dict, fmu_dir: Path | str,
               scenario: SspScenario = DEFAULT_SCENARIO) -> Path:
     """Write ``path`` (a .ssp archive) with the SystemStructure.ssd of a set (or of a slot filling, see
-    :func:`system_structure`) and its FMUs from ``fmu_dir``."""
+    :func:`system_structure`), its connector units read from the FMUs in ``fmu_dir``, and those FMUs."""
     path, fmu_dir = Path(path), Path(fmu_dir)
     tmp = path.with_suffix(".ssp.tmp")
     slot_fmus = set_fmu_names(set_name) if isinstance(set_name, str) else dict(set_name)
-    with zipfile.ZipFile(tmp, "w", compression=zipfile.ZIP_DEFLATED) as zf:
-        zf.writestr("SystemStructure.ssd", system_structure(slot_fmus, scenario))
-        for fmu in sorted({f for f in slot_fmus.values() if f is not None}):
-            zf.write(fmu_dir / f"{fmu}.fmu", f"resources/{fmu}.fmu")
-    tmp.replace(path)
+    try:
+        with zipfile.ZipFile(tmp, "w", compression=zipfile.ZIP_DEFLATED) as zf:
+            zf.writestr("SystemStructure.ssd", system_structure(set_name, scenario, fmu_dir))
+            for fmu in sorted({f for f in slot_fmus.values() if f is not None}):
+                zf.write(fmu_dir / f"{fmu}.fmu", f"resources/{fmu}.fmu")
+        tmp.replace(path)
+    finally:
+        tmp.unlink(missing_ok=True)
     return path

@@ -1,21 +1,26 @@
 """Validate a build folder: every FMU against the FMI rules and its cross-check data, every SSP file against the
-SSP schema and in a second FMI engine (libcosim).
+SSP schema, its FMUs' declared units and in a second FMI engine (libcosim).
 
 ``validate_dir(path)`` returns a :class:`Report`; ``report.ok`` is False if any check failed. Each check is a
-:class:`Check` (subject, what, ok, detail). Checks:
+:class:`Check` (subject, what, ok, detail, skipped); :meth:`Report.as_dict` groups them per file (``validate
+--json``). A file that cannot be read (not a zip, truncated, no modelDescription.xml / SystemStructure.ssd) fails
+its first check with the reason and skips the checks that need its contents; the other files are still checked.
+Checks:
 
 * ``fmi``: ``fmpy.validation.validate_fmu`` (schema, variable names, model structure, start values, units);
 * ``cross-check``: a fresh ``fmpy.simulate_fmu`` run with ``<fmu>_in.csv`` against ``<fmu>_ref.csv`` over the
   interval of ``<fmu>_ref.opt``, both with FMPy's cross-check band (``fmpy.cross_check.validate_result``) and with
   a tight ``numpy.allclose`` (rtol 1e-9, atol 1e-12: the reference comes from the same library code);
-* ``ssp-schema``: ``fmpy.ssp.ssd.read_ssd(validate=True)``, every component's FMU present in the archive and every
-  connector an existing variable of that FMU with the matching causality;
-* ``libcosim``: the SSP file run by libcosim (``CosimExecution.from_ssp_file``, integer nanoseconds) for a few
-  seconds, ending without error and with finite plant outputs.
+* ``ssp-schema``: ``fmpy.ssp.ssd.read_ssd(validate=True)``, every component's FMU present in the archive, every
+  connector an existing variable of that FMU with the matching causality and, for Real connectors, the unit the
+  FMU declares for that variable (modelDescription.xml ``unit`` or its declared type's);
+* ``libcosim``: the SSP file run by libcosim (``CosimExecution.from_ssp_file``, integer nanoseconds) from its
+  DefaultExperiment start to its stop time at its own ``osp:FixedStepAlgorithm`` step, ending without error with
+  finite plant outputs, and equal to this package's master running the same file with Jacobi coupling at the
+  same step (the algorithm libcosim's fixed-step master uses).
 """
 from __future__ import annotations
 
-import math
 import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -23,7 +28,13 @@ from pathlib import Path
 import numpy as np
 
 TIGHT_RTOL, TIGHT_ATOL = 1e-9, 1e-12
-LIBCOSIM_SECONDS = 2.0
+ENGINES_RTOL = 1e-9
+"""libcosim against the master's Jacobi on the same file: both evaluate the same FMU code in the same order with
+the same inputs, so they differ only by rounding in the exchanged doubles (measured < 1e-12 relative over 16 s;
+1e-9 leaves room for a libm that rounds differently, and is far below any coupling error, ~1e-4 at 1 ms)."""
+SSD_NS = {"ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
+          "ssc": "http://ssp-standard.org/SSP1/SystemStructureCommon",
+          "osp": "http://opensimulationplatform.com/SSP/OSPAnnotations"}
 
 
 @dataclass
@@ -32,10 +43,16 @@ class Check:
     what: str
     ok: bool
     detail: str = ""
+    skipped: bool = False
+    data: dict = field(default_factory=dict)  # the check's numbers (validate --json), e.g. libcosim's reach
 
     def line(self) -> str:
-        return f"{'ok  ' if self.ok else 'FAIL'} {self.what:12s} {self.subject}" + (f": {self.detail}" if self.detail
-                                                                                     else "")
+        mark = "skip" if self.skipped else "ok  " if self.ok else "FAIL"
+        return f"{mark} {self.what:12s} {self.subject}" + (f": {self.detail}" if self.detail else "")
+
+    def as_dict(self) -> dict:
+        return {"what": self.what, "ok": self.ok, "skipped": self.skipped, "detail": self.detail,
+                "data": self.data}
 
 
 @dataclass
@@ -45,12 +62,57 @@ class Report:
 
     @property
     def ok(self) -> bool:
-        return bool(self.checks) and all(c.ok for c in self.checks)
+        ran = [c for c in self.checks if not c.skipped]
+        return bool(ran) and all(c.ok for c in ran)
 
-    def add(self, subject, what, ok, detail="") -> Check:
-        c = Check(subject, what, bool(ok), detail)
+    def add(self, subject, what, ok, detail="", data=None, *, skipped=False) -> Check:
+        c = Check(subject, what, bool(ok), detail, skipped, dict(data or {}))
         self.checks.append(c)
         return c
+
+    def as_dict(self) -> dict:
+        """``{"folder", "ok", "passed", "failed", "skipped", "files": {file: {"ok", "checks": [...]}}}``."""
+        files: dict[str, dict] = {}
+        for c in self.checks:
+            entry = files.setdefault(c.subject, {"ok": True, "checks": []})
+            entry["checks"].append(c.as_dict())
+            entry["ok"] = entry["ok"] and (c.ok or c.skipped)
+        return {"folder": str(self.folder), "ok": self.ok,
+                "passed": sum(c.ok and not c.skipped for c in self.checks),
+                "failed": sum(not c.ok and not c.skipped for c in self.checks),
+                "skipped": sum(c.skipped for c in self.checks), "files": files}
+
+
+def archive_problem(path: Path, member: str) -> str | None:
+    """Why ``path`` is not a readable archive holding ``member`` (garbage, truncated, member missing or corrupt),
+    or None."""
+    try:
+        with zipfile.ZipFile(path) as zf:
+            if member not in zf.namelist():
+                return f"not a valid archive: it holds no {member}"
+            bad = zf.testzip()
+            if bad is not None:
+                return f"corrupt archive: member {bad} fails its CRC check"
+    except zipfile.BadZipFile as exc:
+        return f"not a valid archive (zip): {_one_line(exc)}"
+    except OSError as exc:
+        return f"cannot read the file: {exc.strerror or _one_line(exc)}"
+    except Exception as exc:  # zlib errors of a damaged member
+        return f"corrupt archive: {_one_line(exc)}"
+    return None
+
+
+def _one_line(exc: BaseException) -> str:
+    text = " ".join(str(exc).split())
+    return f"{type(exc).__name__}: {text}" if text else type(exc).__name__
+
+
+def _guarded(check, *args) -> tuple:
+    """``check(*args)``, an unexpected exception turned into a failed check naming it (validate goes on)."""
+    try:
+        return check(*args)
+    except Exception as exc:  # noqa: BLE001 - one file's problem must not stop the others' checks
+        return False, f"check failed: {_one_line(exc)}"
 
 
 def check_fmi(fmu: Path) -> tuple[bool, str]:
@@ -102,6 +164,31 @@ def check_cross_check(fmu: Path) -> tuple[bool, str]:
     return True, f"{len(result)} samples, max |result - reference| = {worst:.2g} ({worst_name})"
 
 
+def ssd_facts(ssp: Path) -> dict:
+    """What validate reads from an archive's SystemStructure.ssd itself: ``units`` ({(component, connector):
+    unit} of the Real connectors that declare one), ``start``, ``stop`` (s, DefaultExperiment) and ``step`` (s, the
+    ``osp:FixedStepAlgorithm baseStepSize``; None if absent)."""
+    from xml.etree.ElementTree import fromstring
+
+    with zipfile.ZipFile(ssp) as zf:
+        root = fromstring(zf.read("SystemStructure.ssd"))
+    units = {}
+    for comp in root.iterfind("ssd:System/ssd:Elements/ssd:Component", SSD_NS):
+        for conn in comp.iterfind("ssd:Connectors/ssd:Connector", SSD_NS):
+            real = conn.find("ssc:Real", SSD_NS)
+            if real is not None and real.get("unit") is not None:
+                units[(comp.get("name"), conn.get("name"))] = real.get("unit")
+    exp = root.find("ssd:DefaultExperiment", SSD_NS)
+    algo = None if exp is None else exp.find(".//osp:FixedStepAlgorithm", SSD_NS)
+
+    def number(element, name):
+        raw = None if element is None else element.get(name)
+        return None if raw is None else float(raw)
+
+    return {"units": units, "start": number(exp, "startTime") or 0.0, "stop": number(exp, "stopTime"),
+            "step": number(algo, "baseStepSize")}
+
+
 def check_ssp(ssp: Path) -> tuple[bool, str]:
     from fmpy import read_model_description
     from fmpy.ssp.ssd import read_ssd
@@ -109,7 +196,8 @@ def check_ssp(ssp: Path) -> tuple[bool, str]:
     try:
         ssd = read_ssd(str(ssp), validate=True)
     except Exception as exc:  # the schema validation raises with the problems listed
-        return False, f"SSP schema: {exc}"
+        return False, f"SSP schema: {_one_line(exc)}"
+    units = ssd_facts(ssp)["units"]
     problems = []
     with zipfile.ZipFile(ssp) as zf:
         names = set(zf.namelist())
@@ -117,27 +205,43 @@ def check_ssp(ssp: Path) -> tuple[bool, str]:
             if comp.source not in names:
                 problems.append(f"{comp.name}: {comp.source} is not in the archive")
                 continue
-            with zf.open(comp.source) as f:
-                md = read_model_description(f)
+            try:
+                with zf.open(comp.source) as f:
+                    md = read_model_description(f)
+            except Exception as exc:  # a garbage or truncated FMU inside the archive
+                problems.append(f"{comp.name}: {comp.source} is not a readable FMU ({_one_line(exc)})")
+                continue
             variables = {v.name: v for v in md.modelVariables}
             for conn in comp.connectors:
                 v = variables.get(conn.name)
                 if v is None:
                     problems.append(f"{comp.name}.{conn.name}: no such variable in {comp.source}")
-                elif v.causality != conn.kind:
+                    continue
+                if v.causality != conn.kind:
                     problems.append(f"{comp.name}.{conn.name}: connector kind {conn.kind}, variable {v.causality}")
+                declared = v.unit or (v.declaredType.unit if v.declaredType is not None else None)
+                written = units.get((comp.name, conn.name))
+                if written != declared and (written is not None or v.type == "Real"):
+                    problems.append(f"{comp.name}.{conn.name}: connector unit {written!r}, the FMU declares "
+                                    f"{declared!r}")
     return not problems, "; ".join(problems) or f"{len(ssd.system.elements)} components, " \
-                                                 f"{len(ssd.system.connections)} connections"
+                                                 f"{len(ssd.system.connections)} connections, units as declared"
 
 
-def run_libcosim(ssp: Path, seconds: float = LIBCOSIM_SECONDS, step: float = 1e-3,
+def run_libcosim(ssp: Path, seconds: float | None = None, step: float | None = None,
                  outputs=("Pe2", "Vdc", "dw")):
-    """Run ``ssp`` in libcosim; returns (times s, {output: values}) of the plant after each macro step."""
+    """Run ``ssp`` in libcosim for ``seconds`` (default: to the file's stop time) at ``step`` s (default: the
+    file's ``osp:FixedStepAlgorithm`` step, else 1 ms); returns (times s, {output: values}) of the plant after each
+    macro step."""
     from libcosimpy.CosimEnums import CosimVariableType
     from libcosimpy.CosimExecution import CosimExecution
     from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
     from libcosimpy.CosimObserver import CosimObserver
 
+    if seconds is None or step is None:
+        facts = ssd_facts(ssp)
+        seconds = facts["stop"] - facts["start"] if seconds is None else seconds
+        step = (facts["step"] or 1e-3) if step is None else step
     log_output_level(CosimLogLevel.ERROR)
     step_ns = int(round(step * 1e9))  # libcosim takes integer nanoseconds: a float 1e-3 would truncate to 0
     n_steps = int(round(seconds / step))
@@ -164,22 +268,73 @@ def run_libcosim(ssp: Path, seconds: float = LIBCOSIM_SECONDS, step: float = 1e-
     return times, series
 
 
-def check_libcosim(ssp: Path, seconds: float = LIBCOSIM_SECONDS) -> tuple[bool, str]:
+def _not_growing(times: np.ndarray, values: np.ndarray) -> bool:
+    """The signal stays bounded: its peak-to-peak over the last eighth of the run is at most that over the first
+    quarter (which holds the disturbance), plus rounding (1e-9 of its size). A Jacobi loop beyond its stable step
+    fails this well before it overflows; the sets here decay by 3x to 1e5x between the two windows."""
+    span = times[-1] - times[0]
+    early = np.ptp(values[times <= times[0] + span / 4])
+    late = np.ptp(values[times >= times[-1] - span / 8])
+    return bool(late <= early + 1e-9 * max(1.0, float(np.max(np.abs(values)))))
+
+
+def check_libcosim(ssp: Path, compare: bool = True) -> tuple[bool, str, dict]:
+    """libcosim runs ``ssp`` to its stop time at its own step with finite, not growing plant outputs; with
+    ``compare``, the master's Jacobi run of the same file at the same step equals it to :data:`ENGINES_RTOL`.
+    Returns (ok, detail, data) with data ``stop``, ``step``, ``reached`` (s) and ``max_rel_diff``."""
+    facts = ssd_facts(ssp)
+    if facts["stop"] is None:
+        return False, "the file gives no DefaultExperiment stopTime", {}
+    step = facts["step"] or 1e-3
+    seconds = facts["stop"] - facts["start"]
+    data = {"stop": facts["stop"], "step": step, "reached": None, "max_rel_diff": None}
+    outputs = ("Pe2", "Vdc", "dw")
+    ours = None
+    if compare:
+        from cosim.execution import before_foreign_instantiation
+        from cosim.runner import run_ssp
+        from cosim.ssp import read_system
+
+        try:
+            ours = run_ssp(ssp, "jacobi", step, facts["stop"])
+        except Exception as exc:  # noqa: BLE001 - reported as this file's failure
+            return False, f"the master's Jacobi run at {step:g} s: {_one_line(exc)}", data
+        before_foreign_instantiation(read_system(ssp))  # PythonFMU 0.7.0 in one process: see cosim.execution
     try:
-        times, series = run_libcosim(ssp, seconds)
+        times, series = run_libcosim(ssp, seconds, step, outputs)
     except Exception as exc:
-        return False, f"libcosim: {exc}"
-    if times is None or len(times) == 0 or times[-1] < seconds - 1e-9:
-        return False, f"libcosim reached only t={times[-1] if times is not None and len(times) else 0} s"
+        return False, f"libcosim at {step:g} s: {_one_line(exc)}", data
+    data["reached"] = float(times[-1]) if times is not None and len(times) else 0.0
+    if data["reached"] < facts["stop"] - 1e-9:
+        return False, f"libcosim reached only t={data['reached']:g} s of {facts['stop']:g} s", data
     bad = [n for n, v in series.items() if not np.all(np.isfinite(v))]
     if bad:
-        return False, f"non-finite plant outputs {bad}"
+        return False, f"non-finite plant outputs {bad}", data
+    growing = [n for n, v in series.items() if not _not_growing(times, v)]
+    if growing:
+        return False, f"plant outputs {growing} oscillate more at the end than after the disturbance " \
+                      f"(step {step:g} s too large for Jacobi?)", data
     pe2 = series["Pe2"]
-    return True, f"{len(times)} steps to t={times[-1]:g} s; plant.Pe2 {pe2[0]:.4f} -> {pe2[-1]:.4f} pu"
+    detail = f"{len(times)} steps of {step:g} s to t={times[-1]:g} s; plant.Pe2 {pe2[0]:.4f} -> {pe2[-1]:.4f} pu"
+    if ours is not None:
+        worst = 0.0
+        for name in outputs:
+            mine = np.asarray(ours.signals[f"plant.{name}"][1:])  # ours t_0..t_N, libcosim's t_1..t_N
+            if mine.shape != series[name].shape:
+                return False, f"libcosim gave {len(series[name])} samples, the master {len(mine)}", data
+            scale = max(1.0, float(np.max(np.abs(mine))))
+            err = float(np.max(np.abs(series[name] - mine))) / scale
+            worst = max(worst, err)
+            data["max_rel_diff"] = worst
+            if not err <= ENGINES_RTOL:
+                return False, f"plant.{name} differs from the master's Jacobi run by {err:.3g} (relative), " \
+                              f"more than {ENGINES_RTOL:g}", data
+        detail += f"; equals the master's Jacobi to {worst:.1g}"
+    return True, detail, data
 
 
 def validate_dir(folder: Path | str, libcosim: bool = True, log=None) -> Report:
-    """Validate every FMU and SSP file in ``folder``."""
+    """Validate every FMU and SSP file in ``folder``; an unreadable file fails its own checks, the others go on."""
     folder = Path(folder)
     report = Report(folder)
     say = log or (lambda c: None)
@@ -189,16 +344,23 @@ def validate_dir(folder: Path | str, libcosim: bool = True, log=None) -> Report:
         say(report.add(str(folder), "folder", False, "no .fmu or .ssp file here (run 'upfc-cosim build' first)"))
         return report
     for fmu in fmus:
-        say(report.add(fmu.name, "fmi", *check_fmi(fmu)))
+        problem = archive_problem(fmu, "modelDescription.xml")
+        if problem:
+            say(report.add(fmu.name, "fmi", False, problem))
+            say(report.add(fmu.name, "cross-check", False, "not run: the FMU cannot be read", skipped=True))
+            continue
+        say(report.add(fmu.name, "fmi", *_guarded(check_fmi, fmu)))
         if Path(f"{fmu.with_suffix('')}_ref.csv").is_file():
-            try:
-                say(report.add(fmu.name, "cross-check", *check_cross_check(fmu)))
-            except Exception as exc:
-                say(report.add(fmu.name, "cross-check", False, f"run failed: {exc}"))
+            say(report.add(fmu.name, "cross-check", *_guarded(check_cross_check, fmu)))
         else:
             say(report.add(fmu.name, "cross-check", False, "no cross-check data beside the FMU"))
     for ssp in ssps:
-        say(report.add(ssp.name, "ssp-schema", *check_ssp(ssp)))
-        if libcosim:
-            say(report.add(ssp.name, "libcosim", *check_libcosim(ssp)))
+        problem = archive_problem(ssp, "SystemStructure.ssd")
+        schema = report.add(ssp.name, "ssp-schema", False, problem) if problem else \
+            report.add(ssp.name, "ssp-schema", *_guarded(check_ssp, ssp))
+        say(schema)
+        if libcosim and schema.ok:
+            say(report.add(ssp.name, "libcosim", *_guarded(check_libcosim, ssp)))
+        elif libcosim:  # libcosim is not given a file that failed the checks above (it may crash on it)
+            say(report.add(ssp.name, "libcosim", False, "not run: the file failed ssp-schema", skipped=True))
     return report
