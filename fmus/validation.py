@@ -228,6 +228,14 @@ def check_ssp(ssp: Path) -> tuple[bool, str]:
                                                  f"{len(ssd.system.connections)} connections, units as declared"
 
 
+class LibcosimStopped(RuntimeError):
+    """libcosim ended before the requested time; ``reached`` is its last time (s)."""
+
+    def __init__(self, reached: float, message: str):
+        super().__init__(message)
+        self.reached = reached
+
+
 def run_libcosim(ssp: Path, seconds: float | None = None, step: float | None = None,
                  outputs=("Pe2", "Vdc", "dw")):
     """Run ``ssp`` in libcosim for ``seconds`` (default: to the file's stop time) at ``step`` s (default: the
@@ -256,7 +264,9 @@ def run_libcosim(ssp: Path, seconds: float | None = None, step: float | None = N
     for name in outputs:
         obs.start_time_series(plant, value_reference=refs[name], variable_type=CosimVariableType.REAL)
     if not ex.simulate_until(target_time=n_steps * step_ns):
-        raise RuntimeError(f"libcosim stopped early: {ex.status()}")
+        status = ex.status()
+        raise LibcosimStopped(status.current_time * 1e-9, f"libcosim stopped early at t = "
+                                                          f"{status.current_time * 1e-9:g} s: {status}")
     series = {}
     times = None
     for name in outputs:
@@ -303,6 +313,7 @@ def check_libcosim(ssp: Path, compare: bool = True) -> tuple[bool, str, dict]:
     try:
         times, series = run_libcosim(ssp, seconds, step, outputs)
     except Exception as exc:
+        data["reached"] = getattr(exc, "reached", None)
         return False, f"libcosim at {step:g} s: {_one_line(exc)}", data
     data["reached"] = float(times[-1]) if times is not None and len(times) else 0.0
     if data["reached"] < facts["stop"] - 1e-9:

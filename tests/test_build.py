@@ -74,7 +74,7 @@ def test_validate_detects_a_wrong_reference(built_fmus, tmp_path, capsys):
     rows[-1] = ",".join([t, repr(float(y) * (1 + 1e-6)), r, e])  # inside FMPy's band, outside the tight check
     (out / "upfc_pi_kpe2_ref.csv").write_text("\n".join([header, *rows]) + "\n")
     assert main(["validate", str(out), "--no-libcosim"]) == 1
-    assert "FAIL cross-check" in capsys.readouterr().out
+    assert "FAIL cross-check" in capsys.readouterr().err  # failures go to stderr (issue 12)
 
 
 def test_unknown_and_unavailable_sets_are_user_errors(tmp_path, monkeypatch, capsys):
