@@ -2,7 +2,7 @@
 files other tools read (name, units, stop time, a step libcosim can run to the stop time).
 
 Every command runs through the installed ``upfc-cosim`` in a subprocess with ``$TMPDIR`` a fresh empty folder and
-``$UPFC_COSIM_CACHE`` a folder of the test's own, so "nothing left behind" is a plain ``os.listdir``.
+``$XDG_CACHE_HOME`` a folder of the test's own (the cache's default place), so "nothing left behind" is a plain ``os.listdir``.
 """
 from __future__ import annotations
 
@@ -30,9 +30,11 @@ SSD = {"ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
 
 
 def _env(tmp_path: Path, **extra) -> tuple[dict, Path]:
+    """(environment, its empty $TMPDIR): the cache at its default place under $XDG_CACHE_HOME (tmp_path/xdg)."""
     tmpdir = tmp_path / "tmpdir"
     tmpdir.mkdir()
-    env = dict(os.environ, TMPDIR=str(tmpdir), UPFC_COSIM_CACHE=str(tmp_path / "cache"), **extra)
+    env = dict(os.environ, TMPDIR=str(tmpdir), XDG_CACHE_HOME=str(tmp_path / "xdg"), **extra)
+    env.pop("UPFC_COSIM_CACHE", None)
     return env, tmpdir
 
 
@@ -166,12 +168,13 @@ def test_tmpdir_is_empty_after_a_two_set_run_that_reaches_the_files_stop_time(bu
     assert read_csv(out / "results-pi.csv").time[-1] == pytest.approx(stop, abs=1e-9)
 
 
-def test_tmpdir_is_empty_after_a_failed_run(built_fmus, tmp_path):
-    """Jacobi at 4 ms loses the published set's plant state at about 4 s: exit 2 after the run started."""
+def test_tmpdir_is_empty_after_a_failed_two_set_run(built_fmus, tmp_path):
+    """Jacobi at 4 ms loses the published set's plant state at about 4 s (in its worker process): exit 2 after
+    the runs started."""
     env, tmpdir = _env(tmp_path)
-    proc = _cli(["run", "--set", "published", "--algorithm", "jacobi", "--step", "0.004", "--no-plot",
-                 "--fmu-dir", str(built_fmus), "--out", str(tmp_path / "run")], env)
-    assert proc.returncode == 2 and (tmp_path / "run" / "results.csv").is_file()
+    proc = _cli(["run", "--set", "published", "--set", "pi", "--algorithm", "jacobi", "--step", "0.004",
+                 "--no-plot", "--fmu-dir", str(built_fmus), "--out", str(tmp_path / "run")], env)
+    assert proc.returncode == 2 and (tmp_path / "run" / "results-published.csv").is_file(), proc.stderr[-2000:]
     assert os.listdir(tmpdir) == []
 
 
@@ -186,7 +189,7 @@ def test_tmpdir_is_empty_after_an_interrupted_two_set_run(built_fmus, tmp_path):
     deadline = time.monotonic() + 60
     while time.monotonic() < deadline and proc.poll() is None and len(psutil.Process(proc.pid).children()) < 2:
         time.sleep(0.05)
-    time.sleep(0.5)  # the workers are inside their runs
+    time.sleep(1.5)  # the workers have read their SSP files and are inside their runs (16 s take about 3 s)
     assert proc.poll() is None, "the run ended before it could be interrupted"
     os.killpg(proc.pid, signal.SIGINT)
     proc.communicate(timeout=60)
@@ -198,7 +201,7 @@ def _add_entries(cache: Path, n: int, size: int, env: dict, first: int = 0) -> N
     """n archives of distinct content, each unpacked into the cache by its own (short-lived) process, then aged
     by n - i minutes so their LRU order is their order here."""
     for i in range(first, first + n):
-        archive = cache.parent / f"a{i}.ssp"
+        archive = _archive_dir(cache) / f"a{i}.ssp"
         with zipfile.ZipFile(archive, "w") as zf:
             zf.writestr("data.bin", np.random.default_rng(i).bytes(size))
         code = ("import sys; from pathlib import Path; from cosim import cache; from cosim.ssp import _unpack; "
@@ -210,12 +213,18 @@ def _add_entries(cache: Path, n: int, size: int, env: dict, first: int = 0) -> N
         os.utime(entry, (age, age))
 
 
+def _archive_dir(cache: Path) -> Path:
+    folder = cache.parents[1] / "archives"
+    folder.mkdir(exist_ok=True)
+    return folder
+
+
 def _entries(cache: Path) -> list[Path]:
     return sorted(p for p in (cache / "ssp").iterdir() if not p.name.startswith("."))
 
 
 def test_the_cache_keeps_its_entry_bound_evicting_the_least_recently_used(tmp_path):
-    cache = tmp_path / "cache"
+    cache = tmp_path / "xdg" / "upfc-cosim"
     env, _ = _env(tmp_path, UPFC_COSIM_CACHE_MAX_ENTRIES="3")
     _add_entries(cache, 6, 1000, env)
     kept = _entries(cache)
@@ -225,7 +234,7 @@ def test_the_cache_keeps_its_entry_bound_evicting_the_least_recently_used(tmp_pa
 
 
 def test_the_cache_keeps_its_byte_bound_and_clear_empties_it(tmp_path):
-    cache = tmp_path / "cache"
+    cache = tmp_path / "xdg" / "upfc-cosim"
     size = 400_000
     env, tmpdir = _env(tmp_path, UPFC_COSIM_CACHE_MAX_MB=str(2.5 * size / 1e6))  # room for two entries
     _add_entries(cache, 5, size, env)
