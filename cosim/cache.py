@@ -114,6 +114,7 @@ def _mark(folder: Path) -> bool:
     """Touch ``folder`` and record this process as its user; False if the entry vanished meanwhile."""
     try:
         os.utime(folder)
+        (folder / USERS).mkdir(exist_ok=True)  # an entry written before markers existed gets its folder now
         (folder / USERS / str(os.getpid())).touch()
         return True
     except FileNotFoundError:
@@ -123,6 +124,12 @@ def _mark(folder: Path) -> bool:
 def _alive(pid: int) -> bool:
     if pid == os.getpid():
         return True
+    if os.name == "nt":  # os.kill(pid, 0) would send CTRL_C_EVENT there
+        try:
+            import psutil
+        except ImportError:
+            return True  # cannot tell: keep the entry
+        return psutil.pid_exists(pid)
     try:
         os.kill(pid, 0)
     except ProcessLookupError:
@@ -204,7 +211,18 @@ def _evict(folder: Path) -> bool:
     return True
 
 
+STALE_STAGING_S = 3600.0
+"""A staging folder older than this (s) was left by a killed extraction and is removed."""
+
+
 def _empty_trash(now: float) -> None:
+    for kind in KINDS:
+        for staging in (root() / kind).glob(".*"):
+            try:
+                if now - staging.stat().st_mtime > STALE_STAGING_S:
+                    shutil.rmtree(staging, ignore_errors=True)
+            except FileNotFoundError:
+                pass
     for trash in root().glob(".trash-*"):
         try:
             held = now - trash.stat().st_mtime < GRACE_S or any(_in_use(t, now) for t in trash.iterdir())

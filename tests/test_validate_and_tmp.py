@@ -199,7 +199,7 @@ def test_tmpdir_is_empty_after_an_interrupted_two_set_run(built_fmus, tmp_path):
 # ---- the unzip cache ------------------------------------------------------------------------------------------
 def _add_entries(cache: Path, n: int, size: int, env: dict, first: int = 0) -> None:
     """n archives of distinct content, each unpacked into the cache by its own (short-lived) process, then aged
-    by n - i minutes so their LRU order is their order here."""
+    by (100 - i) * 10 minutes so their LRU order is their number i."""
     for i in range(first, first + n):
         archive = _archive_dir(cache) / f"a{i}.ssp"
         with zipfile.ZipFile(archive, "w") as zf:
@@ -209,7 +209,7 @@ def _add_entries(cache: Path, n: int, size: int, env: dict, first: int = 0) -> N
         done = subprocess.run([sys.executable, "-c", code, str(archive)], env=env, capture_output=True, text=True)
         assert done.returncode == 0, done.stderr
         entry = Path(done.stdout.strip())
-        age = time.time() - 600 * (first + n - i)
+        age = time.time() - 600 * (100 - i)  # older for smaller i, across calls too
         os.utime(entry, (age, age))
 
 
@@ -226,11 +226,15 @@ def _entries(cache: Path) -> list[Path]:
 def test_the_cache_keeps_its_entry_bound_evicting_the_least_recently_used(tmp_path):
     cache = tmp_path / "xdg" / "upfc-cosim"
     env, _ = _env(tmp_path, UPFC_COSIM_CACHE_MAX_ENTRIES="3")
-    _add_entries(cache, 6, 1000, env)
+    _add_entries(cache, 2, 1000, env)
+    killed = cache / "ssp" / ".a9-left-by-a-killed-extraction"  # two hours old: removed by the next trim
+    (killed / "partial").mkdir(parents=True)
+    os.utime(killed, (time.time() - 7200, time.time() - 7200))
+    _add_entries(cache, 4, 1000, env, first=2)
     kept = _entries(cache)
     assert len(kept) == 3
     assert sorted(p.name.split("-")[0] for p in kept) == ["a3", "a4", "a5"]  # the three most recently used
-    assert not list(cache.glob(".trash-*"))
+    assert not list(cache.glob(".trash-*")) and not killed.exists()
 
 
 def test_the_cache_keeps_its_byte_bound_and_clear_empties_it(tmp_path):
