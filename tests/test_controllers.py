@@ -7,6 +7,7 @@ import pytest
 
 from controllers import definitions as d
 from controllers.definitions import controller_set
+from numerics import EPS, factored_bound, response_with_bound
 from plant.errors import UserInputError
 
 
@@ -14,14 +15,27 @@ def _gain_at(sys, w):
     return complex(control.evalfr(sys, 1j * w))
 
 
+def _assert_realises(system, printed, w, operations):
+    """The realisation's G(jw) equals the printed factored form within both rounding bounds (numerics.py).
+
+    The bound comes from the evaluation's componentwise condition number, not from one library's evaluator:
+    control.evalfr (slycot TB05AD) loses up to 2.7e-7 relative on Kpe2 at 0.01 rad/s depending on the release,
+    while this bound is 5e-10 there (the observed error of the LU evaluation is 2e-11)."""
+    g, bound = response_with_bound(system, w)
+    assert abs(g - printed) <= bound + factored_bound(printed, operations), (w, g, printed, bound)
+
+
 def test_published_kpe2_is_minus_the_printed_transfer_function():
     k = controller_set("published")["kpe2"]
     for w in (0.01, 0.3, 2.0, 50.0, 3e4):
         s = 1j * w
         printed = 0.011 * (s + 176.9) * (s + 2.316) * (s + 0.1244) / (s * (s + 2.579) * (s + 10000))
-        assert _gain_at(k.system, w) == pytest.approx(-printed, rel=1e-9)  # cond(jwI - A) ~ 1e6 at 0.01 rad/s
+        _assert_realises(k.system, -printed, w, operations=7)
+    # A is block triangular with the section denominators on its diagonal blocks (s, s + 2.579, s + 10000): its
+    # eigenvalues are those roots up to eps * ||A|| ~ 2e-12 (balancing is an exact similarity); 1e-9 leaves room
+    # for the eigenvalue condition number of the non-normal coupling (< 1e3 here).
     assert sorted(np.linalg.eigvals(k.matrices[0]).real) == pytest.approx([-10000, -2.579, 0.0], abs=1e-9)
-    assert float(k.matrices[3][0, 0]) == pytest.approx(-0.011)  # biproper: D = -0.011
+    assert float(k.matrices[3][0, 0]) == pytest.approx(-0.011, rel=4 * EPS)  # D = -0.011 * 1: one rounding
     assert k.biproper
 
 
@@ -37,7 +51,7 @@ def test_published_kvdc_reads_1406_as_s_plus_1406():
         s = 1j * w
         printed = (30390 * (s + 2.88) * (s + 1.406) * (s * s + 0.9035 * s + 3.203)
                    / (s * (s + 30.31) * (s + 9.35) * (s * s + 0.8 * s + 32.94)))
-        assert _gain_at(k.system, w) == pytest.approx(-printed, rel=1e-9)  # cond(jwI - A) ~ 1e6 at 0.01 rad/s
+        _assert_realises(k.system, -printed, w, operations=15)  # 9 products/quotients, 2 x 3 in the quadratics
     assert k.order == 5 and not k.biproper
 
 
@@ -55,7 +69,7 @@ def test_damping_controller_shared_and_positive():
         s = 1j * w
         printed = 536.0145 * s * (s + 3.656) / ((s + 0.1) * (s + 4.5))
         for k in kd:
-            assert _gain_at(k.system, w) == pytest.approx(printed, rel=1e-12)
+            _assert_realises(k.system, printed, w, operations=5)
     assert all(np.array_equal(kd[0].matrices[i], kd[1].matrices[i]) for i in range(4))
 
 
@@ -90,7 +104,8 @@ def test_mu_set_from_design_file(tmp_path):
     }))
     c = d.mu_set(path)
     assert c["kpe2"].order == 2 and c["kpe2"].metadata == {"mu_upper_bound": 0.5}
-    assert _gain_at(c["kpe2"].system, 0.0) == pytest.approx(-1.5)
+    # G(0) = -C A^-1 B with A^-1 B = -(1, 1/2): exact binary numbers, so any solver is within a few eps of -1.5
+    assert _gain_at(c["kpe2"].system, 0.0) == pytest.approx(-1.5, rel=10 * EPS)
     assert c["kvdc"].biproper and c["damping"].set_name == "mu"
 
 

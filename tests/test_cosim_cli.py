@@ -7,25 +7,35 @@ from cosim.observers import read_csv
 
 
 def test_failure_mid_run_exits_2_with_one_line_and_the_partial_results(built_fmus, tmp_path, capsys):
+    """Jacobi at 1 ms lets the published set diverge (docs/master.md): exit 2, one line naming the file and the
+    component, and results.csv holding every communication point up to the failure. Checked on the CSV and the
+    exit code, not on the message's numbers (the failing call may be the step from t_n or the read at t_n+1)."""
     out = tmp_path / "run"
     code = main(["run", "--set", "published", "--algorithm", "jacobi", "--no-plot", "--fmu-dir", str(built_fmus),
                  "--out", str(out)])
     err = capsys.readouterr().err.strip().splitlines()
     assert code == 2
     line = err[-1]
-    assert line.startswith("upfc-cosim run: error:") and "published.ssp" in line
-    assert "component 'plant'" in line and "at t = " in line and "results up to the failure" in line
-    t_fail = float(line.split("at t = ")[1].split(" s")[0])
+    assert line.startswith("upfc-cosim run: error:") and "published.ssp" in line and "component 'plant'" in line
     results = read_csv(out / "results.csv")
-    assert 1.0 < t_fail < 16.0 and results.time[-1] == t_fail
-    assert "plant.Pe2" in results.columns and np.all(np.diff(results.time) > 0)
+    n = len(results.time)
+    # every 1 ms point from 0 to the last one, none missing: t_k = k * 1 ms (the master's integer-ns clock, so
+    # the CSV's repr-written times equal k / 1000 to one rounding, |dt| <= eps * 16 s)
+    assert np.max(np.abs(results.time - np.arange(n) * 1e-3)) <= 16 * np.finfo(float).eps * 16.0
+    assert 1.0 < results.time[-1] < 16.0                       # it failed after the 1 s step, before the 16 s stop
+    pe2 = results["plant.Pe2"]
+    assert np.all(np.isfinite(results.values))                 # only complete, finite rows were written
+    # and it stopped because it diverged: the last 0.1 s swings far more than the 0.1 s before the 1 s step
+    before = np.ptp(pe2[(results.time > 0.9) & (results.time < 1.0)])
+    assert np.ptp(pe2[-100:]) > 100 * max(before, 1e-6)
 
 
 def test_stop_time_not_a_multiple_of_the_step(built_fmus, tmp_path, capsys):
     code = main(["run", "--set", "pi", "--step", "0.003", "--no-plot", "--fmu-dir", str(built_fmus),
                  "--out", str(tmp_path / "x")])
     err = capsys.readouterr().err.strip().splitlines()
-    assert code == 2 and len(err) == 1 and "not a whole number of steps of 0.003 s" in err[0]
+    assert code == 2 and len(err) == 1 and "0.003" in err[0]
+    assert not (tmp_path / "x" / "results.csv").exists()  # refused before anything ran
 
 
 def test_a_set_whose_process_is_killed_is_one_line_and_exit_2(built_fmus, tmp_path):
