@@ -35,15 +35,44 @@ def _dw_recovered(case, t, dw) -> bool:
     return bool(np.max(np.abs(dw[after])) < 1e-4)
 
 
+def _assert_disturbance_acted(case, label, run, summary):
+    """The case's disturbance reached the plant with its size, checked against closed forms."""
+    t, sig = run.time, run.signals
+    if case.pm_step:
+        # Pm steps by 0.1 pu at t = 1 s from steady state: M dΔω/dt = ΔPm - ΔPe, ΔPe = K1 Δδ, Δδ = ω0 ∫Δω, so
+        # Δω(1 s + h) = ΔPm h / M (1 - K1 ω0 h² / (6 M)); the controllers act from the next step (they read the
+        # plant at t = 1 s, before the step). M = 8 s, ω0 = 377 rad/s, h = 1 ms: the neglected term is 1.6e-5 for
+        # K1 <= 2 pu/rad; rel=1e-4 allows K1 up to 12 pu/rad and no more (the plant's RK error is O(h^5)).
+        i = int(np.searchsorted(t, case.event_time + 1e-3 - 1e-9))
+        assert sig["plant.dw"][i] == pytest.approx(case.pm_step * 1e-3 / 8.0, rel=1e-4), (label, case.label)
+        assert abs(sig["plant.dw"][i - 1]) < 1e-12                       # at rest until the step (steady state)
+    if case.pe2_ref_step:
+        # IAE of the 0.1 pu reference error over the 15 s after the step: 0.1 * 15 = 1.5 pu s if Pe2 does not move
+        if label == "published":
+            # the printed Kpe2 moves Pe2 by < 1e-3 pu (spec §6), so the error is 0.1 ± 1e-3 pu: IAE within 1 %
+            assert np.max(np.abs(sig["plant.dPe2"])) < 1e-3, case.label
+            assert summary["IAE_Pe2"] == pytest.approx(1.5, rel=1e-2), case.label
+        else:
+            # pi and mu track with integral action: back to 0.1 pu within 10 % by 15 s after the step (PI's
+            # slowest closed-loop mode, -0.056 1/s at heavy loading, leaves < 0.45 of a 7.7 % overshoot), and an
+            # IAE of 0.1 pu times a time constant of seconds, far below the 1.5 pu s of no tracking
+            assert sig["plant.dPe2"][-1] == pytest.approx(case.pe2_ref_step, rel=0.1), (label, case.label)
+            assert summary["IAE_Pe2"] < 0.5, (label, case.label, summary["IAE_Pe2"])
+
+
 @pytest.mark.parametrize("case", ALL_CASES, ids=[c.label for c in ALL_CASES])
 def test_every_case_runs_for_every_set(runner, case):
-    """Each scenario at each loading it applies to, for every set and for the damping loop alone."""
-    for label in SETS + ("damping",):
+    """Each scenario at each loading it applies to, for every set and for the damping loop alone (not for the
+    Pe2 reference step, which enters through the Kpe2 FMU: without it the run would be the undisturbed plant)."""
+    labels = SETS + (() if case.pe2_ref_step else ("damping",))
+    for label in labels:
         spec = SetSpec(None, None, "pi") if label == "damping" else SetSpec.uniform(label)
         run = runner.run(case, spec)
-        assert run.complete and run.time[-1] == pytest.approx(case.stop_time)
+        # the master's clock counts integer ns: the last time is 16 s to one rounding of t = n * h
+        assert run.complete and run.time[-1] == pytest.approx(case.stop_time, rel=4 * np.finfo(float).eps)
         summary = summarize(run.time, run.signals, case)
         assert all(np.all(np.isfinite(v)) for v in run.signals.values())
+        _assert_disturbance_acted(case, label, run, summary)
         if label in ("pi", "damping", "mu"):
             assert summary["stable"], (label, case.label)
         if case.scenario == "fault" and label in ("pi", "damping", "mu"):
