@@ -23,7 +23,7 @@ def test_decimation_keeps_every_kth_step_and_the_stop_time(execution, tmp_path):
     execution.run(make_algorithm("gauss-seidel"), step=0.01, stop=1.0, observers=[full, dec, csv])
     f, d = full.series(), dec.series()
     keep = list(range(0, 101, 7)) + [100]
-    assert np.allclose(d.time, f.time[keep]) and np.array_equal(d.values, f.values[keep])
+    assert np.array_equal(d.time, f.time[keep]) and np.array_equal(d.values, f.values[keep])  # the same samples
     back = read_csv(tmp_path / "dec.csv")
     assert np.array_equal(back.time, d.time) and np.array_equal(back.values, d.values)  # repr round-trips
 
@@ -36,7 +36,9 @@ def test_write_csv_header_and_exact_values(execution, tmp_path):
     assert path.read_text().splitlines()[0] == "time,a.y,b.y,a.x"
     back = read_csv(path)
     assert back.columns == s.columns and np.array_equal(back.values, s.values)
-    assert s.as_dict()["a.x"] is not None and len(s.as_dict()) == 4
+    d = s.as_dict()
+    assert list(d) == ["time", "a.y", "b.y", "a.x"] and np.array_equal(d["time"], s.time)
+    assert all(np.array_equal(d[c], s.values[:, k]) for k, c in enumerate(s.columns))
 
 
 def test_locals_parameters_and_integers_can_be_observed(execution):
@@ -45,8 +47,11 @@ def test_locals_parameters_and_integers_can_be_observed(execution):
                   parameters={"a.T": 0.4, "a.mode": 3})
     s = rec.series()
     assert np.all(s["a.T"] == 0.4) and np.all(s["a.mode"] == 3)
-    assert s["a.x"][0] == pytest.approx(0.2)  # x0; y = x + D (u + r) at t0 with the loop settled
-    assert s["a.y"][0] != s["a.x"][0]
+    assert s["a.x"][0] == 0.2  # x0, bound from the file as the double 0.2 and read back unchanged
+    # y_a = x_a + D_a y_b, y_b = x_b + D_b y_a at t0 (loop settled): y_a = 0.2 / (1 - 0.4 * -0.5) = 1/6. The
+    # settling sweeps contract by |D_a D_b| = 0.2 per sweep and stop at a change <= initial_tolerance relative
+    # to 1 + |y|, so the error is <= 0.2 / 0.8 of that last change: <= 3e-13 for the default 1e-12 tolerance
+    assert s["a.y"][0] == pytest.approx(1 / 6, abs=1e-12)
 
 
 def test_observing_what_is_not_on_the_bus(execution):
