@@ -33,9 +33,30 @@ def test_case_figure_layout():
 
 
 def test_plot_case_writes_png(tmp_path):
-    path = plots.plot_case(RUNS, tmp_path / "fig" / "pe2.png", case=get_case("pe2-step@heavy"))
-    assert path.exists() and path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
-    assert path.stat().st_size > 10_000  # a real raster with three axes, not an empty canvas
+    """The PNG is the figure the layout test inspects, pixel for pixel, and its curves are drawn in every axes."""
+    import matplotlib.image
+
+    case = get_case("pe2-step@heavy")
+    path = plots.plot_case(RUNS, tmp_path / "fig" / "pe2.png", case=case)
+    assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    png = np.round(matplotlib.image.imread(str(path)) * 255).astype(np.uint8)  # 8-bit RGBA, lossless
+    fig = plots.case_figure(RUNS, plots.case_title(case))
+    fig.set_dpi(plots.DPI)
+    fig.canvas.draw()
+    drawn = np.asarray(fig.canvas.buffer_rgba())
+    assert png.shape == drawn.shape and np.array_equal(png, drawn)  # same size (figure inches x DPI), same pixels
+    for ax in fig.axes:
+        for line in ax.get_lines():
+            line.set_visible(False)
+    fig.canvas.draw()
+    bare = np.asarray(fig.canvas.buffer_rgba())
+    changed = np.any(png != bare, axis=-1)
+    height = png.shape[0]
+    for ax in fig.axes:
+        x0, y0, x1, y1 = ax.get_window_extent().extents
+        inside = changed[round(height - y1):round(height - y0), round(x0):round(x1)]
+        # two curves across the axes mark at least the axes' width in pixels (one per column, dashed or not)
+        assert inside.sum() >= (x1 - x0), ax.get_ylabel()
 
 
 def test_grid_figure_has_a_column_per_loading(tmp_path):
@@ -47,7 +68,12 @@ def test_grid_figure_has_a_column_per_loading(tmp_path):
     assert all(len(ax.get_lines()) == 2 for ax in fig.axes)
     full = plots.grid_figure(columns, "all", signals=plots.PAPER_SIGNALS)
     assert len(full.axes) == 9
-    assert plots.plot_grid(columns, tmp_path / "grid.png", "g").exists()
+    import matplotlib.image
+
+    png = matplotlib.image.imread(str(plots.plot_grid(columns, tmp_path / "grid.png", "g")))
+    width, height = full.get_size_inches() * plots.DPI
+    assert png.shape[:2] == (round(height), round(width))  # the 9-axes figure, at the module's DPI
+    assert np.mean(np.all(png[..., :3] < 0.5, axis=-1)) > 1e-3  # dark ink (axes, curves, text), not a blank canvas
 
 
 def test_more_sets_and_diverged_runs():
