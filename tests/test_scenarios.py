@@ -3,6 +3,7 @@ import ast
 import pathlib
 
 import pytest
+from numerics import EPS
 
 from cosim import scenarios
 from cosim.errors import CosimError
@@ -30,37 +31,54 @@ def test_catalogue_holds_the_papers_cases():
 def test_steps_and_timing():
     for case in scenarios.cases():
         assert case.event_time == 1.0 and case.stop_time == 16.0  # 15 s after the disturbance, the paper's window
-        assert case.settling_band == pytest.approx(0.002)
+        assert case.settling_band == pytest.approx(0.002, rel=4 * EPS)  # 2 % of 0.1 pu: one product, one rounding
     pe2, pm, fault = (scenarios.get_case(x) for x in ("pe2-step@heavy", "pm-step@nominal", "fault-12ms@heavy"))
     assert (pe2.pe2_ref_step, pe2.pm_step, pe2.fault_duration) == (0.1, 0.0, 0.0)
     assert (pm.pe2_ref_step, pm.pm_step, pm.fault_duration) == (0.0, 0.1, 0.0)
     assert (fault.pe2_ref_step, fault.pm_step, fault.fault_duration) == (0.0, 0.0, 0.012)
     assert fault.short_title == "12 ms, heavy loading" and pe2.short_title == "heavy loading"
-    assert fault.clearing_time == pytest.approx(1.012) and pe2.clearing_time is None
+    # 1 s + 12 ms: one rounded sum
+    assert fault.clearing_time == pytest.approx(1.012, rel=2 * EPS) and pe2.clearing_time is None
     # recovery (|dw| < 1e-4 within 10 s of clearing) fits inside every fault run
     assert all(c.stop_time - c.clearing_time >= 10.0 for c in scenarios.cases("fault"))
 
 
-def test_fmu_parameters_follow_the_contract():
-    params = scenarios.get_case("fault-15ms@nominal").fmu_parameters()
-    assert params == {
-        "plant.load": 0,
-        "plant.linear": False,
-        "plant.pm_step_time": 1.0,
-        "plant.pm_step_size": 0.0,
-        "plant.fault_start": 1.0,
-        "plant.fault_duration": 0.015,
-        "kpe2.ref_step_time": 1.0,
-        "kpe2.ref_step_size": 0.0,
-        "kvdc.ref_step_time": 1.0,
-        "kvdc.ref_step_size": 0.0,
-        "damping.ref_step_time": 1.0,
-        "damping.ref_step_size": 0.0,
-    }
-    step = scenarios.get_case("pe2-step@very-heavy").with_model("linear").fmu_parameters()
-    assert step["plant.load"] == 2 and step["plant.linear"] is True and step["kpe2.ref_step_size"] == 0.1
-    assert scenarios.get_case("pm-step@heavy").fmu_parameters()["plant.pm_step_size"] == 0.1
-    assert {k.split(".")[0] for k in params} == {"plant", "kpe2", "kvdc", "damping"}
+def _load_codes_in_contract() -> dict[str, int]:
+    """The plant FMU's ``load`` codes as docs/contracts.md writes them: "`load` (0 nominal, 1 heavy, 2 very-heavy"."""
+    import re
+
+    text = (pathlib.Path(__file__).resolve().parents[1] / "docs" / "contracts.md").read_text()
+    listed = re.search(r"`load` \(([^)]*)", text).group(1)
+    return {name: int(code) for code, name in re.findall(r"(\d) ([a-z-]+)", listed)}
+
+
+def test_fmu_parameters_follow_the_contract(built_fmus):
+    """Each binding names a parameter the FMU declares, with its type, and carries the case's own numbers (the
+    loading code from docs/contracts.md); checked against the built FMUs, not a copy of the dict."""
+    from fmpy import read_model_description
+
+    from cosim.runner import slot_fmus
+    from cosim.setspec import SetSpec
+
+    declared = {inst: {v.name: v for v in read_model_description(str(built_fmus / f"{fmu}.fmu")).modelVariables}
+                for inst, fmu in slot_fmus(SetSpec.uniform("pi")).items()}
+    codes = _load_codes_in_contract()
+    assert codes == {"nominal": 0, "heavy": 1, "very-heavy": 2, "custom": 3}
+    kinds = {bool: "Boolean", int: "Integer", float: "Real"}
+    for case in (*scenarios.cases(), scenarios.get_case("pe2-step@very-heavy").with_model("linear")):
+        params = case.fmu_parameters()
+        assert {k.split(".")[0] for k in params} == set(declared)         # every FMU of the set, nothing else
+        for key, value in params.items():
+            inst, name = key.split(".")
+            v = declared[inst][name]
+            assert v.causality == "parameter" and v.type == kinds[type(value)], key
+        assert params["plant.load"] == codes[case.load] and params["plant.linear"] is (case.model == "linear")
+        assert params["plant.pm_step_time"] == case.event_time and params["plant.pm_step_size"] == case.pm_step
+        assert params["plant.fault_start"] == case.event_time
+        assert params["plant.fault_duration"] == case.fault_duration
+        assert params["kpe2.ref_step_size"] == case.pe2_ref_step and params["kpe2.ref_step_time"] == case.event_time
+        for slot in ("kvdc", "damping"):                                   # their references never step
+            assert params[f"{slot}.ref_step_size"] == 0.0 and params[f"{slot}.ref_step_time"] == case.event_time
 
 
 def test_paper_axes_are_kept_for_comparison():
