@@ -285,7 +285,9 @@ def test_maps_one_column_per_set(tmp_path):
     w1, w2 = mpimg.imread(one[0]).shape[1], mpimg.imread(two[0]).shape[1]
     assert w2 > 1.6 * w1 - 200                                       # a second column of panels
     scattered = [dict(r, P=r["P"] + 0.01 * i) for i, r in enumerate(rows)]  # not a grid: markers
-    assert robustness_maps(scattered, tmp_path / "mc")[0].stat().st_size > 10_000
+    mc = mpimg.imread(robustness_maps(scattered, tmp_path / "mc")[0])
+    assert mc.shape == mpimg.imread(two[0]).shape               # both sets' columns, like the gridded map
+    assert np.mean(np.any(mc[..., :3] < 0.5, axis=-1)) > 1e-3   # dark ink (axes, markers, text): not blank
 
 
 # ---------------------------------------------------------------------------------------------------------------
