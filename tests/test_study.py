@@ -73,8 +73,11 @@ def test_every_case_runs_for_every_set(runner, case):
         summary = summarize(run.time, run.signals, case)
         assert all(np.all(np.isfinite(v)) for v in run.signals.values())
         _assert_disturbance_acted(case, label, run, summary)
-        if label in ("pi", "damping", "mu"):
+        if label in ("pi", "damping", "mu") or case.pe2_ref_step:
+            # (the default coupling, Gauss-Seidel at 1 ms, keeps even the published set stable on the Pe2 step)
             assert summary["stable"], (label, case.label)
+        if case.pe2_ref_step:
+            assert np.max(np.abs(run.signals["plant.dw"])) < 1e-2, (label, case.label)
         if case.scenario == "fault" and label in ("pi", "damping", "mu"):
             assert np.max(np.abs(run.signals["plant.dw"])) > 5e-4      # the fault really hits the machine
             assert _dw_recovered(case, run.time, run.signals["plant.dw"]), (label, case.label)

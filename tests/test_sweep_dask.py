@@ -86,16 +86,6 @@ def test_a_worker_killed_mid_sweep_loses_no_finished_row(tmp_path, client, batch
     assert (rerun.computed, rerun.skipped) == (0, 12)
 
 
-def test_unreachable_scheduler_is_a_clear_error_within_10_s():
-    with socket.socket() as s:                                            # a port nobody listens on
-        s.bind(("127.0.0.1", 0))
-        port = s.getsockname()[1]
-    start = time.monotonic()
-    with pytest.raises(CosimError, match=rf"cannot reach the Dask scheduler at tcp://127.0.0.1:{port}"):
-        connect(scheduler=f"tcp://127.0.0.1:{port}")
-    assert time.monotonic() - start < 10.0
-
-
 def test_scheduler_without_workers_and_bad_addresses():
     from distributed import LocalCluster
 
@@ -116,6 +106,8 @@ def test_named_scheduler_runs_the_sweep(tmp_path, client):
 
 
 def test_cli_unreachable_scheduler_fails_in_one_line_within_10_s(tmp_path, capsys):
+    """Through the command, so it also covers connect()'s CosimError (the CLI's one line is its message); one
+    test, not two, because each waits out the same connect timeout (5 s)."""
     from cosim.cli import main
 
     with socket.socket() as s:
@@ -126,5 +118,5 @@ def test_cli_unreachable_scheduler_fails_in_one_line_within_10_s(tmp_path, capsy
                str(tmp_path / "s.parquet"), "--no-progress"])
     err = capsys.readouterr().err.strip().splitlines()
     assert rc == 2 and time.monotonic() - start < 10.0
-    assert err[-1].startswith("upfc-cosim sweep: error: cannot reach the Dask scheduler at tcp://127.0.0.1:")
+    assert err[-1].startswith(f"upfc-cosim sweep: error: cannot reach the Dask scheduler at tcp://127.0.0.1:{port}")
     assert not (tmp_path / "s.parquet").exists()
