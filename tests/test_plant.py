@@ -37,11 +37,14 @@ def test_nominal_point_reproduces_printed_values():
     assert round(op.Id, 4) == 0.4317 and round(op.Iq, 4) == 0.6601
     assert abs(math.degrees(op.delta) - 51.61) < 0.25
     assert abs(math.degrees(op.deltaE) - 26.9) < 0.3
-    assert op.residual < 1e-10
+    assert op.residual < 1e-10  # plant.operating_point.RESIDUAL_TOL, the solver's own acceptance bound
     # the steady state is a steady state of the nonlinear model too
     model = PlantModel(DEFAULT, op)
+    # (the root is found to xtol 1e-13 on O(1) unknowns; the derivatives' largest slope is omega0 = 377 1/s on
+    # delta's equation, so |f| <= ~377 * 1e-13 = 4e-11)
     assert max(abs(v) for v in model.derivatives(op.x0, op.u0, op.Pm)) < 1e-10
     out = model.outputs(op.x0, op.u0)
+    # Pe, Qe and Vt are imposed by the solve: O(1) sensitivities times xtol 1e-13, plus rounding
     assert out.Pe == pytest.approx(0.80, abs=1e-12) and out.Qe == pytest.approx(0.15, abs=1e-12)
     assert out.Vt == pytest.approx(1.032, abs=1e-12)
     # A5: the printed point needs Vb of about 1.09, not 1
@@ -52,7 +55,7 @@ def test_nominal_point_reproduces_printed_values():
 def test_every_loading_is_a_steady_state(load):
     op = operating_point(DEFAULT, load=load)
     model = PlantModel(DEFAULT, op)
-    assert max(abs(v) for v in model.derivatives(op.x0, op.u0, op.Pm)) < 1e-10
+    assert max(abs(v) for v in model.derivatives(op.x0, op.u0, op.Pm)) < 1e-10  # as above: 377 1/s x xtol 1e-13
     # A9: Vb, mB, deltaB stay at their nominal values
     nominal = operating_point(DEFAULT, load="nominal")
     assert (op.Vb, op.mB, op.deltaB) == (nominal.Vb, nominal.mB, nominal.deltaB)
@@ -69,6 +72,8 @@ def test_reduced_network_equals_nodal_solve(name):
         a = solve_network(p, c, Eqp, *src)
         b = solve_network_nodal(p, Eqp, *src)
         for qa, qb in zip(a, b):
+            # two solves of a well-conditioned 2-4 unknown network (reactances 0.1-1 pu: cond < 1e2) on O(1)
+            # phasors: a few hundred eps apart
             assert abs(qa - qb) < 1e-12
 
 
@@ -85,6 +90,7 @@ def test_inlined_rhs_equals_the_network_solve():
             ref = ((DEFAULT.omega0 * x[1]), (op.Pm + 0.1 - out.Pe) / DEFAULT.M, (x[3] - out.Eq) / DEFAULT.Tdo,
                    (-x[3] + DEFAULT.KA * (op.Vref - out.Vt)) / DEFAULT.TA,
                    DEFAULT.dc_scale * model.dc_power(x, u, faulted) / (DEFAULT.Cdc * x[4]))
+            # the same arithmetic in another order: a few eps of the largest term (omega0 * dw ~ 20)
             assert np.allclose(model.derivatives(x, u, op.Pm + 0.1, faulted), ref, rtol=1e-13, atol=1e-13)
 
 
@@ -107,6 +113,8 @@ def test_closed_form_linearisation_equals_central_differences(name, load):
     p = CONVENTIONS[name]
     op = operating_point(p, load=load)
     lin = linearise(p, op)
+    # central differences at h = 1e-6: truncation h^2 |f(3)| / 6 ~ 1e-12; rounding eps |f terms| / h, with terms
+    # up to omega0 * 1 = 377, ~1e-7: the bound is the rounding's, with a margin of 10
     for closed, numeric in zip((lin.A, lin.B, lin.C, lin.D), _numerical_jacobians(p, op)):
         assert np.max(np.abs(closed - numeric)) < 1e-6
 
@@ -115,10 +123,12 @@ def test_k_constants_enter_the_state_matrix_as_in_seed_eq_14():
     op = operating_point(DEFAULT)
     lin = linearise(DEFAULT, op)
     K, p = lin.K, DEFAULT
-    assert lin.A[1, 0] == pytest.approx(-K["K1"] / p.M) and lin.A[2, 2] == pytest.approx(-K["K3"] / p.Tdo)
-    assert lin.A[4, 4] == pytest.approx(-K["K9"]) and lin.B[4, 1] == pytest.approx(K["Kcde"])
+    tight = dict(rel=4 * np.finfo(float).eps)  # the same constants, at most one division apart
+    assert lin.A[1, 0] == pytest.approx(-K["K1"] / p.M, **tight)
+    assert lin.A[2, 2] == pytest.approx(-K["K3"] / p.Tdo, **tight)
+    assert lin.A[4, 4] == pytest.approx(-K["K9"], **tight) and lin.B[4, 1] == pytest.approx(K["Kcde"], **tight)
     assert K["Kpb"] < 0 and K["Kcde"] < 0                     # the signs spec §6 relies on
-    assert lin.D[0, 2] == pytest.approx(-0.76, abs=0.01)      # dPe2/dmB, spec §6
+    assert lin.D[0, 2] == pytest.approx(-0.76, abs=0.005)     # dPe2/dmB, spec §6: half a unit of its 2nd digit
 
 
 def test_small_pm_step_nonlinear_matches_linear():
@@ -135,6 +145,8 @@ def test_small_pm_step_nonlinear_matches_linear():
     d_delta_nl = nl.y[0] - op.delta
     d_pe2_nl = np.array([model.outputs(tuple(x), op.u0).Pe2 for x in nl.y.T]) - op.Pe2
     for nonlinear, linear in ((d_delta_nl, lr.outputs[0]), (d_pe2_nl, lr.outputs[1])):
+        # the linearisation's error is second order: relative ~ the excursion (|d delta| ~ 1e-3 rad for 1e-3 pu)
+        # times O(1) curvature of sin/cos terms; both solvers are at rtol <= 1e-10 here. 5e-3 = five times that
         peak = np.max(np.abs(linear))
         assert np.max(np.abs(nonlinear - linear)) < 0.005 * peak
 
@@ -169,9 +181,10 @@ def test_linear_plant_model_matches_linearisation():
     dx = np.array([0.01, 1e-3, -0.02, 0.05, 0.01])
     du = np.array([0.01, -0.02, 0.03, 0.01])
     f = lm.derivatives(tuple(op.x0 + dx), tuple(op.u0 + du), op.Pm + 0.01)
+    # the same matrix products, in another order: rounding of terms <= 377 * 0.01 (1e-15 absolute x a few)
     assert np.allclose(f, lin.A @ dx + lin.B @ du + lin.E * 0.01, rtol=1e-13, atol=1e-15)
     out = lm.outputs(tuple(op.x0 + dx), tuple(op.u0 + du))
-    assert out.Pe2 == pytest.approx(op.Pe2 + lin.C[0] @ dx + lin.D[0] @ du, abs=1e-14)
+    assert out.Pe2 == pytest.approx(op.Pe2 + lin.C[0] @ dx + lin.D[0] @ du, abs=1e-14)  # O(1) terms: ~10 eps
     with pytest.raises(UserInputError, match="no fault model"):
         lm.derivatives(op.x0, op.u0, op.Pm, faulted=True)
 
@@ -190,6 +203,9 @@ def test_rk4_stepper_against_solve_ivp_through_pm_step_and_fault():
         sol = solve_ivp(lambda _t, y: model.derivatives(tuple(y), op.u0, sc.Pm(mid, op.Pm), sc.faulted(mid)),
                         (a, b), x, method="DOP853", rtol=1e-12, atol=1e-12)
         x = sol.y[:, -1]
+    # RK4 at h = 1 ms, pieces split at the events: global error ~ T |lam|^5 h^4 / 120 relative to the state's
+    # scale, with the fastest plant rate |lam| = 19.3 1/s: ~3e-8 (the faulted piece is 12 ms long); DOP853 at
+    # rtol 1e-12. rtol 1e-6 / atol 1e-9 leave a factor 30 for the faulted dynamics' faster transient
     assert np.allclose(xs[-1], x, rtol=1e-6, atol=1e-9)
 
 
