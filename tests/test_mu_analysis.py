@@ -47,6 +47,8 @@ def test_spectral_radius_le_mu_le_sigma_max(sizes):
 def test_upper_bound_matches_an_independent_d_scale_optimiser(sizes):
     blocks = BlockStructure.complex(sizes)
     M = _rand(blocks.n)
+    # two optimisers of the same D-scaling: sigma_max(D M D^-1) is flat at its minimum, so a scale error e costs
+    # ~e^2 relative; Nelder-Mead here stops at xatol 1e-10, AB13MD at its own rule: 1e-4 allows e ~ 1e-2
     assert mu_upper(M, blocks) == pytest.approx(_independent_upper(M, blocks), rel=1e-4)
 
 
@@ -54,12 +56,15 @@ def test_upper_bound_matches_an_independent_d_scale_optimiser(sizes):
 def test_mu_scales_with_abs_alpha(alpha):
     blocks = BlockStructure.complex([1, 1, 2])
     M = _rand(4)
+    # exact in theory; two separate optimisations, each flat (error ~e^2) at its stop: 1e-6 allows e ~ 1e-3
     assert mu_upper(alpha * M, blocks) == pytest.approx(abs(alpha) * mu_upper(M, blocks), rel=1e-6)
 
 
 def test_single_full_block_is_sigma_max():
     M = _rand(4)
+    # one full block: no scaling to optimise, an SVD either way (~10 eps); 1e-9 covers AB13MD's final rescaling
     assert mu_upper(M, BlockStructure.complex([4])) == pytest.approx(np.linalg.norm(M, 2), rel=1e-9)
+    # the power iteration converges like (sigma_2 / sigma_1)^(2k): < 1e-6 after its 40 steps unless the gap < 16 %
     assert mu_lower(M, BlockStructure.complex([4])) == pytest.approx(np.linalg.norm(M, 2), rel=1e-6)
 
 
@@ -70,13 +75,15 @@ def test_block_diagonal_matrix_gives_the_largest_block_norm():
     for sl, P in zip(blocks.slices(), parts):
         M[sl, sl] = P
     exact = max(np.linalg.norm(P, 2) for P in parts)
+    # the optimal scaling separates the blocks (D -> 0/inf on the others): reached only asymptotically, the
+    # coupling-free matrix makes the remainder vanish to first order; 1e-6 as for the scaling test above
     assert mu_upper(M, blocks) == pytest.approx(exact, rel=1e-6)
     assert mu_lower(M, blocks) == pytest.approx(exact, rel=1e-6)
 
 
 def test_scalar_blocks_on_a_diagonal_matrix_give_the_largest_entry():
     M = np.diag([0.3 + 0.4j, -2.0, 1.0j])
-    assert mu_upper(M, BlockStructure.complex([1, 1, 1])) == pytest.approx(2.0, rel=1e-9)
+    assert mu_upper(M, BlockStructure.complex([1, 1, 1])) == pytest.approx(2.0, rel=1e-9)  # D = I optimal: an SVD
 
 
 def test_rank_one_with_scalar_blocks_is_the_sum_of_products():
@@ -85,6 +92,8 @@ def test_rank_one_with_scalar_blocks_is_the_sum_of_products():
     M = np.outer(a, b.conj())
     exact = float(np.sum(np.abs(a) * np.abs(b)))
     blocks = BlockStructure.complex([1, 1, 1])
+    # the optimal D equalises |a_i| d_i and |b_i| / d_i, a flat optimum (error ~e^2) that AB13MD approaches along
+    # a rank-one (degenerate) sigma_max: 1e-5 allows e ~ 3e-3
     assert mu_upper(M, blocks) == pytest.approx(exact, rel=1e-5)
     assert mu_lower(M, blocks) == pytest.approx(exact, rel=1e-5)
 
@@ -96,6 +105,7 @@ def test_lower_bound_meets_upper_bound_for_three_full_blocks(sizes):
     assert blocks.is_exact()
     for _ in range(4):
         M = _rand(blocks.n)
+        # the lower bound's power iteration converges linearly; 40 steps at a rate <= 0.85 leave 0.85^40 = 1.5e-3
         assert mu_lower(M, blocks, starts=6) == pytest.approx(mu_upper(M, blocks), rel=2e-3)
 
 
@@ -106,6 +116,7 @@ def test_d_scales_reproduce_the_bound():
     assert np.all(d[:, -1] == 1.0)
     for Fi, mi, di in zip(F, mu, d):
         dd = blocks.expand(di)
+        # the bound is sigma_max at the returned scales (flat: AB13MD's last scale update changes it by ~e^2)
         assert np.linalg.norm(dd[:, None] * Fi / dd[None, :], 2) == pytest.approx(mi, rel=1e-6)
 
 
@@ -119,8 +130,10 @@ def test_grid_adds_the_closed_loop_pole_frequencies_and_the_peak_is_refined():
     blind = mu_analysis(G, blocks, omega=coarse, refine=0, lower=False)
     assert blind.peak_upper < 0.05 * exact
     grid = analysis_grid(G, lo=1e-2, hi=1e2, points=9)
-    assert np.any(np.isclose(grid, wn, rtol=1e-6))
+    assert np.any(np.isclose(grid, wn, rtol=1e-6))  # |eig| of a 2x2 companion matrix: exact to ~1e-15
     seen = mu_analysis(G, blocks, omega=grid, lower=False)
+    # the refinement searches log w to xatol 1e-6: near a peak of Q = 250 the gain drops by ~(2 Q dw/w)^2 = 2.5e-7
+    # and the frequency is off by <= 1e-6 relative; 1e-3 keeps room for the grid bracket's own tolerance
     assert seen.peak_upper == pytest.approx(exact, rel=1e-3)
     assert seen.peak_omega == pytest.approx(wn * np.sqrt(1 - 2 * z ** 2), rel=1e-3)
 

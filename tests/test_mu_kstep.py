@@ -61,6 +61,7 @@ def test_every_returned_controller_is_verified():
     r = hinf_synthesis(P, tb.NMEAS, tb.NCON, gamma_max=5.0)
     cl = lft_lower(P, r.K, tb.NMEAS, tb.NCON)
     assert cl.is_stable()
+    # r.gamma is the verified norm: the same hinf_norm (AB13DD at tol 1e-10) of the same closed loop
     assert hinf_norm(cl)[0] == pytest.approx(r.gamma, rel=1e-9)
     # sb10fd below the optimum returned controllers the check rejected (unstable or missing γ)
     rejected = [t for t in r.tried if not t[1].startswith("ok")]
@@ -73,6 +74,7 @@ def test_loop_shift_removes_a_plant_feedthrough_exactly():
     K = loop_shift(K0, D22)
     for w in (0.1, 1.0, 10.0):
         k0 = K0(1j * w)[0, 0]
+        # a first-order system with O(1) entries (cond(jwI - A) <= 30 here): ~100 eps
         assert K(1j * w)[0, 0] == pytest.approx(k0 / (1 + 0.4 * k0), rel=1e-12)
 
 
@@ -81,9 +83,12 @@ def test_magnitude_fit_recovers_a_rational_scale_and_is_minimum_phase():
     w = np.logspace(-3, 3, 80)
     mag = response_magnitude(true, w)
     sys, err, _ = fit_magnitude(w, mag, 2)
+    # the fit's least squares stop at xtol/ftol 1e-10 (dfit.py) on exact data of the fitted order: its residual
+    # is ~1e-10; 1e-4 (and 1e-3 pointwise) leave the fit's conditioning over 6 decades a factor 1e6
     assert err < 1e-4
     assert np.allclose(response_magnitude(sys, w), mag, rtol=1e-3)
     assert np.all(sys.poles().real < 0)
     assert np.all(np.linalg.eigvals(sys.A - sys.B @ sys.C / sys.D[0, 0]).real < 0)
     D, Dinv = scaling_systems([sys, static([[1.0]])], (1, 1))
+    # D and its inverse system evaluated separately: each to ~eps x cond(jwI - A), cond <= 1e4 over 1e-3..1e3 rad/s
     assert np.allclose(freqresp(D, w)[:, 0, 0] * freqresp(Dinv, w)[:, 0, 0], 1.0, rtol=1e-8)

@@ -38,25 +38,29 @@ def test_inverse_based_controller_mu_rp_rs_np_on_the_books_grid(inverse_based_lo
     rp = mu_analysis(M, tb.BLOCKS, omega=tb.OMEGA, refine=0)
     rs = mu_analysis(select(M, [0, 1], [0, 1]), tb.RS_BLOCKS, omega=tb.OMEGA, refine=0)
     nps = sigma_max(freqresp(select(M, [2, 3], [2, 3]), tb.OMEGA)).max()
+    # the book's numbers (Skogestad & Postlethwaite, Example 8.13) from MATLAB on the same 61-point grid: the
+    # two upper-bound optimisers differ by their stopping rules (~1e-4, see test_mu_analysis) and the book
+    # rounds to 4-5 digits; 5e-3 also covers the book's MATLAB version's grid-peak interpolation
     assert rp.peak_upper == pytest.approx(5.7726, rel=5e-3)
     assert rs.peak_upper == pytest.approx(0.5242, rel=5e-3)
     assert nps == pytest.approx(0.500, rel=5e-3)
-    # μ is exact for three full blocks: the lower bound meets the upper bound
+    # μ is exact for three full blocks: the lower bound meets the upper bound (power iteration: 0.85^40 = 1.5e-3)
     assert rp.peak_lower == pytest.approx(rp.peak_upper, rel=2e-3)
 
 
 def test_refined_peak_stays_within_half_a_percent_of_the_book(inverse_based_loop):
     rp = mu_analysis(inverse_based_loop, tb.BLOCKS)       # default grid + pole frequencies + refined peak
     assert rp.peak_upper >= 5.7726 * (1 - 1e-6)            # refinement can only find more
-    assert rp.peak_upper == pytest.approx(5.7726, rel=5e-3)
+    assert rp.peak_upper == pytest.approx(5.7726, rel=5e-3)  # as above
 
 
 def test_first_dk_iteration_is_the_h_infinity_optimum():
     r = hinf_synthesis(tb.generalized_plant(), tb.NMEAS, tb.NCON)
+    # gamma is bisected to rtol 1e-3 (hinf_synthesis' default) above the optimum; the book prints 1.1798
     assert r.gamma == pytest.approx(1.1798, rel=2e-3)
     assert r.order == 6
     assert r.closed_loop.is_stable()
-    assert hinf_norm(r.closed_loop)[0] == pytest.approx(r.gamma, rel=1e-6)
+    assert hinf_norm(r.closed_loop)[0] == pytest.approx(r.gamma, rel=1e-6)  # the verified norm: AB13DD tol 1e-10
 
 
 def test_dk_step_from_the_recorded_d_scales_reaches_mu_below_one():
@@ -71,10 +75,12 @@ def test_dk_step_from_the_recorded_d_scales_reaches_mu_below_one():
     assert ks.order == 22
     cl = lft_lower(P, ks.K, tb.NMEAS, tb.NCON)
     mu = mu_analysis(cl, tb.BLOCKS, omega=DENSE)
-    assert mu.peak_upper <= ks.gamma * (1 + 1e-6)          # μ ≤ the scaled H∞ norm
+    assert mu.peak_upper <= ks.gamma * (1 + 1e-6)          # μ ≤ the scaled H∞ norm (norms to ~1e-8)
     assert mu.peak_upper <= 1.0                             # the book's MATLAB: 0.9975
+    # K-step gamma bisected to 1e-3 relative (one unit of 2e-3 abs at mu ~ 1), plus the D-fit's recorded
+    # coefficients rounded to the digits stored in the test data
     assert mu.peak_upper == pytest.approx(0.9971, abs=2e-3)
-    assert mu.peak_lower == pytest.approx(mu.peak_upper, rel=2e-3)
+    assert mu.peak_lower == pytest.approx(mu.peak_upper, rel=2e-3)  # power iteration, as above
 
 
 @pytest.mark.slow
@@ -82,7 +88,7 @@ def test_full_dk_iteration_reaches_the_books_mu():
     log = []
     r = dk_iteration(tb.generalized_plant(), tb.NMEAS, tb.NCON, tb.BLOCKS, DK_GRID, max_iter=30, max_fit_order=4,
                      min_fit_order=4, fit_slack=1e-4, stall_iters=8, log=log.append)
-    assert log[0].gamma == pytest.approx(1.1798, rel=2e-3)
+    assert log[0].gamma == pytest.approx(1.1798, rel=2e-3)  # bisection to 1e-3, as above
     assert log[0].controller_order == 6 and log[1].controller_order == 22
     mus = [it.mu_upper for it in log]
     assert min(mus) <= 1.0
