@@ -122,4 +122,5 @@ def test_rebuilt_fmu_of_the_same_name_runs_its_own_code_in_one_process(tmp_path,
         res = simulate_fmu(str(out / "upfc_mu_kpe2.fmu"), stop_time=0.01, output_interval=1e-3,
                            start_values={"ref_step_time": 0.0, "ref_step_size": 0.1}, output=["y"])
         results.append(res["y"][-1])
+    # a few products and sums of O(0.1) numbers per step, over the run's steps: ~1e-14 relative; 1e-12 bound
     assert results == [pytest.approx(-0.025, rel=1e-12), pytest.approx(-0.075, rel=1e-12)]

@@ -70,6 +70,8 @@ def test_iterative_max_error_is_first_order_and_the_others_keep_the_jump(executi
 def test_newton_and_fixed_point_reach_the_same_coupling(execution):
     a = _run(execution, Iterative(method="newton", tolerance=1e-12), 0.01)
     b = _run(execution, Iterative(method="fixed-point", tolerance=1e-12, max_iterations=200), 0.01)
+    # each converges every step to within its 1e-12 tolerance of the same fixed point; the loop is stable, so
+    # step errors add at most linearly over the 100 steps: <= 1e-10
     assert np.max(np.abs(a.values - b.values)) < 1e-10
 
 

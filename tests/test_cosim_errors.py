@@ -30,7 +30,8 @@ def test_fmu_failing_mid_run(loop_ssp, tmp_path, algorithm):
                                 algorithm=algorithm)
     assert "component 'b' (lag.fmu)" in message and "fmi2DoStep failed" in message
     assert "at t = 0.5 s" in message and "deliberate failure at t = 0.5" in message  # the FMU's own reason
-    assert not series.complete and series.time[-1] == pytest.approx(0.5) and len(series) == 51
+    # the clock counts integer ns, t = 500000000 / 1e9: exactly the double 0.5
+    assert not series.complete and series.time[-1] == 0.5 and len(series) == 51
     assert np.array_equal(csv.time, series.time) and np.array_equal(csv.values, series.values)
 
 
@@ -39,7 +40,7 @@ def test_fmu_returning_nan_mid_run(loop_ssp, tmp_path, algorithm):
     message, series, csv = _run(loop_ssp, tmp_path, step=0.01, stop=1.0, parameters={"b.nan_time": 0.5},
                                 algorithm=algorithm)
     assert "component 'b' (lag.fmu), variable 'y': the FMU returned nan at t = 0.5 s" in message
-    assert series.time[-1] == pytest.approx(0.49) and np.all(np.isfinite(series.values))
+    assert series.time[-1] == 0.49 and np.all(np.isfinite(series.values))  # 490000000 / 1e9, correctly rounded
     assert len(csv) == len(series) == 50
 
 
@@ -79,5 +80,5 @@ def test_master_returns_partial_results(loop_ssp):
     with Master(loop_ssp) as master:
         result = master.run(stop=1.0, step=0.01, parameters={"a.nan_time": 0.25}, raise_errors=False)
     assert not result.complete and "variable 'y': the FMU returned nan at t = 0.25 s" in result.error
-    assert result.series.time[-1] == pytest.approx(0.24)
+    assert result.series.time[-1] == 0.24  # integer-ns clock: the correctly rounded 0.24
     assert set(result.series.columns) == {"a.y", "b.y"}

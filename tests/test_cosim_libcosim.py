@@ -48,5 +48,7 @@ def test_jacobi_with_libcosim_initialisation_equals_libcosim_on_a_loop_with_a_no
         same = master.run(stop=1.0, step=0.01, algorithm=Jacobi(initial_sweeps=0)).series
         default = master.run(stop=1.0, step=0.01, algorithm="jacobi").series
         times, theirs = _libcosim(master.system, 1.0, 0.01, ("y",), instance="a")
+    # the same FMU, algorithm and step in both engines; only time doubles may differ in the last bit (libcosim
+    # converts ns), which moves exp(-h/T) by ~eps: ~1e-15 per step over 100 steps
     assert np.max(np.abs(theirs["y"] - same["a.y"][1:])) <= 1e-12
     assert np.max(np.abs(theirs["y"] - default["a.y"][1:])) > 1e-4

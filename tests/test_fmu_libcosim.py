@@ -52,14 +52,16 @@ def _jacobi(open_fmu, set_name):
 def test_libcosim_equals_fmpy_jacobi(built_fmus, open_fmu, set_name):
     times, series = run_libcosim(built_fmus / f"{set_name}.ssp", SECONDS, STEP, OUTPUTS)
     reference = _jacobi(open_fmu, set_name)
-    assert len(times) == len(reference) and times[-1] == pytest.approx(SECONDS)
+    assert len(times) == len(reference) and times[-1] == pytest.approx(SECONDS, rel=4 * np.finfo(float).eps)
     for i, name in enumerate(OUTPUTS):
         scale = max(1.0, np.max(np.abs(reference[:, i])))
+        # the same FMUs, Jacobi, same step: the engines differ only in last-bit time doubles (ns -> s), ~eps per
+        # step, amplified by the closed loop's fastest growth over the run (|lam| ~ 20 1/s, well damped): 1e-9
         assert np.max(np.abs(series[name] - reference[:, i])) <= 1e-9 * scale, name
     # the scenario came from the SSP file: the Pe2 reference step at 1 s moved the loop
     dpe2 = reference[:, 0] - reference[0, 0]
     assert np.max(np.abs(dpe2[times > 1.0])) > (1e-5 if set_name == "published" else 1e-2)
-    assert np.max(np.abs(dpe2[times < 1.0])) < 1e-12
+    assert np.max(np.abs(dpe2[times < 1.0])) < 1e-12  # at rest before the step: rounding of the steady state
 
 
 def test_libcosim_threads_keep_their_python_thread_state(built_fmus):

@@ -117,6 +117,7 @@ def test_fmu_runs_without_upfc_cosim_installed(built_fmus, clean_python, name, s
                        start_values=starts, output=outputs)
     got = np.array(out["rows"])
     for i, o in enumerate(outputs):  # the host's time points are k * 1e-3, FMPy's differ in the last bits
+        # the same code, so only those time bits (dt ~ 1e-19 s, |dy/dt| dt << 1e-15) and summation order differ
         assert np.allclose(got[:, i], ref[o], rtol=1e-12, atol=1e-15), o
     assert np.ptp(got[:, 0]) > 1e-6  # the scenario moved the output
 
@@ -203,6 +204,7 @@ def test_fmu_runs_in_a_non_python_host(built_fmus, clean_python, tmp_path):
     inputs = np.array([(0.0, 0.01), (0.2, 0.01)], dtype=[("time", float), ("dmB_kpe2", float)])
     ref = simulate_fmu(str(built_fmus / "upfc_plant.fmu"), stop_time=0.2, output_interval=1e-3, output=["Pe2"],
                        input=inputs)
+    # the same FMU binary in two hosts: only last-bit time differences (and the printed repr, exact) differ
     assert float(proc.stdout.strip()) == pytest.approx(ref["Pe2"][-1], rel=1e-12)
     from plant import PlantParams, operating_point
 

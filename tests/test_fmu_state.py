@@ -63,7 +63,9 @@ def test_two_plant_instances_are_independent(open_fmu):
         ya.append(a.get("dw", "Pe"))
         yb.append(b.get("dw", "Pe"))
     assert ya[-1][0] > 1e-4  # a accelerates after its Pm step
-    assert abs(yb[-1][0]) < 1e-12 and abs(yb[-1][1] - 1.125) < 1e-9  # b sits at the heavy steady state
+    # b sits at the heavy steady state: dw stays at the operating point's rounding, Pe at the solve's xtol 1e-13
+    # times O(1) sensitivities (test_plant) plus its drift over the run
+    assert abs(yb[-1][0]) < 1e-12 and abs(yb[-1][1] - 1.125) < 1e-9
     alone = open_fmu("upfc_plant", "c")
     alone.initialize(pm_step_time=0.01, pm_step_size=0.05)
     for _ in range(200):
@@ -79,6 +81,7 @@ def test_two_controller_instances_are_independent(open_fmu):
         a.step(1e-3)
         b.step(1e-3)
     ya, yb = a.get("y"), b.get("y")
-    # K = -(0.5385 + 1.8259/s) on a constant error r: y(t) = -(0.5385 + 1.8259 t) r
+    # K = -(0.5385 + 1.8259/s) on a constant error r: y(t) = -(0.5385 + 1.8259 t) r; the integrator sums 100
+    # exact-ZOH steps of h r: ~100 eps relative, 1e-12 bounds it
     assert ya == pytest.approx(-(0.5385 + 1.8259 * 0.1) * 0.1, rel=1e-12)
     assert yb == pytest.approx(-(0.5385 + 1.8259 * 0.1) * -0.3, rel=1e-12)

@@ -55,7 +55,7 @@ def test_stiff_pole_exact_at_any_step(h):
     for _ in range(5):
         k.step(1.0, h)
         x = 1.0 - (1.0 - x) * np.exp(-1e4 * h)
-        assert k.get_state()[0] == pytest.approx(x, rel=1e-14, abs=1e-300)
+        assert k.get_state()[0] == pytest.approx(x, rel=1e-14, abs=1e-300)  # one exp and two flops per step: a few eps
     assert np.all(np.isfinite(k.get_state()))
 
 
@@ -64,6 +64,8 @@ def test_zoh_discretise_matches_cont2discrete():
     A, B, C, D = ctrl.matrices
     Ad, Bd = zoh_discretise(A, B, 1e-3)
     Ad_ref, Bd_ref, *_ = signal.cont2discrete((A, B, C, D), 1e-3, method="zoh")
+    # two expm-based discretisations: each backward stable to ~eps ||A h|| e^(||A h||), entries O(1): ~1e-15,
+    # 1e-13 allows the Pade scaling-and-squaring's growth
     np.testing.assert_allclose(Ad, Ad_ref, rtol=0, atol=1e-13)
     np.testing.assert_allclose(Bd, Bd_ref, rtol=0, atol=1e-13)
 
@@ -110,6 +112,7 @@ def test_mimo_kernel():
     for uk in u:
         y.append(k.output(uk))
         k.step(uk, 1e-2)
+    # the same recursion through two implementations: its matrices agree to 1e-13 (above), stable, O(1) outputs
     np.testing.assert_allclose(np.array(y), y_ref, rtol=0, atol=1e-12)
 
 
