@@ -56,8 +56,11 @@ def test_recomputed_mu_is_below_one_for_full_and_reduced_controllers(shipped, de
         assert cl.is_stable()
         ana = mu_analysis(cl, blocks, omega=np.logspace(-8, 5, 261))
         assert ana.peak_upper < 1.0
+        # the stored peak came from the design's grid plus refinement; 20 points/decade here miss a peak of
+        # quality Q by <= (Q ln(10)/20)^2 / 8, 1.6e-3 for Q <= 3
         assert ana.peak_upper == pytest.approx(shipped[slot][stored], rel=2e-3)
-        assert ana.peak_lower == pytest.approx(ana.peak_upper, rel=2e-3)   # three scalar blocks: μ is exact
+        # three scalar blocks: μ is exact; the lower bound's power iteration converges to 0.85^40 = 1.5e-3
+        assert ana.peak_lower == pytest.approx(ana.peak_upper, rel=2e-3)
     assert shipped[slot]["order"] == paper_order
     # the reduced controller keeps the full one's feed-through (the algebraic loop through ∂Pe2/∂mB)
     assert shipped[f"{slot}_lti"].D[0, 0] == pytest.approx(shipped[f"{slot}_full_lti"].D[0, 0])
@@ -85,6 +88,8 @@ def test_mu_set_is_stable_at_loadings_and_corners(shipped, name, kw):
     assert np.max(ev.real) < 0, name
     # the two builders agree on the loop's poles
     mine = np.sort_complex(upfc.closed_loop(lin, shipped["kpe2_lti"], shipped["kvdc_lti"]).poles())
+    # eigenvalues of two realisations of one loop: ~eps ||A|| times the eigenvalue condition numbers (<= 1e6
+    # for the non-normal controller blocks): ~1e-8 at ||A|| ~ 1e2
     assert np.allclose(np.sort_complex(ev), mine, rtol=1e-6, atol=1e-8)
 
 
@@ -117,6 +122,7 @@ def step_runs():
 @pytest.mark.parametrize("load", ["nominal", "heavy", "very-heavy"])
 def test_mu_set_tracks_the_pe2_step_in_seconds_and_beats_pi_on_tracking(step_runs, load):
     mu, pi = step_runs[(load, "mu")], step_runs[(load, "pi")]
+    # integral action: 15 s after the step the remaining error is below 1 % of the step (half the 2 % band)
     assert mu["final"] == pytest.approx(0.1, abs=1e-3)
     assert mu["settle"] < 8.0                       # 2 % band within seconds
     assert pi["settle"] > 10.0                      # the PI set is still outside the band after 10 s
@@ -151,5 +157,7 @@ def test_full_design_reproduces_the_shipped_file(shipped):
     for loop, slot in (("pe2", "kpe2"), ("vdc", "kvdc")):
         assert d.loops[loop].reduced.n == shipped[slot]["order"]
         assert d.loops[loop].mu_reduced.peak_upper < 1.0
+        # a rerun of D-K: each K-step bisects gamma to rtol 1e-3 and stalls at stall_rtol 1e-3; over the ~10
+        # iterations the paths may part by one stall step each: 2e-2
         assert d.loops[loop].mu_full.peak_upper == pytest.approx(shipped[slot]["mu_upper_full"], rel=2e-2)
     assert all(v["stable"] for v in d.checks["stability_reduced"].values())

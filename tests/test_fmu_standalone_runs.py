@@ -97,11 +97,12 @@ def test_plant_fmu_pm_step_equals_solve_ivp(built_fmus):
         dev = ref - op.x0[i]
         # relative to the signal's own excursion, not to its (large) absolute level
         err = np.max(np.abs(res[name] - ref)) / np.max(np.abs(dev))
+        # the FMU's RK4 at 1 ms against DOP853 at rtol 1e-12: ~3e-8 of the excursion (test_plant's estimate)
         assert err <= 1e-6, (name, err)
     for name in ("Pe2", "Pe", "Vt"):
         ref = np.array([getattr(o, name) for o in outs])
         err = np.max(np.abs(res[name] - ref)) / np.max(np.abs(ref - ref[0]))
-        assert err <= 1e-6, (name, err)
+        assert err <= 1e-6, (name, err)  # as above
     assert np.max(np.abs(res["dw"])) > 1e-4  # the step really moved the machine
 
 
@@ -120,7 +121,7 @@ def test_plant_fmu_linear_mode_and_custom_loading(built_fmus):
                     (0.1, 1.0), np.array(op.x0), method="DOP853", rtol=1e-12, atol=1e-14,
                     t_eval=res["time"][res["time"] >= 0.1])
     dw = res["dw"][res["time"] >= 0.1]
-    assert np.max(np.abs(dw - sol.y[1])) <= 1e-6 * np.max(np.abs(sol.y[1]))
+    assert np.max(np.abs(dw - sol.y[1])) <= 1e-6 * np.max(np.abs(sol.y[1]))  # RK4 at 1 ms vs DOP853: ~3e-8
 
 
 def test_plant_fmu_terminal_fault_runs_and_recovers(built_fmus):

@@ -53,7 +53,7 @@ def _run(runners, algorithm, model, step):
 
 def _pe2_error(run, ref, step):
     t, sig = ref
-    assert np.allclose(run.time, t, atol=1e-12, rtol=0)
+    assert np.allclose(run.time, t, atol=1e-12, rtol=0)  # ns clock vs the reference's grid: ~eps * 16 s = 4e-15
     return trajectory_error(t, run.signals["plant.Pe2"], sig["plant.Pe2"], STEP_PU, step, events=[EVENT])
 
 
@@ -64,7 +64,8 @@ def test_pi_set_within_one_percent_of_the_step_at_1ms(runners, reference, algori
     run = _run(runners, algorithm, model, h)
     t, sig = reference(model, h)
     err = _pe2_error(run, (t, sig), h)
-    # the loop really moved: Pe2 went up by about the step
+    # the loop really moved: Pe2 went up by about the step (the PI loop's slowest mode, -0.06 1/s, leaves up to
+    # its 7.7 % overshoot's remainder, < 0.3 of the step, at the end of the record)
     assert sig["plant.Pe2"][-1] - sig["plant.Pe2"][0] == pytest.approx(STEP_PU, abs=0.03)
     assert err.max_settled <= 0.01, err
     # the other plant outputs track too, relative to their own excursion
@@ -78,12 +79,16 @@ def test_pi_set_within_one_percent_of_the_step_at_1ms(runners, reference, algori
     if algorithm == "iterative":
         # no coupling lag: the jump appears at the event instant, everything within 1 % of the step
         assert err.max <= 0.01, err
+        # the iteration converges to the reference's algebraic loop solution; the 1 ms integration of both
+        # sides differs by O(h) of the jump's 1 % bound above: 2 % of the jump (itself > 0.2 of the step)
         assert run.signals["plant.Pe2"][i_e] - run.signals["plant.Pe2"][i_e - 1] == pytest.approx(jump, rel=0.02)
     else:
         # zero-order-hold coupling: the recorded Pe2 at t_e still holds the old input, so the whole jump is the
         # error there, whatever the step
+        # (over one 1 ms step with no input change Pe2 moves only by the plant's own drift: |dPe2/dt| h ~ 1e-9)
         assert run.signals["plant.Pe2"][i_e] == pytest.approx(run.signals["plant.Pe2"][i_e - 1], abs=1e-9)
-        assert err.worst_time == pytest.approx(EVENT)
+        assert err.worst_time == pytest.approx(EVENT, abs=1e-12)  # a grid time: the ns clock's rounding
+        # the error there is the jump itself, less the reference's own change over [t_e - h, t_e]: O(h) = 1e-3
         assert err.max == pytest.approx(jump / STEP_PU, rel=1e-3)
 
 

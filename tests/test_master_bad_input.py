@@ -60,7 +60,7 @@ def test_a_good_file_runs(capsys, loop_ssp, tmp_path):
     code, _ = _cli(capsys, "--ssp", loop_ssp("ok"), "--out", tmp_path / "out")
     assert code == 0
     res = read_csv(tmp_path / "out" / "results.csv")
-    assert res.time[-1] == pytest.approx(1.0) and len(res.time) == 1001
+    assert res.time[-1] == 1.0 and len(res.time) == 1001  # integer-ns clock: exactly 1e9 / 1e9
     exact = loop_reference(res.time)
     error = trajectory_error(res.time, res["a.y"], exact["a.y"], 1.0, 1e-3, events=[LOOP["a"]["step_time"]])
     assert error.max_settled < 2e-3, error
@@ -162,7 +162,8 @@ def test_fmu_that_fails_or_returns_nan_mid_run(loop_ssp, tmp_path, kind, inst, t
     res = read_csv(out / "results.csv")
     # everything up to the failure, and right: the samples equal those of a run that does not fail
     last = time if kind == "fail_time" else time - 1e-3
-    assert res.time[-1] == pytest.approx(last) and len(res.time) == round(last / 1e-3) + 1
+    # integer-ns clock, times written by repr: t_k = k * 1e6 ns / 1e9 to one rounding of the quotient
+    assert res.time[-1] == pytest.approx(last, rel=2 * np.finfo(float).eps) and len(res.time) == round(last / 1e-3) + 1
     assert np.all(np.isfinite(res.values))
     good = _subprocess("--ssp", loop_ssp("good"), "--out", tmp_path / "good", cwd=tmp_path)
     assert good.returncode == 0, good.stderr
@@ -176,11 +177,13 @@ def test_plant_that_diverges_mid_run(built_fmus, tmp_path):
     out = tmp_path / "out"
     proc = _subprocess("--scenario", "pm-step", "--load", "heavy", "--set", "published", "--algorithm", "jacobi",
                        "--stop", "6", "--fmu-dir", built_fmus, "--out", out, "--no-plot", cwd=tmp_path)
-    line = _one_line(proc, "published.ssp", "component 'plant'", "discard", "set published")
-    t_fail = float(line.split(" at t = ")[1].split(" s")[0])
-    assert 3.0 < t_fail < 6.0
+    _one_line(proc, "published.ssp", "component 'plant'", "discard", "set published")
+    # the record, not the message's number: every 1 ms point up to the failure (integer-ns clock: t_k = k / 1000
+    # to one rounding), ending after the 1 s step and before the 6 s stop
     res = read_csv(out / "results.csv")
-    assert res.time[-1] == pytest.approx(t_fail - 1e-3, abs=1.5e-3)
+    n = len(res.time)
+    assert np.max(np.abs(res.time - np.arange(n) * 1e-3)) <= 16 * np.finfo(float).eps * 6.0
+    assert 3.0 < res.time[-1] < 6.0
     assert np.all(np.isfinite(res["plant.Pe2"]))
     assert np.max(np.abs(res["plant.dw"])) > 1e-2      # the record shows the growth that led to the failure
     assert (out / "published.ssp").exists() and (out / "summary.json").exists()

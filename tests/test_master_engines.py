@@ -35,15 +35,17 @@ def test_jacobi_equals_libcosim_on_the_same_ssp_file(built_fmus, tmp_path, set_n
         runner.close()
     times, theirs = run_libcosim(run.ssp, seconds, h, outputs)
     # libcosim's samples are t_1 .. t_N (read from step 1); ours t_0 .. t_N
+    # both count integer ns; libcosim converts with a multiply, ours with a divide: last-bit differences (4e-15)
     assert len(times) == len(run.time) - 1 and np.allclose(times, run.time[1:], atol=1e-12, rtol=0)
     for name in outputs:
         ours = run.signals[f"plant.{name}"][1:]
         scale = max(1.0, np.max(np.abs(ours)))
+        # the same FMUs and coupling: only those time bits differ, ~eps per step amplified over the run (1e-9)
         assert np.max(np.abs(theirs[name] - ours)) <= 1e-9 * scale, name
     # the case (its Pe2 reference step at 1 s) came from the SSP file's parameter bindings: the loop moved
     dpe2 = run.signals["plant.dPe2"]
     assert np.max(np.abs(dpe2[run.time > EVENT])) > (1e-5 if set_name == "published" else 1e-2)
-    assert np.max(np.abs(dpe2[run.time < EVENT])) < 1e-12
+    assert np.max(np.abs(dpe2[run.time < EVENT])) < 1e-12  # at rest before the step: steady-state rounding
 
 
 # ---- multi-rate ----------------------------------------------------------------------------------------------
@@ -80,8 +82,10 @@ def test_controllers_at_5_and_10_ms_against_the_plant_at_1_ms(multirate_runs, se
         changes = run.time[1:][np.diff(run.signals["kpe2.y"]) != 0]
         assert len(changes) > 100
         m = np.round(changes / hc)
-        assert np.max(np.abs(changes - m * hc)) < 1e-9, hc
+        assert np.max(np.abs(changes - m * hc)) < 1e-9, hc  # grid times: ns clock rounding (~1e-15), not a step
         # stable: Pe2 reached the new reference as the reference did, and dw decays as in the reference
+        # a controller held for hc lags by hc/2: the first-order coupling error (test_error_is_first_order...)
+        # at 10 ms is ~1 % of the 0.1 pu step; 2e-3 pu = 2 %
         assert run.signals["plant.Pe2"][-1] == pytest.approx(ref["plant.Pe2"][-1], abs=2e-3)
         tail = run.time >= 3.0
         assert np.max(np.abs(run.signals["plant.dw"][tail])) <= 1.05 * np.max(np.abs(ref["plant.dw"][tail]))
@@ -159,4 +163,7 @@ def test_default_tracks_the_nonlinear_reference_at_every_loading(default_runner,
     _assert_tracks(run, t, ref, {"plant.Pe2": 0.05, "plant.dw": 0.02, "plant.Vdc": 0.02})
     tail = t >= 5.0
     dw, dw_ref = np.abs(run.signals["plant.dw"][tail]).max(), np.abs(ref["plant.dw"][tail]).max()
+    # 1 ms Gauss-Seidel: the coupling's first-order error is ~1 % of the excursion (test_master_accuracy), and the
+    # tail's peak |dw| is a maximum of a lightly damped swing, where a 1 ms phase lag costs (w h)^2/2 ~ 1e-3:
+    # 5 % covers the lag's accumulation over the 11 s tail
     assert dw == pytest.approx(dw_ref, rel=0.05)

@@ -55,9 +55,10 @@ def test_published_set_is_stable_but_its_kpe2_cannot_track():
         assert is_stable(closed_loop_eigenvalues(s, {"plant.load": load}))
     run = simulate(s, pe2_step(0.1), stop=16.0, step=1e-3, model="linear")
     after = run.time >= 1.0
-    assert np.max(np.abs(run.signals["plant.dPe2"][after])) < 1e-3
+    assert np.max(np.abs(run.signals["plant.dPe2"][after])) < 1e-3  # spec §6's finding: < 0.001 pu in 15 s
     # and it is the controller, not the plant: the PI set moves Pe2 by the full step
     pi = simulate(controller_set("pi"), pe2_step(0.1), stop=16.0, step=1e-3, model="linear")
+    # integral action: at 15 s the slowest mode (-0.064 1/s at nominal) leaves < 0.4 of its 7.7 % overshoot
     assert pi.signals["plant.dPe2"][-1] == pytest.approx(0.1, abs=0.01)
 
 
@@ -72,6 +73,8 @@ def test_linear_and_nonlinear_references_agree_for_small_step():
 
 def test_nonlinear_reference_at_rest_stays_at_the_operating_point():
     run = simulate(controller_set("pi"), {"plant.load": 1}, stop=2.0, step=1e-2, model="nonlinear")
+    # at rest: Radau at rtol 1e-10 on the operating point, whose residual is ~1e-15 (xtol 1e-13 as a bound); the
+    # Pe2 output's absolute level ~1 pu makes 1e-10 relative its noise floor, dw's level is 0
     assert np.max(np.abs(run.signals["plant.dPe2"])) < 1e-9 and np.max(np.abs(run.signals["plant.dw"])) < 1e-12
 
 

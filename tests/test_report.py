@@ -102,9 +102,10 @@ def test_indices_table_matches_summaries(quick_report):
     # first-order step over T = 5 s: IAE = A tau (1 - e^-T/tau), ITAE = A (tau^2 - e^-T/tau (tau T + tau^2)),
     # settling = tau ln 50, no overshoot
     tau, a, big_t = 0.8, 0.1, 5.0
+    # the table prints 4 significant digits (0.0798, ...): half a unit of the last is 5e-5 (trapezoid error 1e-7)
     assert float(pe2_pi[2]) == pytest.approx(a * tau * (1 - math.exp(-big_t / tau)), abs=1e-4)
     assert float(pe2_pi[3]) == pytest.approx(a * (tau**2 - math.exp(-big_t / tau) * (tau * big_t + tau**2)), abs=1e-4)
-    assert float(pe2_pi[4]) == pytest.approx(0.8 * math.log(50), rel=1e-3)
+    assert float(pe2_pi[4]) == pytest.approx(0.8 * math.log(50), rel=1e-3)  # 3.13 printed: 3 digits
     assert pe2_pi[5] == "0" and pe2_pi[9] == "yes"
     assert rows[1][4] == "—"  # the published Kpe2 never settles within the run
     assert rows[2][5] == "—"  # no overshoot without a reference step
@@ -220,7 +221,8 @@ def test_reduced_report_on_the_monolithic_engine(tmp_path, capsys):
     assert [(r[0], r[1], r[-1]) for r in rows] == [
         ("pe2-step@nominal", "off,damping=pi", "yes"), ("pm-step@nominal", "off,damping=pi", "yes"),
         ("fault-10ms@nominal", "off,damping=pi", "yes")]
-    assert float(rows[0][2]) == pytest.approx(0.1 * 3.0, rel=1e-6)  # no kpe2: the error stays 0.1 pu for 3 s
+    # no kpe2: the error stays exactly 0.1 pu for 3 s; the trapezoid sum of a constant has only rounding error
+    assert float(rows[0][2]) == pytest.approx(0.1 * 3.0, rel=1e-6)
     assert "| EM damping ratio with the damping controller, nominal | 0.5 (design value) | 0.499" in text
     assert all((tmp_path / "m" / n).exists() for n in ("pe2-step-nominal.png", "pm-step.png", "fault.png"))
 

@@ -74,9 +74,12 @@ def test_cosim_rows_match_the_monolithic_reference(tmp_path, bundle):
     for r in co.rows:
         m = ref[(r["point_id"], r["set"])]
         assert r["stable"] is m["stable"]            # (3 s records: pi is still moving, judged not settled)
-        assert r["ITAE_Pe2"] == pytest.approx(m["ITAE_Pe2"], rel=2e-2)     # 1 ms Gauss-Seidel vs Radau
-        assert r["max_abs_dw"] == pytest.approx(m["max_abs_dw"], rel=2e-2)
+        # 1 ms Gauss-Seidel vs Radau (rtol 1e-10): the coupling's first-order error is ~1 % of the step
+        # (test_master_accuracy's bound), ITAE weights it over the 2 s after the step: 2 %
+        assert r["ITAE_Pe2"] == pytest.approx(m["ITAE_Pe2"], rel=2e-2)
+        assert r["max_abs_dw"] == pytest.approx(m["max_abs_dw"], rel=2e-2)  # the same 1 % coupling error
     spread = {r["set"]: r for r in co.rows if r["scale_M"] == 1.2}
+    # M scaled by 1.2 changes the swing's peak by ~1/sqrt(1.2) - 1 = 9 %, far outside rel=1e-3
     assert spread["pi"]["max_abs_dw"] != pytest.approx(
         next(r for r in co.rows if r["set"] == "pi" and r["P"] == 0.8)["max_abs_dw"], rel=1e-3)
 
@@ -212,6 +215,7 @@ def test_five_ms_keeps_every_index_within_one_percent_of_one_ms(built_fmus, set_
     fine, coarse = got[1e-3], got[5e-3]
     assert coarse["stable"] is fine["stable"] is True
     for key in ("IAE_Pe2", "ITAE_Pe2", "overshoot_Pe2_pct", "max_abs_dw", "max_abs_dVdc", "ITAE_dw"):
+        # 5 ms vs 1 ms: the claim itself (docs/sweep.md measured <= 0.51 % for pe2-step, benchmarks/sweep_step_accuracy.py)
         assert coarse[key] == pytest.approx(fine[key], rel=1e-2), key
         assert coarse[key] != fine[key]  # a different run, not a cached one
     if fine["settling_time_Pe2_s"] is not None:  # this corner is not one where the response grazes the band

@@ -30,7 +30,7 @@ def test_grid_spans_the_region_corners_included_and_ids_are_distinct():
     pts = grid_points(10, 10)
     assert len(pts) == 100 and len({p.id for p in pts}) == 100
     assert {(p.P, p.Q) for p in pts} >= {(0.7, 0.1), (0.7, 0.3), (1.15, 0.1), (1.15, 0.3)}
-    assert sorted({p.P for p in pts})[1] == pytest.approx(0.75)          # (1.15 - 0.7) / 9
+    assert sorted({p.P for p in pts})[1] == pytest.approx(0.75, rel=4 * np.finfo(float).eps)  # 0.7 + (1.15 - 0.7) / 9
     assert grid_points(10, 10)[37].id == pts[37].id                       # ids are a function of the inputs
 
 
@@ -68,7 +68,7 @@ def test_bad_grids_and_spreads():
         parse_spreads(["xd=0.1"])
     with pytest.raises(CosimError, match="between 0 and"):
         parse_spreads(["M=2"])
-    assert parse_spreads(["M=10%", "x_BV=0.05"]) == {"M": pytest.approx(0.1), "x_BV": 0.05}
+    assert parse_spreads(["M=10%", "x_BV=0.05"]) == {"M": pytest.approx(0.1, rel=2 * np.finfo(float).eps), "x_BV": 0.05}
     with pytest.raises(CosimError, match="at least one sample"):
         sample_points(0, seed=1)
 
@@ -127,8 +127,8 @@ def test_a_point_that_cannot_run_is_a_row_with_its_error():
 
 def test_scenario_labels():
     s = Settings(engine="monolithic", model="nonlinear", step=1e-2, stop=4.0)
-    assert scenario_case("fault-15ms", s).fault_duration == pytest.approx(0.015)
-    assert scenario_case("fault", s).fault_duration == pytest.approx(0.010)
+    assert scenario_case("fault-15ms", s).fault_duration == pytest.approx(0.015, rel=2 * np.finfo(float).eps)  # 15/1000
+    assert scenario_case("fault", s).fault_duration == pytest.approx(0.010, rel=2 * np.finfo(float).eps)
     assert scenario_case("pe2-step", s).stop_time == 4.0
     for bad in ("pe3-step", "fault-xms", "fault-0ms"):
         with pytest.raises(CosimError):
