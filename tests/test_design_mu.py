@@ -63,7 +63,8 @@ def test_recomputed_mu_is_below_one_for_full_and_reduced_controllers(shipped, de
         assert ana.peak_lower == pytest.approx(ana.peak_upper, rel=2e-3)
     assert shipped[slot]["order"] == paper_order
     # the reduced controller keeps the full one's feed-through (the algebraic loop through ∂Pe2/∂mB)
-    assert shipped[f"{slot}_lti"].D[0, 0] == pytest.approx(shipped[f"{slot}_full_lti"].D[0, 0])
+    # (carried over by the reduction, not refitted: equal to rounding; both went through the JSON file's repr)
+    assert shipped[f"{slot}_lti"].D[0, 0] == pytest.approx(shipped[f"{slot}_full_lti"].D[0, 0], rel=1e-12)
 
 
 def _corner_points():
