@@ -67,6 +67,8 @@ def test_linear_and_nonlinear_references_agree_for_small_step():
     lin = simulate(s, pe2_step(0.01), stop=6.0, step=1e-3, model="linear")
     nl = simulate(s, pe2_step(0.01), stop=6.0, step=1e-3, model="nonlinear")
     for name in ("plant.dPe2", "plant.dVdc", "plant.dw"):
+        # second-order in the step: a 0.01 pu step moves delta by ~1e-2 rad, so the nonlinear terms are ~1e-2 of
+        # the linear ones at the peak's worst; both Radau at rtol 1e-10
         peak = np.max(np.abs(lin.signals[name]))
         assert np.max(np.abs(nl.signals[name] - lin.signals[name])) < 0.01 * peak, name
 

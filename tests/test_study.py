@@ -125,6 +125,8 @@ def test_a_slot_filled_from_another_set_or_off_leaves_the_others_untouched(runne
     t_ref, ref = monolithic_run_case(case, spec)
     for name in ("plant.dPe2", "plant.dVdc", "plant.dw"):
         peak = np.max(np.abs(ref[name]))
+        # 1 ms Gauss-Seidel vs the monolithic reference: the coupling's first-order error, within 1 % of the
+        # excursion at 1 ms (test_master_accuracy), doubled for the crossed sets' faster Kvdc loop
         assert np.max(np.abs(run.signals[name] - ref[name])) < 0.02 * peak, name
 
 
@@ -142,6 +144,7 @@ def test_each_controller_may_run_at_its_own_step(built_fmus, tmp_path):
     assert summarize(b.time, b.signals, case)["stable"]
     for name in ("plant.dPe2", "plant.dVdc"):
         diff = np.max(np.abs(a.signals[name] - b.signals[name]))
+        # a 10 ms hold lags by 5 ms: first-order coupling error ~5 x the 1 ms run's 1 % of the excursion
         assert 0 < diff < 0.05 * np.max(np.abs(a.signals[name])), name
     # the damping controller's output is held for 10 ms: piecewise constant over 10 samples
     y = b.signals["damping.y"]
