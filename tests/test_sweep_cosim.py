@@ -119,7 +119,10 @@ def test_a_failing_point_is_a_row_and_the_next_point_runs(tmp_path, bundle):
     res = run_sweep(tasks, COSIM, tmp_path / "f.csv", serial=True, bundle=bundle, progress=False)
     rows = {r["P"]: r for r in res.rows}
     assert rows[6.0]["status"] == "failed" and "plant" in rows[6.0]["error"]
-    assert rows[0.9]["status"] == "ok" and rows[0.9]["ITAE_Pe2"] > 0
+    # the point after the failure is the same row as that point swept alone: the failure left nothing behind
+    alone = run_sweep(tasks[1:], COSIM, tmp_path / "alone.csv", serial=True, bundle=bundle, progress=False).rows[0]
+    assert rows[0.9]["status"] == "ok" and {k: rows[0.9][k] for k in SUMMARY_KEYS} == {k: alone[k] for k in SUMMARY_KEYS}
+    assert rows[0.9]["ITAE_Pe2"] > 1e-3  # the step acted: ITAE = 0.1 pu tau^2 > 1e-3 for tau > 0.1 s (0 if not)
 
 
 def test_cosim_engine_refuses_slot_overrides_and_unknown_algorithms(ssp_files):
