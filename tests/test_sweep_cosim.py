@@ -121,7 +121,8 @@ def test_a_failing_point_is_a_row_and_the_next_point_runs(tmp_path, bundle):
     assert rows[6.0]["status"] == "failed" and "plant" in rows[6.0]["error"]
     # the point after the failure is the same row as that point swept alone: the failure left nothing behind
     alone = run_sweep(tasks[1:], COSIM, tmp_path / "alone.csv", serial=True, bundle=bundle, progress=False).rows[0]
-    assert rows[0.9]["status"] == "ok" and {k: rows[0.9][k] for k in SUMMARY_KEYS} == {k: alone[k] for k in SUMMARY_KEYS}
+    assert rows[0.9]["status"] == "ok"
+    assert {k: rows[0.9][k] for k in SUMMARY_KEYS} == {k: alone[k] for k in SUMMARY_KEYS}
     assert rows[0.9]["ITAE_Pe2"] > 1e-3  # the step acted: ITAE = 0.1 pu tau^2 > 1e-3 for tau > 0.1 s (0 if not)
 
 
@@ -218,7 +219,8 @@ def test_five_ms_keeps_every_index_within_one_percent_of_one_ms(built_fmus, set_
     fine, coarse = got[1e-3], got[5e-3]
     assert coarse["stable"] is fine["stable"] is True
     for key in ("IAE_Pe2", "ITAE_Pe2", "overshoot_Pe2_pct", "max_abs_dw", "max_abs_dVdc", "ITAE_dw"):
-        # 5 ms vs 1 ms: the claim itself (docs/sweep.md measured <= 0.51 % for pe2-step, benchmarks/sweep_step_accuracy.py)
+        # 5 ms vs 1 ms: the claim itself (docs/sweep.md measured <= 0.51 % for pe2-step,
+        # benchmarks/sweep_step_accuracy.py)
         assert coarse[key] == pytest.approx(fine[key], rel=1e-2), key
         assert coarse[key] != fine[key]  # a different run, not a cached one
     if fine["settling_time_Pe2_s"] is not None:  # this corner is not one where the response grazes the band
