@@ -74,9 +74,12 @@ def test_cosim_rows_match_the_monolithic_reference(tmp_path, bundle):
     for r in co.rows:
         m = ref[(r["point_id"], r["set"])]
         assert r["stable"] is m["stable"]            # (3 s records: pi is still moving, judged not settled)
-        assert r["ITAE_Pe2"] == pytest.approx(m["ITAE_Pe2"], rel=2e-2)     # 1 ms Gauss-Seidel vs Radau
-        assert r["max_abs_dw"] == pytest.approx(m["max_abs_dw"], rel=2e-2)
+        # 1 ms Gauss-Seidel vs Radau (rtol 1e-10): the coupling's first-order error is ~1 % of the step
+        # (test_master_accuracy's bound), ITAE weights it over the 2 s after the step: 2 %
+        assert r["ITAE_Pe2"] == pytest.approx(m["ITAE_Pe2"], rel=2e-2)
+        assert r["max_abs_dw"] == pytest.approx(m["max_abs_dw"], rel=2e-2)  # the same 1 % coupling error
     spread = {r["set"]: r for r in co.rows if r["scale_M"] == 1.2}
+    # M scaled by 1.2 changes the swing's peak by ~1/sqrt(1.2) - 1 = 9 %, far outside rel=1e-3
     assert spread["pi"]["max_abs_dw"] != pytest.approx(
         next(r for r in co.rows if r["set"] == "pi" and r["P"] == 0.8)["max_abs_dw"], rel=1e-3)
 
@@ -116,7 +119,11 @@ def test_a_failing_point_is_a_row_and_the_next_point_runs(tmp_path, bundle):
     res = run_sweep(tasks, COSIM, tmp_path / "f.csv", serial=True, bundle=bundle, progress=False)
     rows = {r["P"]: r for r in res.rows}
     assert rows[6.0]["status"] == "failed" and rows[6.0]["error"]     # no steady state there (the plant's check)
-    assert rows[0.9]["status"] == "ok" and rows[0.9]["ITAE_Pe2"] > 0
+    # the point after the failure is the same row as that point swept alone: the failure left nothing behind
+    alone = run_sweep(tasks[1:], COSIM, tmp_path / "alone.csv", serial=True, bundle=bundle, progress=False).rows[0]
+    assert rows[0.9]["status"] == "ok"
+    assert {k: rows[0.9][k] for k in SUMMARY_KEYS} == {k: alone[k] for k in SUMMARY_KEYS}
+    assert rows[0.9]["ITAE_Pe2"] > 1e-3  # the step acted: ITAE = 0.1 pu tau^2 > 1e-3 for tau > 0.1 s (0 if not)
 
 
 def test_cosim_engine_refuses_slot_overrides_and_unknown_algorithms(ssp_files):
@@ -212,6 +219,8 @@ def test_five_ms_keeps_every_index_within_one_percent_of_one_ms(built_fmus, set_
     fine, coarse = got[1e-3], got[5e-3]
     assert coarse["stable"] is fine["stable"] is True
     for key in ("IAE_Pe2", "ITAE_Pe2", "overshoot_Pe2_pct", "max_abs_dw", "max_abs_dVdc", "ITAE_dw"):
+        # 5 ms vs 1 ms: the claim itself (docs/sweep.md measured <= 0.51 % for pe2-step,
+        # benchmarks/sweep_step_accuracy.py)
         assert coarse[key] == pytest.approx(fine[key], rel=1e-2), key
         assert coarse[key] != fine[key]  # a different run, not a cached one
     if fine["settling_time_Pe2_s"] is not None:  # this corner is not one where the response grazes the band
