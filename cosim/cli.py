@@ -3,7 +3,9 @@
 Each subcommand lives in ``cosim/commands/<name>.py`` with ``add_arguments(parser)`` and ``run(args) -> int``;
 modules are imported only when their command runs, so ``upfc-cosim plant`` never loads FMPy or Dask.
 User mistakes (:class:`plant.errors.UserInputError`, :class:`cosim.errors.CosimError`) print one line on stderr
-and exit 2; nothing already computed is deleted.
+and exit 2; nothing already computed is deleted. Ctrl-C and SIGTERM stop every command at its next step boundary
+(:mod:`cosim.interrupts`; commands get the process's :class:`~cosim.interrupts.Interrupt` as ``args.interrupt``)
+with one line, "interrupted at t = ... s" where a simulation time exists, and exit 130.
 """
 from __future__ import annotations
 
@@ -51,17 +53,29 @@ def main(argv: list[str] | None = None) -> int:
             parser.print_help()
             return 2
         args = _parser("run").parse_args(["run"])
-    from plant.errors import UserInputError
-    from cosim.errors import CosimError
+    from cosim.errors import CosimError, Interrupted
+    from cosim.interrupts import Interrupt, describe, install
 
+    args.interrupt = Interrupt()
+    restore = install(args.interrupt)
     try:
-        return int(_command_module(args._module).run(args) or 0)
-    except (UserInputError, CosimError) as exc:
-        print(f"upfc-cosim {args.command}: error: {exc}", file=sys.stderr)
-        return 2
-    except KeyboardInterrupt:
-        print(f"upfc-cosim {args.command}: interrupted", file=sys.stderr)
+        from plant.errors import UserInputError
+
+        try:
+            code = int(_command_module(args._module).run(args) or 0)
+            args.interrupt.check()  # a request that came in while nothing checked it (validate's libcosim runs)
+            return code
+        except (UserInputError, CosimError) as exc:
+            if args.interrupt.requested:  # the error is what the interrupt did to the work
+                raise Interrupted(signum=args.interrupt.signum) from None
+            print(f"upfc-cosim {args.command}: error: {exc}", file=sys.stderr)
+            return 2
+    except KeyboardInterrupt as exc:
+        message = describe(exc) if isinstance(exc, Interrupted) else "interrupted"
+        print(f"upfc-cosim {args.command}: {message}", file=sys.stderr, flush=True)
         return 130
+    finally:
+        restore()
 
 
 if __name__ == "__main__":

@@ -28,7 +28,8 @@ from functools import partial
 from pathlib import Path
 from typing import Iterable, Mapping, Sequence
 
-from cosim.errors import CosimError
+from cosim.errors import CosimError, Interrupted
+from cosim.interrupts import Interrupt
 from cosim.structure import System, coerce_value
 
 STATUS = ("OK", "warning", "discard", "error", "fatal", "pending")
@@ -389,14 +390,27 @@ class Execution:
     ``observe`` names extra variables (``"instance.variable"``, outputs or locals) the bus must carry for
     observers; connected inputs and outputs are always on it. One Execution can :meth:`run` many times; each run
     resets the instances instead of loading the FMUs again.
+
+    ``interrupt`` (:class:`cosim.interrupts.Interrupt`, the process's Ctrl-C / SIGTERM request) is checked after
+    every macro step; the FMI calls run with the signal deferred, so a stop request is raised as
+    :class:`~cosim.errors.Interrupted` at a step boundary, never inside an FMU. An FMU call that fails while a stop
+    is requested (a KeyboardInterrupt pythonfmu caught and returned as an error status) is reported as the
+    interrupt, not as an FMU failure.
     """
 
-    def __init__(self, system: System, observe: Iterable[str] = ()):
+    def __init__(self, system: System, observe: Iterable[str] = (), interrupt: Interrupt | None = None):
         self.system = system
+        self.interrupt = interrupt if interrupt is not None else Interrupt(raises=False)  # never requested
         self.simulators: dict[str, Simulator] = {}
         try:
-            for name in system.component_names:
-                self.simulators[name] = Simulator(name, system)
+            with self.interrupt.deferred():
+                try:
+                    for name in system.component_names:
+                        self.simulators[name] = Simulator(name, system)
+                except CosimError:
+                    self.interrupt.check()
+                    raise
+                self.interrupt.check()
         except BaseException:
             self.close()
             raise
@@ -600,19 +614,32 @@ class Execution:
 
     def run(self, algorithm, *, step: float, stop: float, start: float = 0.0,
             steps: Mapping[str, float] | None = None, parameters: Mapping[str, object] | None = None,
-            observers: Sequence = ()) -> Clock:
+            observers: Sequence = (), interrupt: Interrupt | None = None) -> Clock:
         """Initialize every instance and step ``algorithm`` from ``start`` to ``stop`` (s) with base ``step``.
 
         ``steps`` gives components their own communication step (s, a multiple of ``step``); ``parameters``
         overrides values on top of the SSP (``{"instance.variable": value}``). Observers are told about every
         step and are finished also when the run fails; the failure is then raised as a one-line CosimError.
-        Returns the run's :class:`Clock`.
+        ``interrupt`` replaces the execution's own for this run. A stop request ends the run after the current
+        macro step with :class:`~cosim.errors.Interrupted` (its ``time`` the last complete step, s); observers are
+        finished with it as the error. Returns the run's :class:`Clock`.
         """
         clock = Clock(start, step, stop, str(self.system.file))
         rates = self.rates(clock, steps)
         algorithm.bind(self, clock, rates)
         self.clock = clock
-        self.initialize(clock.start, clock.stop, parameters)
+        flag = interrupt if interrupt is not None else self.interrupt
+        with flag.deferred():
+            try:
+                self.initialize(clock.start, clock.stop, parameters)
+            except CosimError:
+                flag.check(clock.start)
+                raise
+            flag.check(clock.start)
+            self._steps(algorithm, clock, observers, flag)
+        return clock
+
+    def _steps(self, algorithm, clock: Clock, observers: Sequence, flag: Interrupt) -> None:
         error: BaseException | None = None
         n = 0
         started = []
@@ -627,7 +654,16 @@ class Execution:
                 step_fn(n)
                 for f in notify:
                     f(n + 1)
+                if flag.signum is not None:  # a stop request: end here, between FMI calls
+                    n += 1
+                    raise Interrupted(clock(n), flag.signum)
             n = clock.steps
+        except CosimError as exc:
+            if flag.signum is None:
+                error = exc
+                raise
+            error = Interrupted(clock(n), flag.signum)  # the failure is the interrupt, caught inside an FMU
+            raise error from None
         except BaseException as exc:
             error = exc
             raise
@@ -638,7 +674,6 @@ class Execution:
                 obs.finish(n, error)
             if error is None:
                 self.terminate()
-        return clock
 
     def terminate(self) -> None:
         for sim in self.simulators.values():
@@ -647,8 +682,9 @@ class Execution:
 
     def close(self) -> None:
         """Free every instance (the Execution cannot run afterwards)."""
-        for sim in self.simulators.values():
-            sim.free()
+        with self.interrupt.deferred():
+            for sim in self.simulators.values():
+                sim.free()
         self.simulators = {}
 
     def __enter__(self):

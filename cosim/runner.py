@@ -152,12 +152,13 @@ class CosimRunner:
     """Co-simulates cases through the master, one reusable Execution per slot filling.
 
     ``steps`` gives controller slots their own communication step (s, a multiple of ``step``); ``built`` says the
-    FMUs in ``fmu_dir`` are known to be up to date (a worker process after its parent built them).
+    FMUs in ``fmu_dir`` are known to be up to date (a worker process after its parent built them); ``interrupt``
+    (:class:`cosim.interrupts.Interrupt`) is the stop request every run checks at its step boundaries.
     """
 
     def __init__(self, fmu_dir: Path | str = DEFAULT_FMU_DIR, algorithm: str = DEFAULT_ALGORITHM,
                  step: float = DEFAULT_STEP, steps: Mapping[str, float] | None = None,
-                 ssp_dir: Path | str | None = None, say=None, built: bool = False):
+                 ssp_dir: Path | str | None = None, say=None, built: bool = False, interrupt=None):
         from cosim.algorithms import make_algorithm
 
         make_algorithm(algorithm)                    # an unknown name fails now, in one line
@@ -170,6 +171,7 @@ class CosimRunner:
         self._executions: dict[SetSpec, object] = {}
         self._built: set[str] = set()
         self._all_built = built        # the caller has built the FMUs already: skip the staleness check
+        self.interrupt = interrupt
 
     def _execution(self, case: Case, spec: SetSpec, ssp: Path):
         from cosim.execution import Execution
@@ -180,7 +182,7 @@ class CosimRunner:
             system = read_system(ssp)
             check_local_inputs(system)
             observe = list(PLANT_SIGNALS) + [f"{s}.y" for s in spec.active_slots]
-            ex = Execution(system, observe=observe)
+            ex = Execution(system, observe=observe, interrupt=self.interrupt)
             self._executions[spec] = ex
         return ex
 
@@ -244,7 +246,7 @@ def ssp_outputs(system) -> list[str]:
 
 
 def run_ssp(path: Path | str, algorithm: str = DEFAULT_ALGORITHM, step: float | None = None,
-            stop: float | None = None, steps: Mapping[str, float] | None = None) -> CaseRun:
+            stop: float | None = None, steps: Mapping[str, float] | None = None, interrupt=None) -> CaseRun:
     """Co-simulate an SSP file as it is (its own parameter bindings), recording every output.
 
     ``step`` and ``stop`` (s) default to the file's fixed-step annotation (else 1 ms) and DefaultExperiment stop
@@ -268,7 +270,7 @@ def run_ssp(path: Path | str, algorithm: str = DEFAULT_ALGORITHM, step: float | 
     recorder = TimeSeriesRecorder(columns)
     started = _time.perf_counter()
     error = None
-    with Execution(system, observe=columns) as ex:
+    with Execution(system, observe=columns, interrupt=interrupt) as ex:
         try:
             ex.run(chosen, step=step, stop=stop, start=system.structure.start_time or 0.0, steps=steps,
                    observers=[recorder])

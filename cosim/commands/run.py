@@ -127,7 +127,7 @@ def run_file(args) -> int:
     failure = None
     started = time.perf_counter()
     try:
-        result = run_ssp(args.ssp, algorithm, args.step, args.stop, steps)
+        result = run_ssp(args.ssp, algorithm, args.step, args.stop, steps, interrupt=getattr(args, "interrupt", None))
     except RunFailed as exc:
         failure, result = exc, exc.partial
     if failure is not None and not len(result.time):
@@ -164,7 +164,8 @@ def run(args) -> int:
     if args.engine == "cosim":
         from cosim.runner import CosimRunner, RunFailed
 
-        runner = CosimRunner(args.fmu_dir, algorithm, args.step, steps, ssp_dir=out, say=say)
+        runner = CosimRunner(args.fmu_dir, algorithm, args.step, steps, ssp_dir=out, say=say,
+                             interrupt=getattr(args, "interrupt", None))
     say(f"{case.title}: {case.model} plant, {args.engine} engine"
         + (f", {algorithm} at {args.step * 1e3:g} ms" if args.engine == "cosim" else ""))
     parallel = {}
@@ -238,6 +239,8 @@ class _SetDone:
     wall: float
     notes: list
     error: str | None
+    interrupted_at: float | None = None
+    """Simulation time (s) where a stop request ended the set (nothing of it is written), else None."""
 
 
 def _write_results(t, signals, path: Path) -> Path:
@@ -261,14 +264,20 @@ def _cosim_one(fmu_dir, algorithm, step, steps, case_label, stop, model, spec_la
     from cosim.scenarios import get_case
     from cosim.setspec import parse_set_spec
 
+    from cosim.errors import Interrupted
+    from cosim.interrupts import installed
+
     case = get_case(case_label).with_stop_time(stop).with_model(model)
-    runner = CosimRunner(fmu_dir, algorithm, step, steps, ssp_dir=Path(ssp_path).parent, built=True)
+    runner = CosimRunner(fmu_dir, algorithm, step, steps, ssp_dir=Path(ssp_path).parent, built=True,
+                         interrupt=installed())
     started = time.perf_counter()
     error = None
     try:
         result = runner.run(case, parse_set_spec(spec_label), ssp_path=Path(ssp_path))
     except RunFailed as exc:
         result, error = exc.partial, str(exc)
+    except Interrupted as exc:  # the parent asked this worker to stop: an unfinished set writes nothing
+        return _SetDone((), {}, None, time.perf_counter() - started, [], None, interrupted_at=exc.time)
     finally:
         runner.close()
     wall = time.perf_counter() - started
@@ -282,21 +291,31 @@ def _cosim_one(fmu_dir, algorithm, step, steps, case_label, stop, model, spec_la
 def _cosim_in_parallel(args, algorithm, steps, case, specs, out, say) -> dict:
     """Co-simulate the sets side by side, one process each (at most one per core): the sets are independent,
     and each run is single-threaded Python inside pythonfmu. The FMUs are built first, in this process."""
-    from concurrent.futures import ProcessPoolExecutor
-    from multiprocessing import get_context
+    from concurrent.futures import ProcessPoolExecutor, wait
+    from multiprocessing import active_children, get_context
 
+    from cosim.errors import Interrupted
+    from cosim.interrupts import Interrupt, forward, install_in_worker
     from cosim.runner import ensure_fmus
 
     for spec in specs:
         ensure_fmus(Path(args.fmu_dir), spec, say)
     workers = min(len(specs), os.cpu_count() or 1)
-    with ProcessPoolExecutor(max_workers=workers, mp_context=get_context("fork")) as pool:
+    interrupt = getattr(args, "interrupt", None) or Interrupt(raises=False)
+    with interrupt.deferred(), ProcessPoolExecutor(max_workers=workers, mp_context=get_context("fork"),
+                                                   initializer=install_in_worker) as pool:
         futures = {spec.label: pool.submit(_cosim_one, args.fmu_dir, algorithm, args.step, steps, case.label,
                                            case.stop_time, case.model, spec.label, out / f"{spec.slug}.ssp",
                                            out / f"results-{spec.slug}.csv")
                    for spec in specs}
         if not args.no_plot:  # this process idles meanwhile: load the plotting stack now, not after the runs
             threading.Thread(target=_load_plotting, daemon=True).start()
+        pending, told = set(futures.values()), False
+        while pending:  # wait, checking for Ctrl-C / SIGTERM: the workers are told to stop at their next step
+            pending = wait(pending, timeout=0.1)[1]
+            if interrupt.requested and not told:
+                forward(interrupt.signum, [p.pid for p in active_children()])
+                told = True
         done = {}
         for label, future in futures.items():
             try:
@@ -304,7 +323,12 @@ def _cosim_in_parallel(args, algorithm, steps, case, specs, out, say) -> dict:
             except Exception as exc:  # the process died under the set (e.g. killed): one line, not a traceback
                 done[label] = _SetDone((), {}, None, 0.0, [], f"its co-simulation process ended abnormally "
                                                                f"({type(exc).__name__}: {exc})")
-        return done
+    if interrupt.requested:
+        stopped = {label: d.interrupted_at for label, d in done.items() if d.interrupted_at is not None}
+        where = ", ".join(f"set {label} at t = {t:.6g} s" for label, t in stopped.items())
+        raise Interrupted(min(stopped.values(), default=None), interrupt.signum,
+                          f"{where or 'no set'} unfinished, not written")
+    return done
 
 
 def _load_plotting() -> None:

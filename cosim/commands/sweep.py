@@ -155,7 +155,7 @@ def run(args) -> int:
               f"{len(tasks) - pending} already done ({settings.engine}, {settings.model} plant, step {settings.step * 1e3:g} ms: "
               f"{why}; {where}) -> {out}", file=sys.stderr)
         outcome = run_sweep(tasks, settings, out, serial=args.serial, client=client, bundle=bundle,
-                            progress=not args.no_progress)
+                            progress=not args.no_progress, interrupt=getattr(args, "interrupt", None))
         outcome.where = where
     finally:
         if client is not None:

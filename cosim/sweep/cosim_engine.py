@@ -174,11 +174,11 @@ class CosimEvaluator:
             self.loads += 1
         return entry
 
-    def run(self, set_label: str, parameters: Mapping, scales: Mapping[str, float], stop: float):
+    def run(self, set_label: str, parameters: Mapping, scales: Mapping[str, float], stop: float, interrupt=None):
         with self._lock:
-            return self._run(set_label, parameters, scales, stop)
+            return self._run(set_label, parameters, scales, stop, interrupt)
 
-    def _run(self, set_label: str, parameters: Mapping, scales: Mapping[str, float], stop: float):
+    def _run(self, set_label: str, parameters: Mapping, scales: Mapping[str, float], stop: float, interrupt):
         from cosim.algorithms import make_algorithm
         from cosim.observers import TimeSeriesRecorder, WallClockLimit
 
@@ -196,7 +196,7 @@ class CosimEvaluator:
             observers.append(WallClockLimit(self.settings.point_timeout))
         try:
             execution.run(make_algorithm(self.algorithm), step=self.settings.step, stop=stop, parameters=params,
-                          observers=observers)
+                          observers=observers, interrupt=interrupt)
         except BaseException:
             self._drop(set_label)
             raise

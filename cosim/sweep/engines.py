@@ -9,8 +9,10 @@ it is given:
 * ``cosim`` -- the co-simulation master over the FMUs of each set (:mod:`cosim.sweep.cosim_engine`): instances
   are loaded once per worker and reset between points, never reloaded.
 
-An evaluator has one method, ``run(set_label, parameters, scales, stop) -> (time, signals)`` with ``time`` in s
-and ``signals`` keyed ``plant.dPe2``, ``plant.dVdc``, ``plant.dw`` (pu), as :func:`cosim.metrics.summarize` reads.
+An evaluator has one method, ``run(set_label, parameters, scales, stop, interrupt=None) -> (time, signals)`` with
+``time`` in s and ``signals`` keyed ``plant.dPe2``, ``plant.dVdc``, ``plant.dw`` (pu), as
+:func:`cosim.metrics.summarize` reads; ``interrupt`` (:class:`cosim.interrupts.Interrupt`) is checked at the
+co-simulation's step boundaries (the monolithic solve has none: a stop request waits for its end).
 """
 from __future__ import annotations
 
@@ -82,7 +84,7 @@ class MonolithicEvaluator:
         changed = {k: getattr(self._nominal, k) * float(v) for k, v in scales.items() if float(v) != 1.0}
         return self._nominal.with_options(**changed) if changed else self._nominal
 
-    def run(self, set_label: str, parameters: Mapping, scales: Mapping[str, float], stop: float):
+    def run(self, set_label: str, parameters: Mapping, scales: Mapping[str, float], stop: float, interrupt=None):
         from cosim.monolithic import simulate
 
         traj = simulate(self.slots(set_label), parameters, stop, self.settings.step, self.settings.model,

@@ -12,6 +12,11 @@ computes the rest:
 Every row is written the moment it arrives. A worker that dies takes only its current task with it; Dask reruns
 that task elsewhere (a LocalCluster restarts the dead worker). A task that kills its worker again and again
 (Dask's ``allowed-failures``) becomes a ``lost`` row, which a rerun retries.
+
+Ctrl-C / SIGTERM (``interrupt``, a :class:`cosim.interrupts.Interrupt`): the serial loop stops the point at its
+next step; on Dask the client cancels what is left and tells its local workers (signal forwarded) to stop
+their points. Either way no row is stored for an unfinished point, every finished row is kept, and
+:class:`~cosim.errors.Interrupted` is raised; a rerun resumes.
 """
 from __future__ import annotations
 
@@ -22,7 +27,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable, Iterable, Sequence
 
-from cosim.errors import CosimError
+from cosim.errors import CosimError, Interrupted
+from cosim.interrupts import Interrupt, forward
 from cosim.sweep.grid import Point
 from cosim.sweep.progress import Progress
 from cosim.sweep.store import ResultStore
@@ -73,15 +79,16 @@ def default_workers() -> int:
 def run_sweep(tasks: Iterable[Task], settings: Settings, out: str | Path, *, serial: bool = False,
               scheduler: str | None = None, workers: int | None = None, client=None, bundle=None,
               progress: bool = True, on_row: Callable[[dict], None] | None = None,
-              flush_every: float = 5.0, batch: int | None = None) -> SweepOutcome:
+              flush_every: float = 5.0, batch: int | None = None, interrupt: Interrupt | None = None) -> SweepOutcome:
     """Compute the rows of ``tasks`` missing from ``out`` and append them; see the module docstring.
 
     ``batch``: rows per Dask task (default :func:`~cosim.sweep.tasks.default_batch`: 1, or 8 for the linear
     monolithic engine's short rows); a worker lost mid-batch costs the batch's unfinished rows a recomputation.
     """
     tasks = list(tasks)
+    interrupt = interrupt if interrupt is not None else Interrupt(raises=False)   # never requested
     start = time.perf_counter()
-    with ResultStore(out, settings.as_dict(), flush_every=flush_every) as store:
+    with interrupt.deferred(), ResultStore(out, settings.as_dict(), flush_every=flush_every) as store:
         done = store.done
         todo = [t for t in tasks if t.key not in done]
         outcome = SweepOutcome(Path(out), [], skipped=len(tasks) - len(todo))
@@ -105,10 +112,16 @@ def run_sweep(tasks: Iterable[Task], settings: Settings, out: str | Path, *, ser
                 if serial:
                     outcome.workers, outcome.where = 1, "serial"
                     for task in todo:
-                        record(evaluate(task, settings, bundle))
+                        interrupt.check()
+                        record(evaluate(task, settings, bundle, interrupt))
                 else:
                     _run_dask(todo, settings, bundle, record, outcome, scheduler, workers, client,
-                              max(1, int(batch or default_batch(settings))))
+                              max(1, int(batch or default_batch(settings))), interrupt)
+                interrupt.check()
+        except Interrupted as exc:
+            exc.detail = (f"{outcome.computed} new rows kept in {out}, unfinished runs not stored: rerun the same "
+                          f"command to resume")
+            raise
         finally:
             bar.close()
         wanted = {t.key for t in tasks}
@@ -155,7 +168,11 @@ def connect(scheduler: str | None = None, workers: int | None = None):
         raise CosimError(f"--workers {n}: expected at least 1 (or --serial)")
     cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None,
                            silence_logs=logging.ERROR)
-    return Client(cluster, set_as_default=False), cluster
+    client = Client(cluster, set_as_default=False)
+    from cosim.sweep.worker_signals import InterruptOnSignal
+
+    client.register_plugin(InterruptOnSignal())
+    return client, cluster
 
 
 def probe_workers(client) -> dict:
@@ -176,7 +193,7 @@ def probe_workers(client) -> dict:
     return versions
 
 
-def _run_dask(todo, settings, bundle, record, outcome, scheduler, workers, client, batch) -> None:
+def _run_dask(todo, settings, bundle, record, outcome, scheduler, workers, client, batch, interrupt) -> None:
     from distributed import as_completed
 
     own_client = client is None
@@ -191,22 +208,25 @@ def _run_dask(todo, settings, bundle, record, outcome, scheduler, workers, clien
         futures = {}
         for i in range(0, len(todo), batch):
             chunk = todo[i:i + batch]
-            if batch == 1:
-                fut = client.submit(evaluate, chunk[0], settings, shipped, pure=False)
-            else:
-                fut = client.submit(evaluate_batch, chunk, settings, shipped, pure=False)
-            futures[fut] = chunk
+            futures[client.submit(evaluate_batch, chunk, settings, shipped, pure=False)] = chunk
         try:
-            for fut in as_completed(list(futures), loop=client.loop):
-                chunk = futures.pop(fut)
-                try:
-                    rows = fut.result()
-                    rows = [rows] if batch == 1 else rows
-                except Exception as exc:        # KilledWorker, a lost scheduler: the point itself is not to blame
-                    reason = f"{type(exc).__name__}: {' '.join(str(exc).split())}"[:500]
-                    rows = [lost_row(task, reason) for task in chunk]
-                for row in rows:
-                    record(row)
+            arrivals = as_completed(list(futures), loop=client.loop)
+            while futures:
+                finished = arrivals.next_batch(block=False)
+                if not finished:
+                    time.sleep(0.05)   # poll, so that a stop request is seen within 0.05 s
+                if interrupt.requested:
+                    _stop_local_workers(client, interrupt.signum)
+                    interrupt.check()
+                for fut in finished:
+                    chunk = futures.pop(fut)
+                    try:
+                        rows = fut.result()
+                    except Exception as exc:    # KilledWorker, a lost scheduler: the point itself is not to blame
+                        reason = f"{type(exc).__name__}: {' '.join(str(exc).split())}"[:500]
+                        rows = [lost_row(task, reason) for task in chunk]
+                    for row in rows:
+                        record(row)
         finally:
             for fut in futures:
                 fut.cancel()
@@ -215,3 +235,20 @@ def _run_dask(todo, settings, bundle, record, outcome, scheduler, workers, clien
             client.close()
             if cluster is not None:
                 cluster.close()
+
+
+def _stop_local_workers(client, signum: int) -> None:
+    """Forward a stop signal to the workers that are children of this process and record it (their running
+    points then end at their next step); workers elsewhere only lose their cancelled tasks."""
+    import multiprocessing
+
+    children = {p.pid for p in multiprocessing.active_children()}
+    if not children:
+        return
+    from cosim.sweep.worker_signals import interruptible_pid
+
+    try:
+        pids = client.run(interruptible_pid, wait=True)
+    except Exception:  # noqa: BLE001 - stopping anyway; the cluster's close ends them
+        return
+    forward(signum, [pid for pid in pids.values() if pid in children])

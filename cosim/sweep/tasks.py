@@ -134,8 +134,12 @@ def worker_name() -> str:
     return f"{socket.gethostname()}:{os.getpid()}"
 
 
-def evaluate(task: Task, settings: Settings, bundle=None) -> dict:
-    """Compute one row (runs on a worker). ``bundle`` carries the FMUs for the cosim engine (see engines)."""
+def evaluate(task: Task, settings: Settings, bundle=None, interrupt=None) -> dict:
+    """Compute one row (runs on a worker). ``bundle`` carries the FMUs for the cosim engine (see engines).
+
+    ``interrupt`` (:class:`cosim.interrupts.Interrupt`): a stop request ends the point at its next step with
+    :class:`~cosim.errors.Interrupted`, which is never a row (an unfinished point is not data).
+    """
     from cosim.sweep.engines import get_evaluator
 
     row = input_columns(task)
@@ -144,10 +148,12 @@ def evaluate(task: Task, settings: Settings, bundle=None) -> dict:
         case = scenario_case(task.scenario, settings)
         evaluator = get_evaluator(settings, bundle)
         time_s, signals = evaluator.run(task.set, parameters(case, task.point), dict(task.point.scales),
-                                        case.stop_time)
+                                        case.stop_time, interrupt=interrupt)
         row.update(summarize(time_s, signals, case))
         row.update(status=STATUS_OK, error=None)
     except Exception as exc:  # every failure of a point is data, not the end of the sweep
+        if interrupt is not None:
+            interrupt.check()   # ... unless the failure is what a stop request did to it
         row.update(empty_indices())
         row.update(status=STATUS_FAILED, error=failure_text(exc))
     row["elapsed_s"] = time.perf_counter() - start
@@ -156,8 +162,20 @@ def evaluate(task: Task, settings: Settings, bundle=None) -> dict:
 
 
 def evaluate_batch(tasks, settings: Settings, bundle=None) -> list[dict]:
-    """:func:`evaluate` for several tasks in one go (one Dask task for many short rows)."""
-    return [evaluate(t, settings, bundle) for t in tasks]
+    """:func:`evaluate` for several tasks in one go (one Dask task for many short rows), on a Dask worker: a
+    stop request of the worker (:func:`cosim.interrupts.install_in_worker`) ends the batch with the rows
+    finished so far, never with an exception (that would bring the worker down)."""
+    from cosim.errors import Interrupted
+    from cosim.interrupts import installed
+
+    interrupt = installed()
+    rows = []
+    try:
+        for t in tasks:
+            rows.append(evaluate(t, settings, bundle, interrupt))
+    except Interrupted:
+        pass
+    return rows
 
 
 def default_batch(settings: Settings) -> int:

@@ -1,0 +1,156 @@
+"""Ctrl-C (SIGINT) and SIGTERM through the installed ``upfc-cosim`` command: exit 130 with one line, no row for an
+unfinished point, finished rows kept, a rerun resumes; an interrupted re-run of ``run`` leaves the earlier complete
+results as they were.
+
+"Mid-run" is detected from structured evidence, never a fixed sleep: the sweep's first progress line (one row
+finished, the next one running), or the plant FMU's shared library mapped into the process (or into every worker
+process) that steps it. Runs are made long (--stop) so that they are surely still going when the signal lands;
+each test ends within seconds of it.
+"""
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import psutil
+import pytest
+
+from cosim.sweep.store import read_results
+
+COMMAND = str(Path(sys.executable).with_name("upfc-cosim"))
+WAIT = 90.0  # s: bound on reaching "mid-run" (FMU loading, a Dask cluster starting on a loaded 2-core machine)
+
+
+class Command:
+    """The installed command in a subprocess, stderr read line by line as it comes."""
+
+    def __init__(self, *args: str):
+        self.proc = subprocess.Popen([COMMAND, *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        self.lines: list[str] = []
+        self._reader = threading.Thread(target=self._read, daemon=True)
+        self._reader.start()
+
+    def _read(self) -> None:
+        for line in self.proc.stderr:
+            self.lines.append(line)
+
+    def wait_for(self, ready) -> int:
+        """Wait until ``ready()`` is true (the process still running); returns how many stderr lines came first."""
+        deadline = time.monotonic() + WAIT
+        while not ready():
+            assert self.proc.poll() is None, f"ended before it was mid-run: {''.join(self.lines)[-2000:]}"
+            assert time.monotonic() < deadline, "not mid-run in time"
+            time.sleep(0.02)
+        return len(self.lines)
+
+    def stop(self, signum: int, seen: int) -> tuple[int, list[str]]:
+        """Send ``signum``; returns the exit code and the stderr lines written after the first ``seen``."""
+        self.proc.send_signal(signum)
+        self.proc.wait(timeout=60)
+        self._reader.join(timeout=10)
+        return self.proc.returncode, self.lines[seen:]
+
+
+def _one_line_no_traceback(cmd: Command, after: list[str]) -> None:
+    assert "Traceback" not in "".join(cmd.lines), "".join(cmd.lines)[-3000:]
+    assert len([line for line in after if line.strip()]) == 1, after
+
+
+def _maps_plant(pid: int) -> bool:
+    """Whether the process has loaded the plant FMU's binary (it is initializing or stepping)."""
+    try:
+        return any(m.path.endswith("upfc_plant.so") for m in psutil.Process(pid).memory_maps())
+    except (psutil.NoSuchProcess, psutil.AccessDenied):
+        return False
+
+
+def _progress_line(cmd: Command):
+    return lambda: any(line.startswith("sweep [") for line in cmd.lines)
+
+
+# --------------------------------------------------------------------------------------------------------------
+# sweep
+# --------------------------------------------------------------------------------------------------------------
+
+def _sweep_args(fmus: Path, out: Path, *extra: str) -> list[str]:
+    # 3 points of 30 s at 5 ms: about 1.5 s each here, so the signal lands inside the second point
+    return ["sweep", "--grid", "3x1", "--set", "pi", "--stop", "30", "--no-maps", "--fmus", str(fmus),
+            "--out", str(out), *extra]
+
+
+def _assert_finished_rows_only(out: Path, total: int) -> int:
+    _, rows = read_results(out)
+    assert rows, "the row finished before the signal was lost"
+    assert len(rows) < total, "the sweep was not interrupted"
+    assert all(r["status"] == "ok" for r in rows), [(r["status"], r["error"]) for r in rows]
+    assert all(r["IAE_Pe2"] is not None and r["IAE_Pe2"] > 0 for r in rows)   # complete rows, indices computed
+    return len(rows)
+
+
+@pytest.mark.parametrize("mode", ["serial", "dask"])
+def test_an_interrupted_sweep_keeps_finished_rows_only_and_a_rerun_completes_it(built_fmus, tmp_path, mode):
+    out = tmp_path / "sweep.parquet"
+    extra = ("--serial",) if mode == "serial" else ("--workers", "2")
+    cmd = Command(*_sweep_args(built_fmus, out, *extra))
+    seen = cmd.wait_for(_progress_line(cmd))            # one row stored, the next point(s) running
+    code, after = cmd.stop(signal.SIGINT, seen)
+    assert code == 130
+    _one_line_no_traceback(cmd, after)
+    kept = _assert_finished_rows_only(out, 3)
+    assert not out.with_name(out.name + ".journal").exists()   # closed cleanly: every kept row is in the file
+
+    rerun = subprocess.run([COMMAND, *_sweep_args(built_fmus, out, "--serial", "--no-progress")],
+                           capture_output=True, text=True, timeout=120)
+    assert rerun.returncode == 0, rerun.stderr[-2000:]
+    _, rows = read_results(out)
+    assert len(rows) == 3 and all(r["status"] == "ok" for r in rows)
+    assert len({r["point_id"] for r in rows}) == 3 and kept < 3
+
+
+# --------------------------------------------------------------------------------------------------------------
+# run
+# --------------------------------------------------------------------------------------------------------------
+
+def _run_args(fmus: Path, out: Path, sets, stop: str) -> list[str]:
+    args = ["run", "--no-plot", "--fmu-dir", str(fmus), "--out", str(out), "--stop", stop]
+    for s in sets:
+        args += ["--set", s]
+    return args
+
+
+def _snapshot(folder: Path) -> dict[str, bytes]:
+    """The results of a run folder: every CSV and summary.json, by name (the SSP files are inputs it rewrites)."""
+    return {p.name: p.read_bytes() for p in sorted(folder.iterdir()) if p.suffix == ".csv" or p.name == "summary.json"}
+
+
+@pytest.mark.parametrize("sets, signum", [(("pi",), signal.SIGINT), (("pi",), signal.SIGTERM),
+                                          (("pi", "published"), signal.SIGINT)],
+                         ids=["one-set-SIGINT", "one-set-SIGTERM", "two-sets-SIGINT"])
+def test_an_interrupted_rerun_leaves_the_complete_run_intact(built_fmus, tmp_path, sets, signum):
+    out = tmp_path / "latest"
+    first = subprocess.run([COMMAND, *_run_args(built_fmus, out, sets, "2")], capture_output=True, text=True,
+                           timeout=120)
+    assert first.returncode == 0, first.stderr[-2000:]
+    before = _snapshot(out)
+    assert "summary.json" in before and len(before) == 1 + len(sets)
+
+    cmd = Command(*_run_args(built_fmus, out, sets, "200"))   # 200 s: a minute or more of stepping per set
+    if len(sets) == 1:
+        ready = lambda: _maps_plant(cmd.proc.pid)                           # noqa: E731
+    else:  # both sets in their worker processes
+        def ready():
+            children = psutil.Process(cmd.proc.pid).children()
+            return len(children) == len(sets) and all(_maps_plant(c.pid) for c in children)
+    seen = cmd.wait_for(ready)
+    children = psutil.Process(cmd.proc.pid).children()
+    code, after = cmd.stop(signum, seen)
+    assert code == 130
+    _one_line_no_traceback(cmd, after)
+    assert _snapshot(out) == before        # nothing of the unfinished run is written over the complete one
+    gone = psutil.wait_procs(children, timeout=10)[1]
+    assert not gone, "worker processes outlived the interrupted command"
