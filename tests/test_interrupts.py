@@ -30,7 +30,9 @@ class Command:
     """The installed command in a subprocess, stderr read line by line as it comes."""
 
     def __init__(self, *args: str):
-        self.proc = subprocess.Popen([COMMAND, *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        # its own process group, as a terminal's foreground job: stop(group=True) is what Ctrl-C there does
+        self.proc = subprocess.Popen([COMMAND, *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                                     start_new_session=True)
         self.lines: list[str] = []
         self._reader = threading.Thread(target=self._read, daemon=True)
         self._reader.start()
@@ -48,9 +50,13 @@ class Command:
             time.sleep(0.02)
         return len(self.lines)
 
-    def stop(self, signum: int, seen: int) -> tuple[int, list[str]]:
-        """Send ``signum``; returns the exit code and the stderr lines written after the first ``seen``."""
-        self.proc.send_signal(signum)
+    def stop(self, signum: int, seen: int, group: bool = False) -> tuple[int, list[str]]:
+        """Send ``signum`` to the command (``group``: to it and all its workers, as Ctrl-C in a terminal does);
+        returns the exit code and the stderr lines written after the first ``seen``."""
+        if group:
+            os.killpg(self.proc.pid, signum)
+        else:
+            self.proc.send_signal(signum)
         self.proc.wait(timeout=60)
         self._reader.join(timeout=10)
         return self.proc.returncode, self.lines[seen:]
@@ -78,8 +84,8 @@ def _progress_line(cmd: Command):
 # --------------------------------------------------------------------------------------------------------------
 
 def _sweep_args(fmus: Path, out: Path, *extra: str) -> list[str]:
-    # 3 points of 30 s at 5 ms: about 1.5 s each here, so the signal lands inside the second point
-    return ["sweep", "--grid", "3x1", "--set", "pi", "--stop", "30", "--no-maps", "--fmus", str(fmus),
+    # 3 points of 20 s at 5 ms: about 1 s each here, so the signal lands inside the second point
+    return ["sweep", "--grid", "3x1", "--set", "pi", "--stop", "20", "--no-maps", "--fmus", str(fmus),
             "--out", str(out), *extra]
 
 
@@ -98,7 +104,8 @@ def test_an_interrupted_sweep_keeps_finished_rows_only_and_a_rerun_completes_it(
     extra = ("--serial",) if mode == "serial" else ("--workers", "2")
     cmd = Command(*_sweep_args(built_fmus, out, *extra))
     seen = cmd.wait_for(_progress_line(cmd))            # one row stored, the next point(s) running
-    code, after = cmd.stop(signal.SIGINT, seen)
+    # serial: the signal to the command alone; Dask: to its process group, so the workers get it too
+    code, after = cmd.stop(signal.SIGINT, seen, group=mode == "dask")
     assert code == 130
     _one_line_no_traceback(cmd, after)
     kept = _assert_finished_rows_only(out, 3)
@@ -133,20 +140,20 @@ def _snapshot(folder: Path) -> dict[str, bytes]:
                          ids=["one-set-SIGINT", "one-set-SIGTERM", "two-sets-SIGINT"])
 def test_an_interrupted_rerun_leaves_the_complete_run_intact(built_fmus, tmp_path, sets, signum):
     out = tmp_path / "latest"
-    first = subprocess.run([COMMAND, *_run_args(built_fmus, out, sets, "2")], capture_output=True, text=True,
+    first = subprocess.run([COMMAND, *_run_args(built_fmus, out, sets, "1.5")], capture_output=True, text=True,
                            timeout=120)
     assert first.returncode == 0, first.stderr[-2000:]
     before = _snapshot(out)
     assert "summary.json" in before and len(before) == 1 + len(sets)
 
-    cmd = Command(*_run_args(built_fmus, out, sets, "200"))   # 200 s: a minute or more of stepping per set
+    cmd = Command(*_run_args(built_fmus, out, sets, "200"))   # 200 s: 15 s or more of stepping per set
     if len(sets) == 1:
         ready = lambda: _maps_plant(cmd.proc.pid)                           # noqa: E731
     else:  # both sets in their worker processes
         def ready():
             children = psutil.Process(cmd.proc.pid).children()
             return len(children) == len(sets) and all(_maps_plant(c.pid) for c in children)
-    seen = cmd.wait_for(ready)
+    seen = cmd.wait_for(ready)   # the parent alone gets the signal: it must tell its workers
     children = psutil.Process(cmd.proc.pid).children()
     code, after = cmd.stop(signum, seen)
     assert code == 130

@@ -21,7 +21,14 @@ def run(args) -> int:
 
     if not args.dir.is_dir():
         raise CosimError(f"{args.dir} is not a folder (run 'upfc-cosim build --out {args.dir}' first)")
-    report = validate_dir(args.dir, libcosim=not args.no_libcosim, log=lambda c: print(c.line(), flush=True))
+    interrupt = getattr(args, "interrupt", None)
+
+    def log(check) -> None:
+        if interrupt is not None:
+            interrupt.check()   # Ctrl-C: stop before the next line (a check it cut short is not a FAIL)
+        print(check.line(), flush=True)
+
+    report = validate_dir(args.dir, libcosim=not args.no_libcosim, log=log)
     failed = [c for c in report.checks if not c.ok]
     print(f"validate: {len(report.checks) - len(failed)} checks passed, {len(failed)} checks failed")
     return 0 if report.ok else 1
