@@ -234,14 +234,15 @@ def plant_paper_rows() -> list[PaperRow]:
     return rows
 
 
-def _wired_runner(fmu_dir=None):
-    """``run_case``, ``run_reference`` (or None) and ``paper_rows`` (or None) from :data:`RUNNER_MODULE`."""
+def _wired_runner(fmu_dir=None, interrupt=None):
+    """``run_case``, ``run_reference`` (or None) and ``paper_rows`` (or None) from :data:`RUNNER_MODULE`; its runs
+    check ``interrupt`` (Ctrl-C, :class:`cosim.interrupts.Interrupt`) at every step."""
     if importlib.util.find_spec(RUNNER_MODULE) is None:
         raise CosimError(f"'upfc-cosim report' needs the co-simulation runner ({RUNNER_MODULE}.run_case), "
                          "which this installation does not have yet")
     module = importlib.import_module(RUNNER_MODULE)
     if fmu_dir is not None and hasattr(module, "configure"):
-        module.configure(fmu_dir=fmu_dir)
+        module.configure(fmu_dir=fmu_dir, interrupt=interrupt)
     return module.run_case, getattr(module, "run_reference", None), getattr(module, "paper_rows", None)
 
 
@@ -266,7 +267,7 @@ def run(args) -> int:
     if args.engine == "monolithic":
         run_case, run_reference, paper_rows = monolithic, None, plant_paper_rows
     else:
-        run_case, run_reference, paper_rows = _wired_runner(args.fmu_dir)
+        run_case, run_reference, paper_rows = _wired_runner(args.fmu_dir, getattr(args, "interrupt", None))
         run_reference = run_reference or monolithic
         paper_rows = paper_rows or plant_paper_rows
     command = "upfc-cosim report " + " ".join(sys.argv[2:]) if sys.argv[1:2] == ["report"] else "upfc-cosim report"
