@@ -161,3 +161,41 @@ def test_an_interrupted_rerun_leaves_the_complete_run_intact(built_fmus, tmp_pat
     assert _snapshot(out) == before        # nothing of the unfinished run is written over the complete one
     gone = psutil.wait_procs(children, timeout=10)[1]
     assert not gone, "worker processes outlived the interrupted command"
+
+
+# --------------------------------------------------------------------------------------------------------------
+# the master, in this process
+# --------------------------------------------------------------------------------------------------------------
+
+def test_a_signal_during_a_run_ends_it_at_a_step_boundary_with_its_time(built_fmus):
+    """SIGINT sent to this process at step 100 of a pi-set run (its handler the Interrupt, as the CLI installs it):
+    the run ends with Interrupted, not a CosimError from an FMU that caught a KeyboardInterrupt; its time is the
+    last complete step, which is where the recorder's samples end."""
+    from cosim.algorithms import make_algorithm
+    from cosim.errors import Interrupted
+    from cosim.execution import Execution
+    from cosim.interrupts import Interrupt, install
+    from cosim.observers import Observer, TimeSeriesRecorder
+    from cosim.ssp import read_system
+
+    class SignalAt(Observer):
+        def step_complete(self, n):
+            if n == 100:
+                os.kill(os.getpid(), signal.SIGINT)
+
+    interrupt = Interrupt()
+    restore = install(interrupt)
+    recorder = TimeSeriesRecorder(["plant.dPe2"])
+    try:
+        with Execution(read_system(built_fmus / "pi.ssp"), observe=["plant.dPe2"], interrupt=interrupt) as ex:
+            with pytest.raises(Interrupted) as caught:
+                ex.run(make_algorithm("gauss-seidel"), step=1e-3, stop=16.0, observers=[SignalAt(), recorder])
+            steps_done = ex.step_count
+    finally:
+        restore()
+    series = recorder.series()
+    # the handler runs within a few bytecodes of os.kill: at this step's boundary or inside the next step's calls
+    assert steps_done in (100, 101)
+    assert caught.value.time == pytest.approx(steps_done * 1e-3, abs=1e-12)   # exact decimal clock, 1 ns grid
+    assert not series.complete and series.time[-1] == caught.value.time
+    assert caught.value.signum == signal.SIGINT
