@@ -44,6 +44,13 @@ def _command_module(name: str):
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Run the command ``argv`` (default: this program's arguments); returns the exit code.
+
+    Called with ``argv`` (in-process, tests) the previous signal handlers are restored on return; called as the
+    program, the Interrupt stays the handler while the interpreter exits, recording a late Ctrl-C instead of
+    raising it in an exit handler.
+    """
+    as_program = argv is None
     argv = sys.argv[1:] if argv is None else argv
     first = next((a for a in argv if not a.startswith("-")), None)
     parser = _parser(first if first in COMMANDS else None)
@@ -75,7 +82,10 @@ def main(argv: list[str] | None = None) -> int:
         print(f"upfc-cosim {args.command}: {message}", file=sys.stderr, flush=True)
         return 130
     finally:
-        restore()
+        if as_program:
+            args.interrupt.raises = False
+        else:
+            restore()
 
 
 if __name__ == "__main__":

@@ -6,7 +6,9 @@ So the command line makes an :class:`Interrupt` the handler of SIGINT and SIGTER
 that checks it runs (``with interrupt.deferred():`` -- the master around its FMI calls, the run and sweep loops)
 a signal is only recorded; that code then raises :class:`~cosim.errors.Interrupted` at its next step boundary,
 outside any FMI call. Elsewhere (imports, D-K iteration, building FMUs) the handler raises Interrupted at once,
-as Python's own handler would. A second signal in the main process always raises at once.
+as Python's own handler would. Only the first signal counts: a second Ctrl-C (an impatient user) while the
+command stops is recorded and ignored, so it cannot cut short the clean-up (closing FMUs, writing the sweep's
+file, closing a cluster).
 
 Worker processes (the run's process pool, Dask workers) install an Interrupt that never raises
 (``Interrupt(raises=False)``): their parent decides when they stop and collects what they finished.
@@ -35,10 +37,10 @@ class Interrupt:
         self._deferred = 0
 
     def __call__(self, signum, frame=None) -> None:
-        first = self.signum is None
-        if first:
-            self.signum = signum
-        if self.raises and (not first or not self._deferred):
+        if self.signum is not None:
+            return              # already stopping
+        self.signum = signum
+        if self.raises and not self._deferred:
             raise Interrupted(signum=signum)
 
     @property

@@ -50,13 +50,19 @@ class Command:
             time.sleep(0.02)
         return len(self.lines)
 
-    def stop(self, signum: int, seen: int, group: bool = False) -> tuple[int, list[str]]:
-        """Send ``signum`` to the command (``group``: to it and all its workers, as Ctrl-C in a terminal does);
-        returns the exit code and the stderr lines written after the first ``seen``."""
-        if group:
-            os.killpg(self.proc.pid, signum)
-        else:
-            self.proc.send_signal(signum)
+    def stop(self, signum: int, seen: int, group: bool = False, times: int = 3) -> tuple[int, list[str]]:
+        """Send ``signum`` ``times`` times 20 ms apart (an impatient user; each one lands somewhere else: in an
+        FMU's Python code, in the master, in the clean-up) to the command, or with ``group`` to it and all its
+        workers as Ctrl-C in a terminal does; returns the exit code and the stderr lines after the first ``seen``."""
+        for k in range(times):
+            if k:
+                time.sleep(0.02)
+            if self.proc.poll() is not None:
+                break
+            if group:
+                os.killpg(self.proc.pid, signum)
+            else:
+                self.proc.send_signal(signum)
         self.proc.wait(timeout=60)
         self._reader.join(timeout=10)
         return self.proc.returncode, self.lines[seen:]
