@@ -46,9 +46,10 @@ def _command_module(name: str):
 def main(argv: list[str] | None = None) -> int:
     """Run the command ``argv`` (default: this program's arguments); returns the exit code.
 
-    Called with ``argv`` (in-process, tests) the previous signal handlers are restored on return; called as the
-    program, the Interrupt stays the handler while the interpreter exits, recording a late Ctrl-C instead of
-    raising it in an exit handler.
+    Called with ``argv`` (in-process, tests) the previous signal handlers are restored on return. Called as the
+    program, SIGINT and SIGTERM are ignored once the exit code is known: Python resets its own handlers to the
+    default while the interpreter shuts down, so a second Ctrl-C then would kill the process (exit -2) instead of
+    letting it exit 130.
     """
     as_program = argv is None
     argv = sys.argv[1:] if argv is None else argv
@@ -61,7 +62,7 @@ def main(argv: list[str] | None = None) -> int:
             return 2
         args = _parser("run").parse_args(["run"])
     from cosim.errors import CosimError, Interrupted
-    from cosim.interrupts import Interrupt, describe, install
+    from cosim.interrupts import Interrupt, describe, ignore_signals, install
 
     args.interrupt = Interrupt()
     restore = install(args.interrupt)
@@ -82,10 +83,9 @@ def main(argv: list[str] | None = None) -> int:
         print(f"upfc-cosim {args.command}: {message}", file=sys.stderr, flush=True)
         return 130
     finally:
+        restore()
         if as_program:
-            args.interrupt.raises = False
-        else:
-            restore()
+            ignore_signals()
 
 
 if __name__ == "__main__":

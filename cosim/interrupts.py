@@ -90,6 +90,13 @@ def install(interrupt: Interrupt):
     return restore
 
 
+def ignore_signals() -> None:
+    """Ignore SIGINT and SIGTERM from now on (a program whose exit code is decided, on its way out)."""
+    if threading.current_thread() is threading.main_thread():
+        for sig in SIGNALS:
+            signal.signal(sig, signal.SIG_IGN)
+
+
 def installed() -> Interrupt | None:
     """The Interrupt this process's SIGINT handler records into (a worker's, installed at its start), or None."""
     handler = signal.getsignal(signal.SIGINT)

@@ -34,12 +34,15 @@ class Command:
         self.proc = subprocess.Popen([COMMAND, *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                                      start_new_session=True)
         self.lines: list[str] = []
-        self._reader = threading.Thread(target=self._read, daemon=True)
+        self.out: list[str] = []
+        self._reader = threading.Thread(target=self._read, args=(self.proc.stderr, self.lines), daemon=True)
         self._reader.start()
+        threading.Thread(target=self._read, args=(self.proc.stdout, self.out), daemon=True).start()
 
-    def _read(self) -> None:
-        for line in self.proc.stderr:
-            self.lines.append(line)
+    @staticmethod
+    def _read(stream, lines) -> None:
+        for line in stream:
+            lines.append(line)
 
     def wait_for(self, ready) -> int:
         """Wait until ``ready()`` is true (the process still running); returns how many stderr lines came first."""
@@ -205,3 +208,23 @@ def test_a_signal_during_a_run_ends_it_at_a_step_boundary_with_its_time(built_fm
     assert caught.value.time == pytest.approx(steps_done * 1e-3, abs=1e-12)   # exact decimal clock, 1 ns grid
     assert not series.complete and series.time[-1] == caught.value.time
     assert caught.value.signum == signal.SIGINT
+
+
+# --------------------------------------------------------------------------------------------------------------
+# commands without a simulation time: build, validate, design
+# --------------------------------------------------------------------------------------------------------------
+
+@pytest.mark.parametrize("command", ["build", "validate", "design"])
+def test_build_validate_and_design_stop_with_one_line_and_exit_130(built_fmus, tmp_path, command):
+    """SIGINT once the command has printed its first line of work (an FMU written, a check passed, the design
+    point): exit 130, one stderr line, no traceback; validate prints no FAIL for the check the signal cut short."""
+    args = {"build": ["build", "--force", "--set", "pi", "--out", str(tmp_path / "fmus")],
+            "validate": ["validate", str(built_fmus)],
+            "design": ["design", "--out", str(tmp_path / "mu.json")]}[command]
+    cmd = Command(*args)
+    cmd.wait_for(lambda: bool(cmd.out))
+    code, after = cmd.stop(signal.SIGINT, len(cmd.lines))
+    assert code == 130
+    _one_line_no_traceback(cmd, after)
+    assert not any(line.startswith("FAIL") for line in cmd.out), cmd.out
+    assert not (tmp_path / "mu.json").exists()
