@@ -105,12 +105,31 @@ def installed() -> Interrupt | None:
 
 def install_in_worker() -> None:
     """Process-pool initializer and Dask worker set-up: record stop signals, never raise them (the parent stops
-    its workers and keeps what they finished). A request a forked worker received before this keeps."""
+    its workers and keeps what they finished). A request a forked worker received before this keeps; a SIGINT
+    ignored since the worker started (:func:`ignoring_sigint`) is recorded from now on."""
     interrupt = Interrupt(raises=False)
     inherited = installed()
     if inherited is not None and inherited.signum is not None:
         interrupt.request(inherited.signum)
-    install(interrupt)
+    if threading.current_thread() is threading.main_thread():
+        for sig in SIGNALS:
+            signal.signal(sig, interrupt)
+
+
+@contextmanager
+def ignoring_sigint():
+    """Inside, this process ignores SIGINT, and so do the processes it starts (an ignored signal stays ignored
+    across exec, and Python then leaves it so): worker processes started here (a Dask LocalCluster) cannot get a
+    KeyboardInterrupt in their start-up code from a terminal's Ctrl-C; :func:`install_in_worker` takes over.
+    The price: a Ctrl-C in these seconds is lost (SIGTERM is not)."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous if previous is not None else signal.SIG_DFL)
 
 
 def forward(signum: int, pids) -> None:

@@ -166,12 +166,21 @@ def connect(scheduler: str | None = None, workers: int | None = None):
     n = workers or default_workers()
     if n < 1:
         raise CosimError(f"--workers {n}: expected at least 1 (or --serial)")
-    cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None,
-                           silence_logs=logging.ERROR)
-    client = Client(cluster, set_as_default=False)
+    from cosim.interrupts import ignoring_sigint
     from cosim.sweep.worker_signals import InterruptOnSignal
 
-    client.register_plugin(InterruptOnSignal())
+    client = cluster = None
+    try:
+        with ignoring_sigint():   # the workers start ignoring Ctrl-C, until they record it (InterruptOnSignal)
+            cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None,
+                                   silence_logs=logging.ERROR)
+            client = Client(cluster, set_as_default=False)
+            client.register_plugin(InterruptOnSignal())
+    except BaseException:   # a SIGTERM while the cluster started: close what there is
+        for part in (client, cluster):
+            if part is not None:
+                part.close()
+        raise
     return client, cluster
 
 
@@ -225,6 +234,9 @@ def _run_dask(todo, settings, bundle, record, outcome, scheduler, workers, clien
                     except Exception as exc:    # KilledWorker, a lost scheduler: the point itself is not to blame
                         reason = f"{type(exc).__name__}: {' '.join(str(exc).split())}"[:500]
                         rows = [lost_row(task, reason) for task in chunk]
+                    if len(rows) < len(chunk):  # its worker was stopped by a signal of its own: retried by a rerun
+                        interrupt.check()       # ... unless this sweep is stopping too: then no row at all
+                        rows += [lost_row(task, "its worker was stopped by a signal") for task in chunk[len(rows):]]
                     for row in rows:
                         record(row)
         finally:
