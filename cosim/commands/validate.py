@@ -23,8 +23,10 @@ def add_arguments(parser) -> None:
                         help="print the results per file as JSON on stdout (failures still on stderr)")
 
 
-def _printer(as_json: bool):
+def _printer(as_json: bool, interrupt=None):
     def say(check) -> None:
+        if interrupt is not None:
+            interrupt.check()   # Ctrl-C: stop before the next line (a check it cut short is not a FAIL)
         if not check.ok and not check.skipped:
             print(check.line(), file=sys.stderr, flush=True)
         elif not as_json:
@@ -37,7 +39,7 @@ def run(args) -> int:
 
     if not args.dir.is_dir():
         raise CosimError(f"{args.dir} is not a folder (run 'upfc-cosim build --out {args.dir}' first)")
-    report = validate_dir(args.dir, libcosim=not args.no_libcosim, log=_printer(args.json))
+    report = validate_dir(args.dir, libcosim=not args.no_libcosim, log=_printer(args.json, getattr(args, "interrupt", None)))
     summary = report.as_dict()
     line = f"validate: {summary['passed']} checks passed, {summary['failed']} checks failed" + \
            (f", {summary['skipped']} skipped" if summary["skipped"] else "")

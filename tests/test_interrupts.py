@@ -1,0 +1,230 @@
+"""Ctrl-C (SIGINT) and SIGTERM through the installed ``upfc-cosim`` command: exit 130 with one line, no row for an
+unfinished point, finished rows kept, a rerun resumes; an interrupted re-run of ``run`` leaves the earlier complete
+results as they were.
+
+"Mid-run" is detected from structured evidence, never a fixed sleep: the sweep's first progress line (one row
+finished, the next one running), or the plant FMU's shared library mapped into the process (or into every worker
+process) that steps it. Runs are made long (--stop) so that they are surely still going when the signal lands;
+each test ends within seconds of it.
+"""
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import psutil
+import pytest
+
+from cosim.sweep.store import read_results
+
+COMMAND = str(Path(sys.executable).with_name("upfc-cosim"))
+WAIT = 90.0  # s: bound on reaching "mid-run" (FMU loading, a Dask cluster starting on a loaded 2-core machine)
+
+
+class Command:
+    """The installed command in a subprocess, stderr read line by line as it comes."""
+
+    def __init__(self, *args: str):
+        # its own process group, as a terminal's foreground job: stop(group=True) is what Ctrl-C there does
+        self.proc = subprocess.Popen([COMMAND, *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                                     start_new_session=True)
+        self.lines: list[str] = []
+        self.out: list[str] = []
+        self._reader = threading.Thread(target=self._read, args=(self.proc.stderr, self.lines), daemon=True)
+        self._reader.start()
+        threading.Thread(target=self._read, args=(self.proc.stdout, self.out), daemon=True).start()
+
+    @staticmethod
+    def _read(stream, lines) -> None:
+        for line in stream:
+            lines.append(line)
+
+    def wait_for(self, ready) -> int:
+        """Wait until ``ready()`` is true (the process still running); returns how many stderr lines came first."""
+        deadline = time.monotonic() + WAIT
+        while not ready():
+            assert self.proc.poll() is None, f"ended before it was mid-run: {''.join(self.lines)[-2000:]}"
+            assert time.monotonic() < deadline, "not mid-run in time"
+            time.sleep(0.02)
+        return len(self.lines)
+
+    def stop(self, signum: int, seen: int, group: bool = False, times: int = 3) -> tuple[int, list[str]]:
+        """Send ``signum`` ``times`` times 20 ms apart (an impatient user; each one lands somewhere else: in an
+        FMU's Python code, in the master, in the clean-up) to the command, or with ``group`` to it and all its
+        workers as Ctrl-C in a terminal does; returns the exit code and the stderr lines after the first ``seen``."""
+        for k in range(times):
+            if k:
+                time.sleep(0.02)
+            if self.proc.poll() is not None:
+                break
+            if group:
+                os.killpg(self.proc.pid, signum)
+            else:
+                self.proc.send_signal(signum)
+        self.proc.wait(timeout=60)
+        self._reader.join(timeout=10)
+        return self.proc.returncode, self.lines[seen:]
+
+
+def _one_line_no_traceback(cmd: Command, after: list[str]) -> None:
+    assert "Traceback" not in "".join(cmd.lines), "".join(cmd.lines)[-3000:]
+    assert len([line for line in after if line.strip()]) == 1, after
+
+
+def _maps_plant(pid: int) -> bool:
+    """Whether the process has loaded the plant FMU's binary (it is initializing or stepping)."""
+    try:
+        return any(m.path.endswith("upfc_plant.so") for m in psutil.Process(pid).memory_maps())
+    except (psutil.NoSuchProcess, psutil.AccessDenied):
+        return False
+
+
+def _progress_line(cmd: Command):
+    return lambda: any(line.startswith("sweep [") for line in cmd.lines)
+
+
+# --------------------------------------------------------------------------------------------------------------
+# sweep
+# --------------------------------------------------------------------------------------------------------------
+
+def _sweep_args(fmus: Path, out: Path, *extra: str) -> list[str]:
+    # 3 points of 20 s at 5 ms: about 1 s each here, so the signal lands inside the second point
+    return ["sweep", "--grid", "3x1", "--set", "pi", "--stop", "20", "--no-maps", "--fmus", str(fmus),
+            "--out", str(out), *extra]
+
+
+def _assert_finished_rows_only(out: Path, total: int) -> int:
+    _, rows = read_results(out)
+    assert rows, "the row finished before the signal was lost"
+    assert len(rows) < total, "the sweep was not interrupted"
+    assert all(r["status"] == "ok" for r in rows), [(r["status"], r["error"]) for r in rows]
+    assert all(r["IAE_Pe2"] is not None and r["IAE_Pe2"] > 0 for r in rows)   # complete rows, indices computed
+    return len(rows)
+
+
+@pytest.mark.parametrize("mode", ["serial", "dask"])
+def test_an_interrupted_sweep_keeps_finished_rows_only_and_a_rerun_completes_it(built_fmus, tmp_path, mode):
+    out = tmp_path / "sweep.parquet"
+    extra = ("--serial",) if mode == "serial" else ("--workers", "2")
+    cmd = Command(*_sweep_args(built_fmus, out, *extra))
+    seen = cmd.wait_for(_progress_line(cmd))            # one row stored, the next point(s) running
+    # serial: the signal to the command alone; Dask: to its process group, so the workers get it too
+    code, after = cmd.stop(signal.SIGINT, seen, group=mode == "dask")
+    assert code == 130
+    _one_line_no_traceback(cmd, after)
+    kept = _assert_finished_rows_only(out, 3)
+    assert not out.with_name(out.name + ".journal").exists()   # closed cleanly: every kept row is in the file
+
+    rerun = subprocess.run([COMMAND, *_sweep_args(built_fmus, out, "--serial", "--no-progress")],
+                           capture_output=True, text=True, timeout=120)
+    assert rerun.returncode == 0, rerun.stderr[-2000:]
+    _, rows = read_results(out)
+    assert len(rows) == 3 and all(r["status"] == "ok" for r in rows)
+    assert len({r["point_id"] for r in rows}) == 3 and kept < 3
+
+
+# --------------------------------------------------------------------------------------------------------------
+# run
+# --------------------------------------------------------------------------------------------------------------
+
+def _run_args(fmus: Path, out: Path, sets, stop: str) -> list[str]:
+    args = ["run", "--no-plot", "--fmu-dir", str(fmus), "--out", str(out), "--stop", stop]
+    for s in sets:
+        args += ["--set", s]
+    return args
+
+
+def _snapshot(folder: Path) -> dict[str, bytes]:
+    """The results of a run folder: every CSV and summary.json, by name (the SSP files are inputs it rewrites)."""
+    return {p.name: p.read_bytes() for p in sorted(folder.iterdir()) if p.suffix == ".csv" or p.name == "summary.json"}
+
+
+@pytest.mark.parametrize("sets, signum", [(("pi",), signal.SIGINT), (("pi",), signal.SIGTERM),
+                                          (("pi", "published"), signal.SIGINT)],
+                         ids=["one-set-SIGINT", "one-set-SIGTERM", "two-sets-SIGINT"])
+def test_an_interrupted_rerun_leaves_the_complete_run_intact(built_fmus, tmp_path, sets, signum):
+    out = tmp_path / "latest"
+    first = subprocess.run([COMMAND, *_run_args(built_fmus, out, sets, "1.5")], capture_output=True, text=True,
+                           timeout=120)
+    assert first.returncode == 0, first.stderr[-2000:]
+    before = _snapshot(out)
+    assert "summary.json" in before and len(before) == 1 + len(sets)
+
+    cmd = Command(*_run_args(built_fmus, out, sets, "200"))   # 200 s: 15 s or more of stepping per set
+    if len(sets) == 1:
+        ready = lambda: _maps_plant(cmd.proc.pid)                           # noqa: E731
+    else:  # both sets in their worker processes
+        def ready():
+            children = psutil.Process(cmd.proc.pid).children()
+            return len(children) == len(sets) and all(_maps_plant(c.pid) for c in children)
+    seen = cmd.wait_for(ready)   # the parent alone gets the signal: it must tell its workers
+    children = psutil.Process(cmd.proc.pid).children()
+    code, after = cmd.stop(signum, seen)
+    assert code == 130
+    _one_line_no_traceback(cmd, after)
+    assert _snapshot(out) == before        # nothing of the unfinished run is written over the complete one
+    gone = psutil.wait_procs(children, timeout=10)[1]
+    assert not gone, "worker processes outlived the interrupted command"
+
+
+# --------------------------------------------------------------------------------------------------------------
+# the master, in this process
+# --------------------------------------------------------------------------------------------------------------
+
+def test_a_signal_during_a_run_ends_it_at_a_step_boundary_with_its_time(built_fmus):
+    """SIGINT sent to this process at step 100 of a pi-set run (its handler the Interrupt, as the CLI installs it):
+    the run ends with Interrupted, not a CosimError from an FMU that caught a KeyboardInterrupt; its time is the
+    last complete step, which is where the recorder's samples end."""
+    from cosim.algorithms import make_algorithm
+    from cosim.errors import Interrupted
+    from cosim.execution import Execution
+    from cosim.interrupts import Interrupt, install
+    from cosim.observers import Observer, TimeSeriesRecorder
+    from cosim.ssp import read_system
+
+    class SignalAt(Observer):
+        def step_complete(self, n):
+            if n == 100:
+                os.kill(os.getpid(), signal.SIGINT)
+
+    interrupt = Interrupt()
+    restore = install(interrupt)
+    recorder = TimeSeriesRecorder(["plant.dPe2"])
+    try:
+        with Execution(read_system(built_fmus / "pi.ssp"), observe=["plant.dPe2"], interrupt=interrupt) as ex:
+            with pytest.raises(Interrupted) as caught:
+                ex.run(make_algorithm("gauss-seidel"), step=1e-3, stop=16.0, observers=[SignalAt(), recorder])
+            steps_done = ex.step_count
+    finally:
+        restore()
+    series = recorder.series()
+    # the handler runs within a few bytecodes of os.kill: at this step's boundary or inside the next step's calls
+    assert steps_done in (100, 101)
+    assert caught.value.time == pytest.approx(steps_done * 1e-3, abs=1e-12)   # exact decimal clock, 1 ns grid
+    assert not series.complete and series.time[-1] == caught.value.time
+    assert caught.value.signum == signal.SIGINT
+
+
+# --------------------------------------------------------------------------------------------------------------
+# commands without a simulation time: build, validate, design
+# --------------------------------------------------------------------------------------------------------------
+
+@pytest.mark.parametrize("command", ["build", "validate", "design"])
+def test_build_validate_and_design_stop_with_one_line_and_exit_130(built_fmus, tmp_path, command):
+    """SIGINT once the command has printed its first line of work (an FMU written, a check passed, the design
+    point): exit 130, one stderr line, no traceback; validate prints no FAIL for the check the signal cut short."""
+    args = {"build": ["build", "--force", "--set", "pi", "--out", str(tmp_path / "fmus")],
+            "validate": ["validate", str(built_fmus)],
+            "design": ["design", "--out", str(tmp_path / "mu.json")]}[command]
+    cmd = Command(*args)
+    cmd.wait_for(lambda: bool(cmd.out))
+    code, after = cmd.stop(signal.SIGINT, len(cmd.lines))
+    assert code == 130
+    _one_line_no_traceback(cmd, after)
+    assert not any(line.startswith("FAIL") for line in cmd.out), cmd.out
+    assert not (tmp_path / "mu.json").exists()
