@@ -22,7 +22,8 @@ def test_default_algorithm_is_gauss_seidel_at_1_ms():
 
 def test_jacobi_at_1ms_diverges_with_the_published_set(built_fmus):
     with Master(built_fmus / "published.ssp", record=list(SIGNALS)) as master:
-        result = master.run(stop=16.0, algorithm="jacobi", raise_errors=False)
+        # the step is given: published.ssp's own default step is 0.5 ms, where Jacobi is stable (fmus/ssp.py)
+        result = master.run(stop=16.0, step=1e-3, algorithm="jacobi", raise_errors=False)
     assert not result.complete and "component 'plant'" in result.error
     assert result.series.time[-1] < 16.0
 
