@@ -4,7 +4,7 @@ A continuous system ``dx/dt = A x + B u``, ``y = C x + D u`` whose input is held
 ``h`` advances exactly as ``x(t+h) = Ad x(t) + Bd u`` with ``[[Ad, Bd], [0, I]] = expm([[A, B], [0, 0]] h)``.
 That is exact (to rounding) for any ``h``, stiff poles included: Kpe2's pole at -10000 rad/s decays by e^-10 in one
 1 ms step and by e^-100 in 10 ms, both represented exactly by ``Ad``. The matrix exponential is computed once
-per distinct ``h`` (SciPy, in the set-up path only) and cached.
+per distinct ``h`` (:func:`expm`, in the set-up path only) and cached.
 
 The per-step path is plain Python on floats: for single-input single-output systems of modest order the update
 and the output are generated as straight-line functions of the state tuple (no NumPy call, no allocation beyond
@@ -13,8 +13,8 @@ the new tuple), which is what an FMU calls every millisecond. Larger or multi-va
 The state is an immutable tuple of floats, so :meth:`LtiKernel.get_state` / :meth:`LtiKernel.set_state`
 continue a run bit-identically, and a state survives JSON (``repr`` of a float round-trips exactly).
 
-This module imports only NumPy at load time and SciPy when a new step length is prepared, so it can be bundled
-into an FMU's resources on its own.
+This module and its sibling ``expm`` import NumPy only (never SciPy), so the two can be bundled into an FMU's
+resources as they are: a SciPy loaded into a non-Python FMI host aborts it at exit (see ``fmus.runtime.fmu_base``).
 """
 from __future__ import annotations
 
@@ -22,6 +22,8 @@ import math
 from typing import Callable, Sequence
 
 import numpy as np
+
+from .expm import expm
 
 #: Largest order for which the straight-line (generated) per-step code is used.
 MAX_UNROLLED_ORDER = 16
@@ -33,8 +35,6 @@ STEP_MATCH_RTOL = 1e-12
 
 def zoh_discretise(A, B, h: float) -> tuple[np.ndarray, np.ndarray]:
     """Return (Ad, Bd) of the exact ZOH discretisation of (A, B) over a step ``h`` (s)."""
-    from scipy.linalg import expm
-
     A = np.asarray(A, dtype=float)
     n = A.shape[0] if A.size else 0
     A = A.reshape(n, n)
@@ -106,7 +106,7 @@ class LtiKernel:
             self._out = _affine_function("output", self.C, self.D[:, 0], n)
         self.direct_feedthrough = bool(np.any(self.D != 0.0))
 
-    # ---- set-up path (SciPy allowed) -------------------------------------------------------------------------
+    # ---- set-up path (matrix exponential) -------------------------------------------------------------------------
     def prepare(self, h: float) -> None:
         """Discretise for a step of ``h`` seconds (cached; call it ahead of time to keep steps cheap)."""
         self._stepper(h)

@@ -8,8 +8,8 @@
 * ``build-manifest.json``: the fingerprint of each output, so a second call rebuilds only what changed.
 
 Each FMU bundles in ``resources/`` its slave script and its runtime package (:mod:`fmus.runtime`: the FMI face and
-either a copy of ``plant/`` or the LTI kernel), so it runs on any host with Python, NumPy and SciPy, without
-upfc-cosim installed. Module names inside FMUs are content-addressed (:mod:`fmus.components`).
+either a copy of ``plant/`` or the LTI kernel and its matrix exponential), so it runs on any host with Python and
+NumPy (the plant also needs SciPy; the controllers never import it), without upfc-cosim installed. Module names inside FMUs are content-addressed (:mod:`fmus.components`).
 """
 from __future__ import annotations
 
@@ -111,8 +111,8 @@ def _add_documentation(fmu: Path) -> None:
 <html><head><meta charset="utf-8"><title>{html.escape(md.modelName)}</title></head><body>
 <h1>{html.escape(md.modelName)}</h1>
 <p>{html.escape(md.description or '')}</p>
-<p>FMI 2.0 co-simulation FMU built by upfc-cosim with pythonfmu. The host needs CPython with NumPy and SciPy;
-a non-Python host must preload a shared libpython (see docs/fmus.md of upfc-cosim).</p>
+<p>FMI 2.0 co-simulation FMU built by upfc-cosim with pythonfmu. The host needs CPython with NumPy (the plant
+also SciPy); a non-Python host must preload a shared libpython (see docs/fmus.md of upfc-cosim).</p>
 <table border="1" cellspacing="0" cellpadding="3">
 <tr><th>variable</th><th>causality</th><th>type</th><th>unit</th><th>start</th><th>description</th></tr>
 {rows}

@@ -23,6 +23,7 @@ ROOT = Path(__file__).resolve().parent.parent
 RUNTIME = Path(__file__).resolve().parent / "runtime"
 PLANT_PACKAGE = ROOT / "plant"
 KERNEL_MODULE = ROOT / "controllers" / "lti_kernel.py"
+EXPM_MODULE = ROOT / "controllers" / "expm.py"  # imported by the kernel as its sibling ``.expm``
 
 PLANT_FMU = "upfc_plant"
 DAMPING_FMU = "upfc_damping"
@@ -30,8 +31,11 @@ DAMPING_FMU = "upfc_damping"
 #: Files of the runtime package per kind of FMU: name inside the package -> source in this repository.
 RUNTIME_CONTENT = {
     "controller": (("__init__.py", RUNTIME / "__init__.py"), ("fmu_base.py", RUNTIME / "fmu_base.py"),
-                   ("controller_slave.py", RUNTIME / "controller_slave.py"), ("lti_kernel.py", KERNEL_MODULE)),
+                   ("native_host.py", RUNTIME / "native_host.py"),
+                   ("controller_slave.py", RUNTIME / "controller_slave.py"), ("lti_kernel.py", KERNEL_MODULE),
+                   ("expm.py", EXPM_MODULE)),
     "plant": (("__init__.py", RUNTIME / "__init__.py"), ("fmu_base.py", RUNTIME / "fmu_base.py"),
+              ("native_host.py", RUNTIME / "native_host.py"),
               ("plant_slave.py", RUNTIME / "plant_slave.py"), ("physics", PLANT_PACKAGE)),
 }
 

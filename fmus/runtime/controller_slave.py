@@ -17,16 +17,18 @@ from __future__ import annotations
 import math
 
 from .fmu_base import EVENT_TOLERANCE, UpfcSlave
-from .lti_kernel import LtiKernel
 
 
 class ControllerSlave(UpfcSlave):
     """Base of the generated controller slaves (abstract: ``SPEC`` is set by the subclass)."""
 
     SPEC: dict = {}
+    REQUIRES = ("numpy",)  # NumPy only, never SciPy (see lti_kernel and expm)
 
     def __init__(self, **kwargs):
-        super().__init__(**kwargs)
+        super().__init__(**kwargs)  # checks REQUIRES first: the kernel imports NumPy
+        from .lti_kernel import LtiKernel
+
         spec = self.SPEC
         self.modelName = spec["model_name"]
         self.description = spec["description"]

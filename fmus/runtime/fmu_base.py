@@ -11,20 +11,23 @@ What it adds to :class:`pythonfmu.Fmi2Slave`:
   ``fmi2Discard`` (pythonfmu's status for ``do_step`` returning False) with ``fmi2Terminated`` set;
 * ``fmi2GetFMUstate`` / ``fmi2SetFMUstate`` (and their serialisation) of the *whole* internal state: subclasses
   return every integrator state, the time and the inputs from :meth:`internal_state`, not only the registered
-  variables (pythonfmu's default would silently drop an unregistered integrator state on rollback).
+  variables (pythonfmu's default would silently drop an unregistered integrator state on rollback);
+* one exception to "never raises": a module the slave needs (``REQUIRES``) that the host's Python lacks is raised
+  from the constructor, so ``fmi2Instantiate`` returns NULL with the reason logged (status fmi2Fatal) instead of
+  an instance that answers NaN; and the exit-time fault of pythonfmu's native library is defused first
+  (:mod:`.native_host`).
 """
 from __future__ import annotations
 
 import ctypes
 import math
-import os
-import sys
 import threading
-from pathlib import Path
 from xml.etree.ElementTree import Element, SubElement
 
 from pythonfmu import Boolean, Fmi2Causality, Fmi2Initial, Fmi2Slave, Fmi2Variability, Integer, Real, String
 from pythonfmu.enums import Fmi2Status
+
+from .native_host import defuse_pythonfmu_exit_fault, require_modules
 
 #: Unit definitions used by the slaves (FMI 2.0 BaseUnit exponents; "pu" is dimensionless per unit).
 UNIT_DEFINITIONS = {
@@ -53,41 +56,6 @@ def pin_module_globals(namespace: dict) -> None:
     the script calls this once, adding the one reference pythonfmu will take away.
     """
     _PINNED_GLOBALS.append(namespace)
-
-
-def defuse_pythonfmu_exit_fault(resources: str | None) -> bool:
-    """Work around a use-after-free of pythonfmu 0.7.0's native library at process exit; True when applied.
-
-    The library keeps its interpreter guard in a static ``std::shared_ptr<PyState>``. At ``exit()`` the C++ runtime
-    destroys that static (freeing the 128-byte block of the guard), and *afterwards* the library's ELF destructor
-    ``finalizePythonInterpreter`` assigns ``nullptr`` to the destroyed pointer, decrementing a reference count inside
-    the freed block. glibc then aborts with "free(): corrupted unsorted chunks" (valgrind: "Invalid read of size 4
-    ... in finalizePythonInterpreter ... 8 bytes inside a block of size 128 free'd ... alloc'd in createInstance").
-    Whether it aborts depends on the heap layout, so hosts crash in some runs, or always, after correct results.
-
-    The guard only matters when pythonfmu itself started the interpreter (a C host): then it must finalize Python at
-    exit and is left alone. When the host started Python (``sys.orig_argv`` is set: a Python program, an FMPy or
-    libcosimpy host), the guard's thread has already finished, and releasing the guard now, through the library's
-    own exported ``finalizePythonInterpreter``, leaves an empty pointer behind that exit can destroy twice harmlessly.
-    """
-    if not resources or sys.platform != "linux" or not sys.orig_argv:
-        return False
-    try:
-        from pythonfmu import __version__ as pythonfmu_version
-    except ImportError:
-        return False
-    if pythonfmu_version != "0.7.0":
-        return False
-    for library in sorted((Path(resources).parent / "binaries" / "linux64").glob("*.so")):
-        try:  # RTLD_NOLOAD: only the library that is running this slave, never load one
-            native = ctypes.CDLL(str(library), mode=os.RTLD_NOLOAD | os.RTLD_LOCAL)
-            release = native.finalizePythonInterpreter
-        except (OSError, AttributeError):
-            continue
-        release.restype, release.argtypes = None, []
-        release()
-        return True
-    return False
 
 
 _KEPT_THREAD_STATES: set[int] = set()
@@ -138,10 +106,13 @@ class UpfcSlave(Fmi2Slave):
 
     author = "upfc-cosim"
     license = "MIT"
+    #: Modules the slave needs beyond the standard library and pythonfmu, checked at instantiation.
+    REQUIRES: tuple[str, ...] = ("numpy",)
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
-        defuse_pythonfmu_exit_fault(kwargs.get("resources"))
+        defuse_pythonfmu_exit_fault(kwargs.get("resources"))  # first: it matters even if instantiation fails
+        require_modules(type(self).__name__, self.REQUIRES)  # a missing one: fmi2Instantiate returns NULL
         self._failure: str | None = None
         self._configured = False
         self._frozen = False  # parameters are fixed once initialisation is over: no need to re-check them
