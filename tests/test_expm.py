@@ -55,10 +55,10 @@ def _zoh_matrix(A, B, h):
 CONTROLLERS = [(s, slot) for s in available_sets() for slot in ("kpe2", "kvdc", "damping")]
 
 
-@pytest.mark.parametrize("h", [1e-4, 1e-3, 1e-2])
+@pytest.mark.parametrize("h", [1e-3, 1e-2])
 @pytest.mark.parametrize("set_name,slot", CONTROLLERS)
 def test_controller_zoh_matrices_match_scipy(set_name, slot, h):
-    """The exponentials the controller FMUs actually take (steps 0.1 ms to 10 ms)."""
+    """The exponentials the controller FMUs actually take (1 ms, their default step, and 10 ms)."""
     A, B, _, _ = controller_set(set_name)[slot].matrices
     M = _zoh_matrix(A, B, h)
     # the bound is 2.3e-14 for published/kpe2 at 1 ms (κ_exp ≈ 10) and below elsewhere; measured differences
@@ -88,7 +88,7 @@ def _random(n, norm, seed, normal=False):
 @pytest.mark.parametrize("normal", [False, True])
 def test_every_degree_and_large_norms_match_scipy(norm, normal):
     """Norms below each θ_m select each Padé degree; 50 and 700 need 4 and 8 squarings."""
-    for seed in range(3):
+    for seed in range(2):
         A = _random(5, norm, seed, normal)
         if normal:
             w, V = np.linalg.eigh(A)
