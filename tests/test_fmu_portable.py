@@ -537,18 +537,39 @@ def _floor_env(floor_python: str) -> tuple[dict, Path]:
 
 @pytest.mark.skipif(not os.environ.get("UPFC_FLOOR_PYTHON"), reason="set UPFC_FLOOR_PYTHON to a Python 3.9 "
                     "(shared libpython) with NumPy, and SciPy for the plant")
-def test_the_fmus_run_in_a_c_host_on_the_floor_python(built_fmus, run_in_c_host):
+def test_the_fmus_run_on_the_floor_python(built_fmus, run_in_c_host, tmp_path):
     """The whole FMU, pythonfmu's native library included, on the oldest supported Python (3.9: NumPy 2.0's
-    floor, no sys.orig_argv), in the C host: exit 0 in 20 runs, the same numbers."""
-    env, version = _floor_env(os.environ["UPFC_FLOOR_PYTHON"])
+    floor, no sys.orig_argv, so the exit fix takes its at-exit path in both kinds of host): in the C host and in
+    the bare ctypes Python host, exit 0 in 20 runs each, the same numbers as on this Python."""
+    floor = os.environ["UPFC_FLOOR_PYTHON"]
+    env, version = _floor_env(floor)
     assert version < (3, 10)
-    has_scipy = subprocess.run([os.environ["UPFC_FLOOR_PYTHON"], "-c", "import scipy.optimize"]).returncode == 0
-    for name in ["upfc_published_kpe2"] + (["upfc_plant"] if has_scipy else []):
+    has_scipy = subprocess.run([floor, "-c", "import scipy.optimize"]).returncode == 0
+    cases = {"upfc_pi_kpe2": ({"ref_step_time": 0.0, "ref_step_size": 0.1}, ["y"]),
+             "upfc_plant": ({"pm_step_time": 0.05, "pm_step_size": 0.02}, ["Pe2"])}
+    for name in ["upfc_pi_kpe2"] + (["upfc_plant"] if has_scipy else []):
         expected = _reference(built_fmus, name)
         for _ in range(REPEATS):
             run = run_in_c_host(name, env=env)
             assert run.returncode == 0, (name, run.stderr[-2000:])
             assert run.values == pytest.approx(expected, rel=1e-12, abs=1e-15), name
+        with zipfile.ZipFile(built_fmus / f"{name}.fmu") as zf:
+            zf.extractall(tmp_path / name)
+        starts, outputs = cases[name]
+        py_env = {k: v for k, v in os.environ.items() if not k.startswith(("PYTHON", "VIRTUAL_ENV"))}
+        rows = None
+        for _ in range(REPEATS):
+            proc = subprocess.run([floor, "-c", HOST, str(tmp_path / name), name, "100", json.dumps(starts),
+                                   ",".join(outputs)], capture_output=True, text=True, cwd=tmp_path, env=py_env,
+                                  timeout=120)
+            assert proc.returncode == 0, (name, proc.stderr[-2000:])
+            got = json.loads(proc.stdout.strip().splitlines()[-1])["rows"]
+            assert rows is None or got == rows  # bit-identical from run to run
+            rows = got
+        ref = simulate_fmu(str(built_fmus / f"{name}.fmu"), stop_time=0.1, output_interval=1e-3,
+                           start_values=starts, output=outputs)
+        # NumPy 2.0 vs 2.4 (different BLAS builds) on the same algorithm: a few roundings per step
+        assert np.allclose(np.array(rows)[:, 0], ref[outputs[0]], rtol=1e-12, atol=1e-15), name
 
 
 @pytest.mark.slow
