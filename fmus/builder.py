@@ -9,7 +9,8 @@
 
 Each FMU bundles in ``resources/`` its slave script and its runtime package (:mod:`fmus.runtime`: the FMI face and
 either a copy of ``plant/`` or the LTI kernel and its matrix exponential), so it runs on any host with Python and
-NumPy (the plant also needs SciPy; the controllers never import it), without upfc-cosim installed. Module names inside FMUs are content-addressed (:mod:`fmus.components`).
+NumPy (the plant also needs SciPy; the controllers never import it), without upfc-cosim installed. Module names
+inside FMUs are content-addressed (:mod:`fmus.components`).
 """
 from __future__ import annotations
 

@@ -10,8 +10,8 @@ but costs a second per matrix). Each of the ``s`` squarings (``s = ⌈log2(‖A�
 rounds again and passes the earlier errors on (Higham 2005, §3), so two such results differ by at most about
 ``2 (n + 1) (s + 1) u κ_exp(A)``: that is the tolerance of every comparison (normwise, 1-norm). SciPy is the
 reference for non-normal matrices; for symmetric ones the eigendecomposition ``V e^Λ Vᵀ`` is (it is accurate to
-``n u ‖A‖₂``, and SciPy 1.17 was measured 20 times further from it than ours at ‖A‖₁ = 700). Closed forms that the routine reproduces entry by entry (the
-triangular case) are held to a few roundings per entry.
+``n u ‖A‖₂``, and SciPy 1.17 was measured 20 times further from it than ours at ‖A‖₁ = 700). Closed forms that
+the routine reproduces entry by entry (the triangular case) are held to a few roundings per entry.
 """
 import math
 
