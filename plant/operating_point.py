@@ -16,8 +16,8 @@ from dataclasses import dataclass
 from functools import lru_cache
 
 import numpy as np
-from scipy.optimize import root
 
+from . import newton
 from .errors import UserInputError
 from .model import PlantModel, converter_power, source_phasors
 from .network import NetworkCoefficients, solve_network
@@ -105,9 +105,9 @@ def _solve(p: PlantParams, loading: Loading, unknowns: tuple[str, str, str], fix
         dc = converter_power(p, src, solve_network(p, c, Eqp, *src))
         return [err.real, err.imag, dc]
 
-    sol = root(residual, guess, method="hybr", options={"xtol": 1e-13})
-    res = float(np.max(np.abs(residual(sol.x)))) if np.all(np.isfinite(sol.x)) else math.inf
-    v = unpack([float(z) for z in sol.x])
+    z = newton.solve(residual, guess, xtol=1e-13)
+    res = float(np.max(np.abs(residual(z)))) if np.all(np.isfinite(z)) else math.inf
+    v = unpack([float(x) for x in z])
     describe = f"loading P={loading.P}, Q={loading.Q}, Vt={loading.Vt}"
     if not (res < RESIDUAL_TOL):
         raise UserInputError(f"{describe}: no steady state found (residual {res:.1e}); expected a loading the "

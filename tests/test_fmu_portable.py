@@ -68,30 +68,31 @@ for k in range(n_steps):
 lib.fmi2Terminate(c)
 lib.fmi2FreeInstance.restype, lib.fmi2FreeInstance.argtypes = None, [c_void_p]
 lib.fmi2FreeInstance(c)
-import numpy, scipy
+import numpy
 print(json.dumps({"rows": rows, "numpy": numpy.__file__, "errors": [m for s, m in messages if s >= 3]}))
 '''
 
 
 @pytest.fixture(scope="module")
 def clean_python(tmp_path_factory):
-    """A venv without pip and without system site-packages; NumPy and SciPy linked in through a .pth file."""
+    """A venv without pip and without system site-packages; only NumPy linked in through a .pth file (no FMU
+    needs SciPy)."""
     root = tmp_path_factory.mktemp("clean")
     base = getattr(sys, "_base_executable", sys.executable)
     subprocess.run([base, "-m", "venv", "--without-pip", str(root / "venv")], check=True)
     deps = root / "deps"
     deps.mkdir()
     site = Path(sysconfig.get_paths()["purelib"])
-    import numpy, scipy  # noqa: E401 - locate the installed copies
+    import numpy  # locate the installed copy
 
-    for pkg in (Path(numpy.__file__).parent, Path(scipy.__file__).parent):
+    for pkg in (Path(numpy.__file__).parent,):
         for item in (pkg, pkg.parent / f"{pkg.name}.libs"):
             if item.exists():
                 (deps / item.name).symlink_to(item)
     py = root / "venv" / "bin" / "python"
     venv_site = Path(subprocess.run([str(py), "-c", "import sysconfig; print(sysconfig.get_paths()['purelib'])"],
                                     capture_output=True, text=True, check=True).stdout.strip())
-    (venv_site / "numpy_scipy.pth").write_text(str(deps) + "\n")
+    (venv_site / "numpy.pth").write_text(str(deps) + "\n")
     assert site != venv_site
     return py, root
 
@@ -367,8 +368,7 @@ def test_every_fmu_exits_0_in_each_of_20_runs(built_fmus, run_in_c_host):
         _repeat(built_fmus, run_in_c_host, name)
 
 
-@pytest.mark.parametrize("name,missing", [("upfc_pi_kpe2", "numpy"), ("upfc_plant", "numpy"),
-                                          ("upfc_plant", "scipy")])
+@pytest.mark.parametrize("name,missing", [("upfc_pi_kpe2", "numpy"), ("upfc_plant", "numpy")])
 def test_a_missing_module_fails_instantiation_in_a_c_host(run_in_c_host, clean_python, blocker, name, missing):
     """fmi2Instantiate returns NULL (host exit 4) with the reason logged as fmi2Fatal, naming the module; and the
     host still exits cleanly (no abort at exit after the failed instantiation)."""
@@ -406,27 +406,30 @@ slave.enterInitializationMode()
 slave.exitInitializationMode()
 for k in range(steps):
     slave.doStep(k * 1e-3, 1e-3)
-out = slave.getReal([vr["y"]])
+out = slave.getReal([vr[sys.argv[4]]])
 slave.terminate()
 slave.freeInstance()
 print(json.dumps({"instantiated": True, "y": out[0], "log": log, "scipy": "scipy" in sys.modules}))
 '''
 
 
-def _fmpy_host(fmu: Path, cwd: Path, env=None) -> dict:
-    proc = subprocess.run([sys.executable, "-c", FMPY_HOST, str(fmu), str(N_STEPS), json.dumps(CONTROLLER_CASE[0])],
+def _fmpy_host(fmu: Path, cwd: Path, env=None, read: str = "y") -> dict:
+    starts = CONTROLLER_CASE[0] if read == "y" else PLANT_CASE[0]
+    proc = subprocess.run([sys.executable, "-c", FMPY_HOST, str(fmu), str(N_STEPS), json.dumps(starts), read],
                           capture_output=True, text=True, timeout=120, cwd=cwd, env=env)
     assert proc.returncode == 0, proc.stderr[-2000:]
     return json.loads(proc.stdout.strip().splitlines()[-1])
 
 
-def test_a_missing_scipy_fails_the_plants_instantiation_in_fmpy(built_fmus, blocker, tmp_path):
-    """FMPy itself needs NumPy, so only SciPy can be missing there: the plant's fmi2Instantiate returns NULL
-    (FMPy raises) with an fmi2Fatal log naming it, instead of the NaN rows of a "successful" run."""
+def test_no_fmu_needs_scipy_in_an_fmpy_host(built_fmus, blocker, tmp_path):
+    """With SciPy unimportable (FMPy itself needs NumPy, so only SciPy can be hidden there) every FMU still
+    instantiates, steps and gives the numbers of an unblocked run: none of them needs SciPy."""
     env = dict(os.environ, PYTHONPATH=str(blocker), UPFC_TEST_BLOCKED_MODULES="scipy")
-    out = _fmpy_host(built_fmus / "upfc_plant.fmu", tmp_path, env)
-    assert out["instantiated"] is False and out["scipy"] is False
-    assert any(s == 4 and "ModuleNotFoundError" in m and "'scipy" in m for s, m in out["log"]), out["log"]
+    for name in ("upfc_plant", "upfc_mu_kvdc"):
+        out = _fmpy_host(built_fmus / f"{name}.fmu", tmp_path, env, read="Pe2" if name == "upfc_plant" else "y")
+        assert out["instantiated"] and out["scipy"] is False, (name, out["log"])
+        free = _fmpy_host(built_fmus / f"{name}.fmu", tmp_path, read="Pe2" if name == "upfc_plant" else "y")
+        assert out["y"] == free["y"], name  # the same code on the same inputs: bit-identical
 
 
 def test_controller_fmus_never_import_scipy_in_an_fmpy_host(built_fmus, tmp_path):
@@ -452,17 +455,14 @@ def _imports(source: str) -> set[str]:
     return names
 
 
-def test_bundled_modules_import_scipy_only_in_the_plants_operating_point(built_fmus):
-    """Every Python file an FMU bundles (slave script, runtime package, pythonfmu's copy) read from the archive:
-    no controller FMU imports SciPy anywhere; in the plant only the operating-point solver does."""
+def test_bundled_modules_never_import_scipy(built_fmus):
+    """Every Python file an FMU bundles (slave script, runtime package, physics, pythonfmu's copy) read from the
+    archive: no FMU imports SciPy anywhere (the plant's operating point uses plant/newton.py)."""
     for name in _fmu_names(built_fmus):
         with zipfile.ZipFile(built_fmus / f"{name}.fmu") as zf:
             users = {n for n in zf.namelist() if n.startswith("resources/") and n.endswith(".py")
                      and "scipy" in _imports(zf.read(n).decode())}
-        if name == "upfc_plant":
-            assert [u.split("/", 2)[2] for u in users] == ["physics/operating_point.py"], users
-        else:
-            assert users == set(), (name, users)
+        assert users == set(), (name, users)
 
 
 def test_host_detection_needs_no_sys_orig_argv(monkeypatch):
@@ -545,10 +545,9 @@ def test_the_fmus_run_on_the_floor_python(built_fmus, run_in_c_host, tmp_path):
     floor = os.environ["UPFC_FLOOR_PYTHON"]
     env, version = _floor_env(floor)
     assert version < (3, 10)
-    has_scipy = subprocess.run([floor, "-c", "import scipy.optimize"]).returncode == 0
     cases = {"upfc_pi_kpe2": ({"ref_step_time": 0.0, "ref_step_size": 0.1}, ["y"]),
              "upfc_plant": ({"pm_step_time": 0.05, "pm_step_size": 0.02}, ["Pe2"])}
-    for name in ["upfc_pi_kpe2"] + (["upfc_plant"] if has_scipy else []):
+    for name in ["upfc_pi_kpe2", "upfc_plant"]:
         expected = _reference(built_fmus, name)
         for _ in range(REPEATS):
             run = run_in_c_host(name, env=env)
@@ -597,8 +596,6 @@ def test_no_invalid_memory_access_at_exit_under_valgrind(built_fmus, run_in_c_ho
             continue  # "uninitialised value" reports inside CPython's own code are not memory corruption
         frames = [(f.findtext("fn") or "", f.findtext("obj") or "") for f in error.iter("frame")]
         if any(fn == "is_dst" for fn, _ in frames):
-            continue
-        if name == "upfc_plant" and any("scipy" in obj for _, obj in frames):
             continue
         bad.append((kind, frames[:6]))
     assert bad == [], bad

@@ -69,7 +69,7 @@ class PlantSlave(UpfcSlave):
 
     default_experiment = DefaultExperiment(start_time=0.0, stop_time=10.0, step_size=1e-3)
     #: The operating point is solved with scipy.optimize.root (plant/operating_point.py).
-    REQUIRES = ("numpy", "scipy.optimize")
+    REQUIRES = ("numpy",)  # NumPy only: the operating point is solved by plant/newton.py, not SciPy
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
