@@ -16,11 +16,11 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from cosim.accuracy import SETTLE_STEPS, observed_order, trajectory_error  # noqa: E402
-from cosim.commands.report import monolithic_run_case  # noqa: E402
-from cosim.runner import CosimRunner  # noqa: E402
-from cosim.scenarios import cases  # noqa: E402
-from cosim.setspec import SetSpec  # noqa: E402
+from cosim.study.accuracy import SETTLE_STEPS, observed_order, trajectory_error  # noqa: E402
+from cosim.cli.report import monolithic_run_case  # noqa: E402
+from cosim.study.runner import CosimRunner  # noqa: E402
+from cosim.study.scenarios import cases  # noqa: E402
+from cosim.study.setspec import SetSpec  # noqa: E402
 
 STEPS_MS = (10, 5, 2, 1, 0.5)
 ALGORITHMS = ("jacobi", "gauss-seidel", "iterative")

@@ -31,10 +31,10 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from cosim.algorithms import make_algorithm  # noqa: E402
-from cosim.execution import Execution  # noqa: E402
-from cosim.observers import Observer, TimeSeriesRecorder  # noqa: E402
-from cosim.ssp import read_system  # noqa: E402
+from cosim.master.algorithms import make_algorithm  # noqa: E402
+from cosim.master.execution import Execution  # noqa: E402
+from cosim.master.observers import Observer, TimeSeriesRecorder  # noqa: E402
+from cosim.master.ssp import read_system  # noqa: E402
 
 
 def bare_loop(system, step: float, n_steps: int) -> float:
@@ -98,7 +98,7 @@ def bare_loop(system, step: float, n_steps: int) -> float:
 
 
 def libcosim_loop(system, ssp: Path, step: float, n_steps: int) -> float:
-    from cosim.execution import before_foreign_instantiation
+    from cosim.master.execution import before_foreign_instantiation
     from libcosimpy.CosimExecution import CosimExecution
     from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
 

@@ -17,7 +17,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from cosim.metrics import summarize  # noqa: E402
+from cosim.study.metrics import summarize  # noqa: E402
 from cosim.sweep import Settings, grid_points  # noqa: E402
 from cosim.sweep.engines import get_evaluator, prepare_bundle  # noqa: E402
 from cosim.sweep.tasks import parameters, scenario_case  # noqa: E402

@@ -4,7 +4,7 @@ from __future__ import annotations
 import math
 
 from controllers.definitions import controller_set
-from cosim.monolithic import _controllers, closed_loop_matrices, plant_setup
+from cosim.study.monolithic import _controllers, closed_loop_matrices, plant_setup
 from plant import LOADINGS, PlantParams, linearise, operating_point
 from plant.linear import electromechanical_mode
 

@@ -8,12 +8,12 @@ or two samples after the reference step (their inputs lag the algebraic loop by 
 import numpy as np
 import pytest
 
-from cosim.algorithms import GaussSeidel, Iterative, connection_order, make_algorithm
-from cosim.errors import CosimError
-from cosim.execution import Execution
-from cosim.observers import TimeSeriesRecorder
-from cosim.ssp import read_system
-from cosim.structure import Component, Connection, System, SystemStructure
+from cosim.master.algorithms import GaussSeidel, Iterative, connection_order, make_algorithm
+from cosim.master.errors import CosimError
+from cosim.master.execution import Execution
+from cosim.master.observers import TimeSeriesRecorder
+from cosim.master.ssp import read_system
+from cosim.master.structure import Component, Connection, System, SystemStructure
 from fmus_for_tests.support import (LOOP, LOOP_CONNECTIONS, build_lag_fmu, lag_fmu, loop_reference,  # noqa: F401
                                     loop_ssp, ssd_text, write_ssp)
 

@@ -3,7 +3,7 @@ up to the failure; a stop time that is not a whole number of steps is refused be
 import numpy as np
 
 from cosim.cli import main
-from cosim.observers import read_csv
+from cosim.master.observers import read_csv
 
 
 def test_failure_mid_run_exits_2_with_one_line_and_the_partial_results(built_fmus, tmp_path, capsys):

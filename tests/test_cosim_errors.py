@@ -3,12 +3,12 @@ with everything recorded up to the failure kept (in memory and in the streamed C
 import numpy as np
 import pytest
 
-from cosim.errors import CosimError
-from cosim.execution import Execution
+from cosim.master.errors import CosimError
+from cosim.master.execution import Execution
 from cosim.master import Master
-from cosim.observers import CsvWriter, TimeSeriesRecorder, read_csv
-from cosim.algorithms import make_algorithm
-from cosim.ssp import read_system
+from cosim.master.observers import CsvWriter, TimeSeriesRecorder, read_csv
+from cosim.master.algorithms import make_algorithm
+from cosim.master.ssp import read_system
 from fmus_for_tests.support import lag_fmu, loop_ssp  # noqa: F401
 
 

@@ -3,9 +3,9 @@ when told to (``initial_sweeps=0``). The per-set cross-engine check (every set's
 tests/test_master_engines.py."""
 import numpy as np
 
-from cosim.execution import before_foreign_instantiation
+from cosim.master.execution import before_foreign_instantiation
 from cosim.master import Master
-from cosim.algorithms import Jacobi
+from cosim.master.algorithms import Jacobi
 from fmus_for_tests.support import lag_fmu, loop_ssp  # noqa: F401
 
 

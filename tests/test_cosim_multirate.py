@@ -3,7 +3,7 @@ loop diverge, which the master reports as the plant's non-finite state. The pi a
 tests/test_master_engines.py."""
 import pytest
 
-from cosim.errors import CosimError
+from cosim.master.errors import CosimError
 from cosim.master import Master
 
 BASE = 1e-3

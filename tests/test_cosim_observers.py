@@ -2,11 +2,11 @@
 import numpy as np
 import pytest
 
-from cosim.algorithms import make_algorithm
-from cosim.errors import CosimError
-from cosim.execution import Execution
-from cosim.observers import CsvWriter, TimeSeriesRecorder, read_csv, write_csv
-from cosim.ssp import read_system
+from cosim.master.algorithms import make_algorithm
+from cosim.master.errors import CosimError
+from cosim.master.execution import Execution
+from cosim.master.observers import CsvWriter, TimeSeriesRecorder, read_csv, write_csv
+from cosim.master.ssp import read_system
 from fmus_for_tests.support import lag_fmu, loop_ssp  # noqa: F401
 
 

@@ -6,8 +6,8 @@ import pytest
 
 from controllers.definitions import available_sets
 from cosim.master import DEFAULT_ALGORITHM, DEFAULT_STEP, Master
-from cosim.metrics import stability
-from cosim.scenarios import LOAD_CODES
+from cosim.study.metrics import stability
+from cosim.study.scenarios import LOAD_CODES
 
 SIGNALS = ("plant.dPe2", "plant.dVdc", "plant.dw")
 

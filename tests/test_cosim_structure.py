@@ -5,8 +5,8 @@ import zipfile
 
 import pytest
 
-from cosim.errors import CosimError
-from cosim.ssp import read_structure, read_system
+from cosim.master.errors import CosimError
+from cosim.master.ssp import read_structure, read_system
 from fmus_for_tests.support import (LAG_CONNECTORS, LOOP, LOOP_CONNECTIONS, lag_fmu, loop_ssp,  # noqa: F401
                                     ssd_text, write_ssd_folder, write_ssp)
 

@@ -69,7 +69,7 @@ def _corner_points():
 
 @pytest.mark.parametrize("name,kw", _corner_points())
 def test_mu_set_is_stable_at_loadings_and_corners(shipped, name, kw):
-    from cosim.monolithic import closed_loop_eigenvalues, plant_setup  # noqa: F401  (independent builder)
+    from cosim.study.monolithic import closed_loop_eigenvalues, plant_setup  # noqa: F401  (independent builder)
 
     p = PlantParams()
     lin = linearise(p, operating_point(p, **kw))
@@ -103,7 +103,7 @@ def _indices(tr, step_time=1.0, size=0.1):
 
 @pytest.fixture(scope="module")
 def step_runs():
-    from cosim.monolithic import simulate
+    from cosim.study.monolithic import simulate
 
     out = {}
     for code, load in enumerate(("nominal", "heavy", "very-heavy")):

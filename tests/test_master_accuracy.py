@@ -7,11 +7,11 @@ Pe2-reference step (``cosim.accuracy``). The full table over macro steps is ``be
 import numpy as np
 import pytest
 
-from cosim.accuracy import trajectory_error
-from cosim.commands.report import monolithic_run_case
-from cosim.runner import CosimRunner
-from cosim.scenarios import cases
-from cosim.setspec import SetSpec
+from cosim.study.accuracy import trajectory_error
+from cosim.cli.report import monolithic_run_case
+from cosim.study.runner import CosimRunner
+from cosim.study.scenarios import cases
+from cosim.study.setspec import SetSpec
 
 ALGORITHMS = ("jacobi", "gauss-seidel", "iterative")
 PI = SetSpec.uniform("pi")

@@ -14,9 +14,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from cosim.accuracy import trajectory_error
+from cosim.study.accuracy import trajectory_error
 from cosim.cli import main
-from cosim.observers import read_csv
+from cosim.master.observers import read_csv
 from fmus_for_tests.support import LOOP, LOOP_CONNECTIONS, build_lag_fmu, loop_reference, ssd_text, write_ssp
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -12,11 +12,11 @@ import numpy as np
 import pytest
 
 from controllers.definitions import available_sets
-from cosim.accuracy import trajectory_error
-from cosim.commands.report import monolithic_run_case
-from cosim.runner import DEFAULT_ALGORITHM, DEFAULT_STEP, CosimRunner, RunFailed
-from cosim.scenarios import LOADINGS, cases
-from cosim.setspec import SLOTS, SetSpec
+from cosim.study.accuracy import trajectory_error
+from cosim.cli.report import monolithic_run_case
+from cosim.study.runner import DEFAULT_ALGORITHM, DEFAULT_STEP, CosimRunner, RunFailed
+from cosim.study.scenarios import LOADINGS, cases
+from cosim.study.setspec import SLOTS, SetSpec
 from fmus.validation import run_libcosim
 
 EVENT = 1.0

@@ -7,9 +7,9 @@ import pytest
 from scipy.integrate import quad
 from scipy.optimize import brentq
 
-from cosim import metrics
-from cosim.errors import CosimError
-from cosim.scenarios import get_case
+from cosim.study import metrics
+from cosim.master.errors import CosimError
+from cosim.study.scenarios import get_case
 
 H = 1e-3  # s, the co-simulation's macro step
 T0 = 1.0  # s, disturbance instant

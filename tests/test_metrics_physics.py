@@ -6,11 +6,11 @@ and the recovery criterion of issue 6 (|dw| below 1e-4 pu within 10 s of clearin
 import numpy as np
 import pytest
 
-from cosim import metrics
-from cosim.commands.report import monolithic_run_case
-from cosim.monolithic import closed_loop_eigenvalues, is_stable
-from cosim.scenarios import cases, get_case
-from cosim.setspec import parse_set_spec
+from cosim.study import metrics
+from cosim.cli.report import monolithic_run_case
+from cosim.study.monolithic import closed_loop_eigenvalues, is_stable
+from cosim.study.scenarios import cases, get_case
+from cosim.study.setspec import parse_set_spec
 
 STEP_CASES = [c.label for c in cases("pe2-step")] + [c.label for c in cases("pm-step")]
 

@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 from controllers.definitions import controller_set
-from cosim.errors import CosimError
-from cosim.monolithic import closed_loop_eigenvalues, is_stable, simulate
+from cosim.master.errors import CosimError
+from cosim.study.monolithic import closed_loop_eigenvalues, is_stable, simulate
 from plant.linear import electromechanical_mode
 
 LOADS = {"nominal": 0, "heavy": 1, "very-heavy": 2}
@@ -39,7 +39,7 @@ def test_pi_set_only_the_spec_signs_are_stable_at_every_loading():
 
 @pytest.mark.parametrize("load", LOADS.values())
 def test_damping_controller_alone_gives_zeta_half(load):
-    from cosim.monolithic import _controllers, closed_loop_matrices, plant_setup
+    from cosim.study.monolithic import _controllers, closed_loop_matrices, plant_setup
 
     slots = {"damping": controller_set("pi")["damping"]}
     p, op, _ = plant_setup({"plant.load": load})

@@ -2,9 +2,9 @@
 import numpy as np
 import pytest
 
-from cosim import plots
-from cosim.errors import CosimError
-from cosim.scenarios import cases, get_case
+from cosim.study import plots
+from cosim.master.errors import CosimError
+from cosim.study.scenarios import cases, get_case
 
 
 def synthetic(tau, zeta=0.3, n=4001):

@@ -9,11 +9,11 @@ import types
 import numpy as np
 import pytest
 
-from cosim import report
-from cosim.commands import report as command
-from cosim.errors import CosimError
-from cosim.scenarios import cases, get_case
-from cosim.setspec import SetSpec, parse_set_specs
+from cosim.study import report
+from cosim.cli import report as command
+from cosim.master.errors import CosimError
+from cosim.study.scenarios import cases, get_case
+from cosim.study.setspec import SetSpec, parse_set_specs
 
 H = 1e-3
 TAU = {"pi": 0.8, "mu": 0.3, "published": 5e4}  # s, Pe2 time constant per set (published: barely moves)

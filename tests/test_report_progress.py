@@ -1,7 +1,7 @@
 """The progress line: in place on a terminal, one line per item in logs, honest counts and estimates."""
 import io
 
-from cosim.progress import Progress, format_duration
+from cosim.study.progress import Progress, format_duration
 
 
 class Clock:

@@ -4,8 +4,8 @@ import pathlib
 
 import pytest
 
-from cosim import scenarios
-from cosim.errors import CosimError
+from cosim.study import scenarios
+from cosim.master.errors import CosimError
 
 
 def test_catalogue_holds_the_papers_cases():

@@ -1,8 +1,8 @@
 """``--set`` parsing: slot -> source mapping, validation, canonical labels."""
 import pytest
 
-from cosim.errors import CosimError
-from cosim.setspec import SLOTS, SetSpec, parse_set_spec, parse_set_specs
+from cosim.master.errors import CosimError
+from cosim.study.setspec import SLOTS, SetSpec, parse_set_spec, parse_set_specs
 
 
 def test_base_set_fills_every_slot():

@@ -9,12 +9,12 @@ import zipfile
 import numpy as np
 import pytest
 
-from cosim.errors import CosimError
-from cosim.metrics import summarize
-from cosim.runner import CosimRunner, check_local_inputs, slot_fmus
-from cosim.scenarios import cases
-from cosim.setspec import SetSpec, parse_set_spec
-from cosim.ssp import read_system
+from cosim.master.errors import CosimError
+from cosim.study.metrics import summarize
+from cosim.study.runner import CosimRunner, check_local_inputs, slot_fmus
+from cosim.study.scenarios import cases
+from cosim.study.setspec import SetSpec, parse_set_spec
+from cosim.master.ssp import read_system
 
 SETS = ("published", "pi", "mu")
 ALL_CASES = cases()
@@ -77,7 +77,7 @@ def test_a_controller_wired_to_a_foreign_measurement_is_refused(built_fmus, tmp_
 def test_a_slot_filled_from_another_set_or_off_leaves_the_others_untouched(runner, built_fmus):
     """kpe2 from pi, kvdc from published, damping off: the SSP holds exactly those FMUs, and the run equals the
     monolithic reference with the same slot filling."""
-    from cosim.commands.report import monolithic_run_case
+    from cosim.cli.report import monolithic_run_case
 
     spec = parse_set_spec("kpe2=pi,kvdc=published,damping=off")
     assert slot_fmus(spec) == {"plant": "upfc_plant", "kpe2": "upfc_pi_kpe2", "kvdc": "upfc_published_kvdc",

@@ -9,8 +9,8 @@ from pathlib import Path
 
 import pytest
 
-from cosim.errors import CosimError
-from cosim.metrics import SUMMARY_KEYS
+from cosim.master.errors import CosimError
+from cosim.study.metrics import SUMMARY_KEYS
 from cosim.sweep import Point, Settings, grid_points, plan_tasks, read_results, run_sweep
 from cosim.sweep.engines import cache_stats, clear_cache, prepare_bundle
 
@@ -39,7 +39,7 @@ def _bind_unconnected_inputs(ssp: Path, out: Path) -> Path:
 
 @pytest.fixture(scope="module")
 def ssp_files(built_fmus, tmp_path_factory):
-    from cosim.ssp import read_system
+    from cosim.master.ssp import read_system
 
     files = {s: built_fmus / f"{s}.ssp" for s in SETS}
     try:
@@ -131,7 +131,7 @@ def test_cosim_engine_refuses_slot_overrides_and_unknown_algorithms(ssp_files):
 def test_cli_cosim_sweep_end_to_end(tmp_path, built_fmus, capsys):
     """The command builds (or reuses) the FMUs, ships them, co-simulates and writes results, maps and table."""
     from cosim.cli import main
-    from cosim.ssp import read_system
+    from cosim.master.ssp import read_system
 
     try:
         read_system(built_fmus / "pi.ssp")
@@ -195,7 +195,7 @@ def test_default_step_is_5ms_only_where_it_was_measured_to_stay_within_one_perce
 def test_five_ms_keeps_every_index_within_one_percent_of_one_ms(built_fmus, set_name):
     """The claim behind the 5 ms default, on the whole 16 s Pe2 step at the heaviest corner of the region."""
     from controllers.definitions import available_sets
-    from cosim.metrics import summarize
+    from cosim.study.metrics import summarize
     from cosim.sweep.engines import get_evaluator
     from cosim.sweep.tasks import parameters, scenario_case
 

@@ -8,8 +8,8 @@ import time
 
 import pytest
 
-from cosim.errors import CosimError
-from cosim.metrics import SUMMARY_KEYS
+from cosim.master.errors import CosimError
+from cosim.study.metrics import SUMMARY_KEYS
 from cosim.sweep import Point, Settings, grid_points, plan_tasks, read_results, run_sweep
 from cosim.sweep.runner import connect
 

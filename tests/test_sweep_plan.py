@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from cosim.errors import CosimError
-from cosim.metrics import SUMMARY_KEYS, summarize
+from cosim.master.errors import CosimError
+from cosim.study.metrics import SUMMARY_KEYS, summarize
 from cosim.sweep import COLUMNS, Point, Region, ResultStore, Settings, Task, evaluate, grid_points, plan_tasks, \
     read_results, run_sweep, sample_points
 from cosim.sweep.grid import REGION, parse_grid, parse_range, parse_spreads
@@ -79,7 +79,7 @@ def test_bad_grids_and_spreads():
 
 def _direct(set_name, P, Q, model="linear", step=1e-2, plant_params=None, scenario="pe2-step"):
     from controllers.definitions import controller_set
-    from cosim.monolithic import simulate
+    from cosim.study.monolithic import simulate
 
     case = scenario_case(scenario, Settings(engine="monolithic", model=model, step=step))
     par = case.fmu_parameters()

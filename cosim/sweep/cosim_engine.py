@@ -35,7 +35,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Mapping
 
-from cosim.errors import CosimError
+from cosim.master.errors import CosimError
 
 OBSERVED = ("plant.dPe2", "plant.dVdc", "plant.dw")
 """Plant outputs recorded on every macro step (pu): what the indices of summary.json read."""
@@ -47,7 +47,7 @@ _ROOT_ENV = "UPFC_COSIM_SWEEP_DIR"
 
 def default_algorithm() -> str:
     """The master's default co-simulation algorithm (``cosim.algorithms.DEFAULT_ALGORITHM`` when it has one)."""
-    from cosim import algorithms
+    from cosim.master import algorithms
 
     return getattr(algorithms, "DEFAULT_ALGORITHM", FALLBACK_ALGORITHM)
 
@@ -55,22 +55,22 @@ def default_algorithm() -> str:
 def check_available(settings) -> None:
     """Raise a one-line CosimError if the co-simulation master is not importable here."""
     try:
-        import cosim.algorithms  # noqa: F401
-        import cosim.execution  # noqa: F401
-        import cosim.observers  # noqa: F401
-        import cosim.ssp  # noqa: F401
+        import cosim.master.algorithms  # noqa: F401
+        import cosim.master.execution  # noqa: F401
+        import cosim.master.observers  # noqa: F401
+        import cosim.master.ssp  # noqa: F401
     except ImportError as exc:
         raise CosimError(f"--engine cosim needs the co-simulation master ({exc}); use --engine monolithic") \
             from None
     if settings.algorithm is not None:
-        from cosim.algorithms import make_algorithm
+        from cosim.master.algorithms import make_algorithm
 
         make_algorithm(settings.algorithm)      # an unknown name is a one-line error now, not one per point
 
 
 def check_sets(sets) -> None:
     """The cosim engine runs whole controller sets (one SSP file each), not per-slot overrides."""
-    from cosim.setspec import SETS
+    from cosim.study.setspec import SETS
 
     odd = [s for s in sets if s not in SETS]
     if odd:
@@ -130,7 +130,7 @@ def prepare_bundle(settings, sets, ssp_files: Mapping[str, str | Path]) -> FmuBu
     missing = [s for s in sets if s not in ssp_files]
     if missing:
         raise CosimError(f"no SSP file for set(s) {', '.join(missing)}")
-    from cosim.ssp import read_system
+    from cosim.master.ssp import read_system
 
     for s in sets:
         read_system(ssp_files[s])                      # a broken file fails here once, not on every point
@@ -156,8 +156,8 @@ class CosimEvaluator:
     def _execution(self, set_label: str):
         entry = self._executions.get(set_label)
         if entry is None:
-            from cosim.execution import Execution
-            from cosim.ssp import read_system
+            from cosim.master.execution import Execution
+            from cosim.master.ssp import read_system
 
             path = self.paths.get(set_label)
             if path is None:
@@ -179,8 +179,8 @@ class CosimEvaluator:
             return self._run(set_label, parameters, scales, stop)
 
     def _run(self, set_label: str, parameters: Mapping, scales: Mapping[str, float], stop: float):
-        from cosim.algorithms import make_algorithm
-        from cosim.observers import TimeSeriesRecorder, WallClockLimit
+        from cosim.master.algorithms import make_algorithm
+        from cosim.master.observers import TimeSeriesRecorder, WallClockLimit
 
         execution, nominal = self._execution(set_label)
         params = dict(parameters)

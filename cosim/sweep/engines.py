@@ -67,7 +67,7 @@ class MonolithicEvaluator:
         slots = self._slots.get(set_label)
         if slots is None:
             from controllers.definitions import controller_set
-            from cosim.setspec import parse_set_spec
+            from cosim.study.setspec import parse_set_spec
 
             spec = parse_set_spec(set_label)
             slots = {slot: (controller_set(src)[slot] if src else None) for slot, src in spec.sources().items()}
@@ -83,7 +83,7 @@ class MonolithicEvaluator:
         return self._nominal.with_options(**changed) if changed else self._nominal
 
     def run(self, set_label: str, parameters: Mapping, scales: Mapping[str, float], stop: float):
-        from cosim.monolithic import simulate
+        from cosim.study.monolithic import simulate
 
         traj = simulate(self.slots(set_label), parameters, stop, self.settings.step, self.settings.model,
                         plant_params=self.plant_params(scales))

@@ -24,7 +24,7 @@ from typing import Iterable, Mapping
 
 import numpy as np
 
-from cosim.errors import CosimError
+from cosim.master.errors import CosimError
 
 REGION = {"P": (0.7, 1.15), "Q": (0.1, 0.3)}
 """The paper's uncertainty region (pu): 0.7 <= P <= 1.15, 0.1 <= Q <= 0.3 (the same as plant.params)."""

@@ -22,7 +22,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable, Iterable, Sequence
 
-from cosim.errors import CosimError
+from cosim.master.errors import CosimError
 from cosim.sweep.grid import Point
 from cosim.sweep.progress import Progress
 from cosim.sweep.store import ResultStore

@@ -36,7 +36,7 @@ def default_step(engine: str, sets: Sequence[str], scenarios: Sequence[str]) -> 
     """(step in s, why) for a sweep of ``sets`` x ``scenarios`` on ``engine`` when ``--step`` is not given."""
     if engine != "cosim":
         return MONOLITHIC_SAMPLE, "the monolithic engine's default sample interval"
-    from cosim.setspec import parse_set_spec
+    from cosim.study.setspec import parse_set_spec
 
     for label in sets:
         used = set(parse_set_spec(label).sources().values())

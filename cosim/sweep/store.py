@@ -27,8 +27,8 @@ import time
 from pathlib import Path
 from typing import Iterable, Mapping
 
-from cosim.errors import CosimError
-from cosim.metrics import SUMMARY_KEYS
+from cosim.master.errors import CosimError
+from cosim.study.metrics import SUMMARY_KEYS
 from cosim.sweep.grid import SPREAD_PARAMETERS
 from cosim.sweep.tasks import STATUS_FAILED, STATUS_OK
 

@@ -15,10 +15,10 @@ import time
 import traceback
 from dataclasses import dataclass, replace
 
-from cosim.errors import CosimError
-from cosim.metrics import SUMMARY_KEYS, summarize
-from cosim.scenarios import MODELS, SCENARIO_NAMES, Case, get_scenario
-from cosim.setspec import parse_set_spec
+from cosim.master.errors import CosimError
+from cosim.study.metrics import SUMMARY_KEYS, summarize
+from cosim.study.scenarios import MODELS, SCENARIO_NAMES, Case, get_scenario
+from cosim.study.setspec import parse_set_spec
 from cosim.sweep.grid import SPREAD_PARAMETERS, Point
 
 ENGINES = ("cosim", "monolithic")

@@ -28,8 +28,8 @@ from functools import partial
 from pathlib import Path
 from typing import Iterable, Mapping, Sequence
 
-from cosim.errors import CosimError
-from cosim.structure import System, coerce_value
+from cosim.master.errors import CosimError
+from cosim.master.structure import System, coerce_value
 
 STATUS = ("OK", "warning", "discard", "error", "fatal", "pending")
 _ERROR = 1  # statuses above fmi2Warning are failures

@@ -7,7 +7,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from cosim.errors import CosimError
+from cosim.master.errors import CosimError
 
 
 def add_arguments(parser) -> None:

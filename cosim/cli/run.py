@@ -17,9 +17,9 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-from cosim.errors import CosimError
-from cosim.scenarios import LOADINGS, SCENARIO_NAMES, cases
-from cosim.setspec import SLOTS, parse_set_specs
+from cosim.master.errors import CosimError
+from cosim.study.scenarios import LOADINGS, SCENARIO_NAMES, cases
+from cosim.study.setspec import SLOTS, parse_set_specs
 
 ALGORITHMS = ("jacobi", "gauss-seidel", "iterative")
 
@@ -112,7 +112,7 @@ def default_specs() -> list[str]:
 
 def run_file(args) -> int:
     """``--ssp FILE``: run the file as it is; results.csv (also of a failed run, up to the failure) in --out."""
-    from cosim.runner import RunFailed, run_ssp
+    from cosim.study.runner import RunFailed, run_ssp
 
     algorithm = args.algorithm or "gauss-seidel"
     if algorithm not in ALGORITHMS:
@@ -142,7 +142,7 @@ def run_file(args) -> int:
 
 
 def run(args) -> int:
-    from cosim.metrics import summarize, summary_document
+    from cosim.study.metrics import summarize, summary_document
 
     if args.ssp is not None:
         return run_file(args)
@@ -162,7 +162,7 @@ def run(args) -> int:
     runner = None
     failure = None
     if args.engine == "cosim":
-        from cosim.runner import CosimRunner, RunFailed
+        from cosim.study.runner import CosimRunner, RunFailed
 
         runner = CosimRunner(args.fmu_dir, algorithm, args.step, steps, ssp_dir=out, say=say)
     say(f"{case.title}: {case.model} plant, {args.engine} engine"
@@ -197,7 +197,7 @@ def run(args) -> int:
                         say(f"  [{spec.label}] {line}")
                 t, signals = result.time, result.signals
             else:
-                from cosim.commands.report import monolithic_run_case
+                from cosim.cli.report import monolithic_run_case
 
                 t, signals = monolithic_run_case(case, spec, args.step)
             walls[spec.label] = time.perf_counter() - started
@@ -215,7 +215,7 @@ def run(args) -> int:
     doc["wall_time_s"] = walls
     (out / "summary.json").write_text(json.dumps(doc, indent=1))
     if not args.no_plot and runs:
-        from cosim.plots import plot_case
+        from cosim.study.plots import plot_case
 
         plot_case(runs, out / f"{case.label.replace('@', '_')}.png", case)
     if failure is not None:
@@ -241,25 +241,25 @@ class _SetDone:
 
 
 def _write_results(t, signals, path: Path) -> Path:
-    from cosim.observers import TimeSeries, write_csv
+    from cosim.master.observers import TimeSeries, write_csv
 
     columns = tuple(signals)
     return write_csv(TimeSeries(t, columns, _stack(signals, columns)), path)
 
 
 def _local_input_notes(result) -> list[str]:
-    from cosim.runner import check_local_inputs
-    from cosim.ssp import read_system
+    from cosim.study.runner import check_local_inputs
+    from cosim.master.ssp import read_system
 
     return [f"{slot}: {line}" for slot, line in check_local_inputs(read_system(result.ssp)).items()]
 
 
 def _cosim_one(fmu_dir, algorithm, step, steps, case_label, stop, model, spec_label, ssp_path, csv_path):
     """One set's co-simulation in a worker process, its results CSV written there too: a :class:`_SetDone`."""
-    from cosim.metrics import summarize
-    from cosim.runner import CosimRunner, RunFailed
-    from cosim.scenarios import get_case
-    from cosim.setspec import parse_set_spec
+    from cosim.study.metrics import summarize
+    from cosim.study.runner import CosimRunner, RunFailed
+    from cosim.study.scenarios import get_case
+    from cosim.study.setspec import parse_set_spec
 
     case = get_case(case_label).with_stop_time(stop).with_model(model)
     runner = CosimRunner(fmu_dir, algorithm, step, steps, ssp_dir=Path(ssp_path).parent, built=True)
@@ -285,7 +285,7 @@ def _cosim_in_parallel(args, algorithm, steps, case, specs, out, say) -> dict:
     from concurrent.futures import ProcessPoolExecutor
     from multiprocessing import get_context
 
-    from cosim.runner import ensure_fmus
+    from cosim.study.runner import ensure_fmus
 
     for spec in specs:
         ensure_fmus(Path(args.fmu_dir), spec, say)
@@ -309,7 +309,7 @@ def _cosim_in_parallel(args, algorithm, steps, case, specs, out, say) -> dict:
 
 def _load_plotting() -> None:
     try:
-        import cosim.plots  # noqa: F401
+        import cosim.study.plots  # noqa: F401
     except Exception:  # noqa: BLE001 - the real import, after the runs, reports any problem
         pass
 

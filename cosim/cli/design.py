@@ -8,7 +8,7 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from cosim.errors import CosimError
+from cosim.master.errors import CosimError
 
 DEFAULT_OUT = Path("runs") / "design" / "mu.json"
 

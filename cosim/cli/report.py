@@ -27,16 +27,16 @@ from typing import Callable, Mapping, Sequence
 
 import numpy as np
 
-from cosim.errors import CosimError
-from cosim.metrics import summarize
-from cosim.progress import Progress, format_duration
-from cosim.report import LoopRecord, PaperRow, ReportInputs, RunRecord, write_report
-from cosim.scenarios import SCENARIO_NAMES, SCENARIOS, Case, cases, get_case
-from cosim.setspec import SETS, SLOTS, SetSpec, parse_set_specs
+from cosim.master.errors import CosimError
+from cosim.study.metrics import summarize
+from cosim.study.progress import Progress, format_duration
+from cosim.study.report import LoopRecord, PaperRow, ReportInputs, RunRecord, write_report
+from cosim.study.scenarios import SCENARIO_NAMES, SCENARIOS, Case, cases, get_case
+from cosim.study.setspec import SETS, SLOTS, SetSpec, parse_set_specs
 
 RunCase = Callable[[Case, SetSpec], tuple]
 
-RUNNER_MODULE = "cosim.runner"
+RUNNER_MODULE = "cosim.study.runner"
 
 DEFAULT_SETS = ("mu", "pi", "published")
 """Sets of the report when no ``--set`` is given, those available (``mu`` once designed), in drawing order:
@@ -187,8 +187,8 @@ def monolithic_run_case(case: Case, spec: SetSpec, step: float = 1e-3) -> tuple:
     Parameters of a slot that is switched off are dropped, as a master drops them for an absent FMU instance.
     """
     from controllers.definitions import controller_set
-    from cosim.monolithic import simulate
-    from cosim.runner import case_parameters
+    from cosim.study.monolithic import simulate
+    from cosim.study.runner import case_parameters
 
     sources = spec.sources()
     sets = {name: controller_set(name) for name in spec.sets_used}
@@ -207,7 +207,7 @@ def plant_paper_rows() -> list[PaperRow]:
     import math as m
 
     from controllers.definitions import controller_set
-    from cosim.monolithic import _controllers, closed_loop_matrices, plant_setup
+    from cosim.study.monolithic import _controllers, closed_loop_matrices, plant_setup
     from plant import PlantParams, operating_point
     from plant.linear import electromechanical_mode
 

@@ -20,8 +20,8 @@ import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
-from cosim.errors import CosimError
-from cosim.metrics import get_signal
+from cosim.master.errors import CosimError
+from cosim.study.metrics import get_signal
 
 PAPER_SIGNALS = ("dPe2", "dVdc", "dw")
 """Rows of Figs. 13-15: (a) power-flow deviation on line 2, (b) DC-voltage deviation, (c) speed deviation."""

@@ -21,9 +21,9 @@ from typing import Mapping
 
 import numpy as np
 
-from cosim.errors import CosimError
-from cosim.scenarios import Case
-from cosim.setspec import SLOTS, SetSpec
+from cosim.master.errors import CosimError
+from cosim.study.scenarios import Case
+from cosim.study.setspec import SLOTS, SetSpec
 
 DEFAULT_FMU_DIR = Path("build/fmus")
 DEFAULT_ALGORITHM = "gauss-seidel"
@@ -158,7 +158,7 @@ class CosimRunner:
     def __init__(self, fmu_dir: Path | str = DEFAULT_FMU_DIR, algorithm: str = DEFAULT_ALGORITHM,
                  step: float = DEFAULT_STEP, steps: Mapping[str, float] | None = None,
                  ssp_dir: Path | str | None = None, say=None, built: bool = False):
-        from cosim.algorithms import make_algorithm
+        from cosim.master.algorithms import make_algorithm
 
         make_algorithm(algorithm)                    # an unknown name fails now, in one line
         if not (isinstance(step, (int, float)) and math.isfinite(step) and step > 0):
@@ -172,8 +172,8 @@ class CosimRunner:
         self._all_built = built        # the caller has built the FMUs already: skip the staleness check
 
     def _execution(self, case: Case, spec: SetSpec, ssp: Path):
-        from cosim.execution import Execution
-        from cosim.ssp import read_system
+        from cosim.master.execution import Execution
+        from cosim.master.ssp import read_system
 
         ex = self._executions.get(spec)
         if ex is None:
@@ -188,8 +188,8 @@ class CosimRunner:
         """Co-simulate ``case`` with slot filling ``spec``; writes the case's SSP file first."""
         import time as _time
 
-        from cosim.algorithms import make_algorithm
-        from cosim.observers import TimeSeriesRecorder
+        from cosim.master.algorithms import make_algorithm
+        from cosim.master.observers import TimeSeriesRecorder
 
         missing = [s for s in spec.sets_used if s not in self._built]
         if missing and not self._all_built:
@@ -253,10 +253,10 @@ def run_ssp(path: Path | str, algorithm: str = DEFAULT_ALGORITHM, step: float | 
     """
     import time as _time
 
-    from cosim.algorithms import make_algorithm
-    from cosim.execution import Execution
-    from cosim.observers import TimeSeriesRecorder
-    from cosim.ssp import read_system
+    from cosim.master.algorithms import make_algorithm
+    from cosim.master.execution import Execution
+    from cosim.master.observers import TimeSeriesRecorder
+    from cosim.master.ssp import read_system
 
     chosen = make_algorithm(algorithm)
     system = read_system(path)
@@ -304,6 +304,6 @@ def run_case(case: Case, spec: SetSpec) -> tuple:
 
 def run_reference(case: Case, spec: SetSpec, step: float = DEFAULT_STEP) -> tuple:
     """``(time, signals)`` of the same case from the monolithic reference (no FMUs)."""
-    from cosim.commands.report import monolithic_run_case
+    from cosim.cli.report import monolithic_run_case
 
     return monolithic_run_case(case, spec, step)

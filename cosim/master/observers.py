@@ -19,7 +19,7 @@ from typing import Sequence
 
 import numpy as np
 
-from cosim.errors import CosimError
+from cosim.master.errors import CosimError
 
 
 class Observer:

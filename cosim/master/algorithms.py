@@ -22,7 +22,7 @@ from typing import Mapping
 
 import numpy as np
 
-from cosim.errors import CosimError
+from cosim.master.errors import CosimError
 
 _ERROR = 1
 

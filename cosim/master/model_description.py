@@ -9,7 +9,7 @@ from pathlib import Path
 from types import MappingProxyType
 from typing import Mapping
 
-from cosim.errors import CosimError
+from cosim.master.errors import CosimError
 
 VALUE_TYPES = ("Real", "Integer", "Boolean", "String", "Enumeration")
 """FMI 2.0 scalar types, the names SSP 1.0 also uses (ssc:Real, ssv:Real, ...)."""

@@ -36,7 +36,7 @@ def _parser(only: str | None = None) -> argparse.ArgumentParser:
 
 
 def _command_module(name: str):
-    return importlib.import_module(f"cosim.commands.{name.replace('-', '_')}")
+    return importlib.import_module(f"cosim.cli.{name.replace('-', '_')}")
 
 
 
@@ -52,7 +52,7 @@ def main(argv: list[str] | None = None) -> int:
             return 2
         args = _parser("run").parse_args(["run"])
     from plant.errors import UserInputError
-    from cosim.errors import CosimError
+    from cosim.master.errors import CosimError
 
     try:
         return int(_command_module(args._module).run(args) or 0)

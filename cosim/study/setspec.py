@@ -16,7 +16,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Iterable
 
-from cosim.errors import CosimError
+from cosim.master.errors import CosimError
 
 SLOTS = ("kpe2", "kvdc", "damping")
 """Controller slots (FMU instance names), in wiring order."""

@@ -28,7 +28,7 @@ from dataclasses import dataclass, field, replace
 from types import MappingProxyType
 from typing import Mapping
 
-from cosim.errors import CosimError
+from cosim.master.errors import CosimError
 
 EVENT_TIME = 1.0
 """Time of every scenario's disturbance (s)."""

@@ -29,7 +29,7 @@ from typing import Mapping, Sequence
 
 import numpy as np
 
-from cosim.errors import CosimError
+from cosim.master.errors import CosimError
 
 SIGNALS = ("dPe2", "dVdc", "dw")
 """The plant outputs the indices read (deviations from the operating point, pu): ``plant.<name>`` in results."""
@@ -360,7 +360,7 @@ def get_signal(signals: Mapping[str, np.ndarray], name: str) -> np.ndarray:
 
 def _case(scenario):
     if isinstance(scenario, str):
-        from cosim.scenarios import get_case, get_scenario
+        from cosim.study.scenarios import get_case, get_scenario
 
         return get_case(scenario) if "@" in scenario else get_scenario(scenario).cases[0]
     return scenario

@@ -16,12 +16,12 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Mapping, Sequence
 
-from cosim.algorithms import Algorithm, make_algorithm
-from cosim.errors import CosimError
-from cosim.execution import Execution
-from cosim.observers import Observer, TimeSeries, TimeSeriesRecorder
-from cosim.ssp import read_system
-from cosim.structure import System
+from cosim.master.algorithms import Algorithm, make_algorithm
+from cosim.master.errors import CosimError
+from cosim.master.execution import Execution
+from cosim.master.observers import Observer, TimeSeries, TimeSeriesRecorder
+from cosim.master.ssp import read_system
+from cosim.master.structure import System
 
 DEFAULT_ALGORITHM = "gauss-seidel"
 """Default coupling: stable for every controller set at every loading at 1 ms (tests/test_cosim_stability.py),

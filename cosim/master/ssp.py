@@ -20,8 +20,8 @@ import zipfile
 from pathlib import Path
 from urllib.parse import unquote, urlparse
 
-from cosim.errors import CosimError
-from cosim.structure import Component, Connection, Connector, ParameterValue, SystemStructure, System, validate
+from cosim.master.errors import CosimError
+from cosim.master.structure import Component, Connection, Connector, ParameterValue, SystemStructure, System, validate
 
 NS = {
     "ssc": "http://ssp-standard.org/SSP1/SystemStructureCommon",

@@ -18,9 +18,9 @@ from typing import Mapping, Sequence
 
 import numpy as np
 
-from cosim import plots
-from cosim.metrics import SIGNALS, SUMMARY_KEYS, compare, get_signal
-from cosim.scenarios import SCENARIOS
+from cosim.study import plots
+from cosim.study.metrics import SIGNALS, SUMMARY_KEYS, compare, get_signal
+from cosim.study.scenarios import SCENARIOS
 
 DASH = "—"
 

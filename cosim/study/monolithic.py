@@ -27,7 +27,7 @@ import numpy as np
 from scipy.integrate import solve_ivp
 from scipy.linalg import expm
 
-from cosim.errors import CosimError
+from cosim.master.errors import CosimError
 from plant import PlantModel, PlantParams, Scenario, linearise, operating_point
 
 LOAD_NAMES = ("nominal", "heavy", "very-heavy")

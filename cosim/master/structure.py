@@ -11,8 +11,8 @@ from pathlib import Path
 from types import MappingProxyType
 from typing import Mapping
 
-from cosim.errors import CosimError
-from cosim.model_description import FmuInterface, read_interface
+from cosim.master.errors import CosimError
+from cosim.master.model_description import FmuInterface, read_interface
 
 SETTABLE_CAUSALITIES = ("parameter", "input")
 """Causalities a parameter binding (or an override) may give a value to."""
