@@ -17,7 +17,7 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from cosim.study.accuracy import SETTLE_STEPS, observed_order, trajectory_error  # noqa: E402
-from cosim.cli.report import monolithic_run_case  # noqa: E402
+from cosim.study.runner import monolithic_run_case  # noqa: E402
 from cosim.study.runner import CosimRunner  # noqa: E402
 from cosim.study.scenarios import cases  # noqa: E402
 from cosim.study.setspec import SetSpec  # noqa: E402

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from cosim.study.accuracy import trajectory_error
-from cosim.cli.report import monolithic_run_case
+from cosim.study.runner import monolithic_run_case
 from cosim.study.runner import CosimRunner
 from cosim.study.scenarios import cases
 from cosim.study.setspec import SetSpec

@@ -13,7 +13,7 @@ import pytest
 
 from controllers.definitions import available_sets
 from cosim.study.accuracy import trajectory_error
-from cosim.cli.report import monolithic_run_case
+from cosim.study.runner import monolithic_run_case
 from cosim.study.runner import DEFAULT_ALGORITHM, DEFAULT_STEP, CosimRunner, RunFailed
 from cosim.study.scenarios import LOADINGS, cases
 from cosim.study.setspec import SLOTS, SetSpec

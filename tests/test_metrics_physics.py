@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from cosim.study import metrics
-from cosim.cli.report import monolithic_run_case
+from cosim.study.runner import monolithic_run_case
 from cosim.study.monolithic import closed_loop_eigenvalues, is_stable
 from cosim.study.scenarios import cases, get_case
 from cosim.study.setspec import parse_set_spec

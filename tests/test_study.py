@@ -77,7 +77,7 @@ def test_a_controller_wired_to_a_foreign_measurement_is_refused(built_fmus, tmp_
 def test_a_slot_filled_from_another_set_or_off_leaves_the_others_untouched(runner, built_fmus):
     """kpe2 from pi, kvdc from published, damping off: the SSP holds exactly those FMUs, and the run equals the
     monolithic reference with the same slot filling."""
-    from cosim.cli.report import monolithic_run_case
+    from cosim.study.runner import monolithic_run_case
 
     spec = parse_set_spec("kpe2=pi,kvdc=published,damping=off")
     assert slot_fmus(spec) == {"plant": "upfc_plant", "kpe2": "upfc_pi_kpe2", "kvdc": "upfc_published_kvdc",

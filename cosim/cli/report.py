@@ -12,7 +12,7 @@ the case up through the FMU parameters ``case.fmu_parameters()`` (skipping slots
 
 Engines: ``--engine cosim`` (default) takes ``run_case``, and if present ``run_reference`` and ``paper_rows() ->
 [cosim.report.PaperRow]``, from the module ``cosim.runner`` (:data:`RUNNER_MODULE`), written with the master;
-the monolithic solution (:func:`monolithic_run_case`) is then the reference of the accuracy table.
+the monolithic solution (:func:`cosim.study.runner.monolithic_run_case`) is then the reference of the accuracy table.
 ``--engine monolithic`` runs everything on the monolithic reference itself (no FMUs, no accuracy table).
 """
 from __future__ import annotations
@@ -32,6 +32,7 @@ from cosim.study.metrics import summarize
 from cosim.study.progress import Progress, format_duration
 from cosim.study.report import LoopRecord, PaperRow, ReportInputs, RunRecord, write_report
 from cosim.study.scenarios import SCENARIO_NAMES, SCENARIOS, Case, cases, get_case
+from cosim.study.runner import monolithic_run_case
 from cosim.study.setspec import SETS, SLOTS, SetSpec, parse_set_specs
 
 RunCase = Callable[[Case, SetSpec], tuple]
@@ -179,23 +180,6 @@ def build_report(
     )
     progress.close()
     return path
-
-
-def monolithic_run_case(case: Case, spec: SetSpec, step: float = 1e-3) -> tuple:
-    """The case solved as one model (``cosim.monolithic``) with the controllers ``spec`` names; ``(time, signals)``.
-
-    Parameters of a slot that is switched off are dropped, as a master drops them for an absent FMU instance.
-    """
-    from controllers.definitions import controller_set
-    from cosim.study.monolithic import simulate
-    from cosim.study.runner import case_parameters
-
-    sources = spec.sources()
-    sets = {name: controller_set(name) for name in spec.sets_used}
-    slots = {slot: (sets[src][slot] if src else None) for slot, src in sources.items()}
-    parameters = case_parameters(case, spec)
-    run = simulate(slots, parameters, stop=case.stop_time, step=step, model=case.model)
-    return run.time, run.signals
 
 
 PRINTED_NOMINAL = {"Vtd": 0.396, "Vtq": 0.953, "Id": 0.4317, "Iq": 0.6601}

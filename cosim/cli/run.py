@@ -197,7 +197,7 @@ def run(args) -> int:
                         say(f"  [{spec.label}] {line}")
                 t, signals = result.time, result.signals
             else:
-                from cosim.cli.report import monolithic_run_case
+                from cosim.study.runner import monolithic_run_case
 
                 t, signals = monolithic_run_case(case, spec, args.step)
             walls[spec.label] = time.perf_counter() - started

@@ -304,6 +304,20 @@ def run_case(case: Case, spec: SetSpec) -> tuple:
 
 def run_reference(case: Case, spec: SetSpec, step: float = DEFAULT_STEP) -> tuple:
     """``(time, signals)`` of the same case from the monolithic reference (no FMUs)."""
-    from cosim.cli.report import monolithic_run_case
-
     return monolithic_run_case(case, spec, step)
+
+
+def monolithic_run_case(case: Case, spec: SetSpec, step: float = DEFAULT_STEP) -> tuple:
+    """The case solved as one model (``cosim.study.monolithic``) with the controllers ``spec`` names; ``(time, signals)``.
+
+    Parameters of a slot that is switched off are dropped, as a master drops them for an absent FMU instance.
+    """
+    from controllers.definitions import controller_set
+    from cosim.study.monolithic import simulate
+
+    sources = spec.sources()
+    sets = {name: controller_set(name) for name in spec.sets_used}
+    slots = {slot: (sets[src][slot] if src else None) for slot, src in sources.items()}
+    parameters = case_parameters(case, spec)
+    run = simulate(slots, parameters, stop=case.stop_time, step=step, model=case.model)
+    return run.time, run.signals

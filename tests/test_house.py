@@ -1,0 +1,116 @@
+"""The house's import rules, read from the source with ``ast`` (docs/house.md):
+
+* ``cosim/master/`` imports only itself, the standard library, numpy, fmpy and lxml;
+* nothing imports ``cosim.cli`` except the CLI itself (the entry point ``cosim.cli:main``);
+* no import cycle between modules, counting imports inside functions too (a lazy import still ties two modules).
+"""
+from __future__ import annotations
+
+import ast
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+PACKAGES = ("cosim", "plant", "controllers", "fmus")
+MASTER_MAY_IMPORT = {"numpy", "fmpy", "lxml"}
+
+
+def _module_name(path: Path) -> str:
+    parts = list(path.relative_to(ROOT).with_suffix("").parts)
+    if parts[-1] == "__init__":
+        parts.pop()
+    return ".".join(parts)
+
+
+def _imports(path: Path, name: str | None = None) -> set[str]:
+    """Absolute names ``path`` imports (module ``name``); ``from a import b`` counts both ``a`` and ``a.b``."""
+    name = name or _module_name(path)
+    package = name if path.name == "__init__.py" else name.rpartition(".")[0]
+    out = set()
+    for node in ast.walk(ast.parse(path.read_text(), str(path))):
+        if isinstance(node, ast.Import):
+            out.update(a.name for a in node.names)
+        elif isinstance(node, ast.ImportFrom):
+            if node.level:
+                base = package.split(".")
+                base = base[:len(base) - node.level + 1]
+                module = ".".join(base + ([node.module] if node.module else []))
+            else:
+                module = node.module
+            out.add(module)
+            out.update(f"{module}.{a.name}" for a in node.names)
+    return out
+
+
+def _sources(*packages: str) -> dict[str, Path]:
+    files = {}
+    for package in packages:
+        for path in sorted((ROOT / package).rglob("*.py")):
+            if "__pycache__" not in path.parts and "runtime" not in path.parts:  # fmus/runtime runs inside FMUs
+                files[_module_name(path)] = path
+    return files
+
+
+MODULES = _sources(*PACKAGES)
+
+
+def _local_graph() -> dict[str, set[str]]:
+    return {m: {i for i in _imports(p) if i in MODULES and i != m} for m, p in MODULES.items()}
+
+
+def test_the_master_imports_only_itself_stdlib_numpy_fmpy_lxml():
+    offending = []
+    for module, path in MODULES.items():
+        if module != "cosim.master" and not module.startswith("cosim.master."):
+            continue
+        for imported in _imports(path):
+            top = imported.split(".")[0]
+            if imported == "cosim.master" or imported.startswith("cosim.master."):
+                continue
+            if top in sys.stdlib_module_names or top in MASTER_MAY_IMPORT or top == "__future__":
+                continue
+            offending.append(f"{module} imports {imported}")
+    assert not offending, offending
+
+
+def test_nothing_imports_the_cli():
+    offending = [f"{m} imports {i}" for m, p in MODULES.items() if not (m == "cosim.cli" or m.startswith("cosim.cli."))
+                 for i in _imports(p) if i == "cosim.cli" or i.startswith("cosim.cli.")]
+    for folder in ("benchmarks",):
+        for path in (ROOT / folder).rglob("*.py"):
+            offending += [f"{path.name} imports {i}" for i in _imports(path) if i.startswith("cosim.cli.")]
+    assert not offending, offending
+    scripts = (ROOT / "pyproject.toml").read_text()
+    assert 'upfc-cosim = "cosim.cli:main"' in scripts
+
+
+def test_no_import_cycle_between_modules():
+    graph = _local_graph()
+    # a package's __init__ re-exporting its own modules is not a cycle between concepts: drop package -> child
+    for module in graph:
+        graph[module] = {i for i in graph[module] if not i.startswith(module + ".")}
+    cycles, state = [], {}
+
+    def visit(node, stack):
+        state[node] = "open"
+        stack.append(node)
+        for nxt in sorted(graph[node]):
+            if state.get(nxt) == "open":
+                cycles.append(stack[stack.index(nxt):] + [nxt])
+            elif nxt not in state:
+                visit(nxt, stack)
+        stack.pop()
+        state[node] = "done"
+
+    for node in sorted(graph):
+        if node not in state:
+            visit(node, [])
+    assert not cycles, [" -> ".join(c) for c in cycles]
+
+
+def test_the_checker_sees_a_violation(tmp_path):
+    """The reader above can fail: a lazy import of the CLI and plant, and a relative import, are all seen."""
+    probe = tmp_path / "probe.py"
+    probe.write_text("from . import ssp\ndef f():\n    from cosim.cli import main\n    import plant\n")
+    found = _imports(probe, "cosim.master.probe")
+    assert {"cosim.cli", "cosim.cli.main", "plant", "cosim.master.ssp"} <= found
