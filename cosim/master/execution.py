@@ -220,6 +220,7 @@ class Simulator:
             raise CosimError(f"{self.system.file}: {self.label}: cannot be reset: the FMU reported a fatal error "
                              f"earlier; start a new execution")
         try:
+            _donate_pythonfmu_module_reference(self.interface, Path(self.fmu.unzipDirectory))  # reset re-finds it
             self.fmu.reset()
             self.state = "instantiated"
             self.log.messages.clear()
@@ -610,9 +611,10 @@ class Execution:
         """
         clock = Clock(start, step, stop, str(self.system.file))
         rates = self.rates(clock, steps)
-        algorithm.bind(self, clock, rates)
         self.clock = clock
         self.initialize(clock.start, clock.stop, parameters)
+        # bound after initialize(): a simulator whose fmi2Reset failed has a new instance handle now
+        algorithm.bind(self, clock, rates)
         error: BaseException | None = None
         n = 0
         started = []
