@@ -1,10 +1,8 @@
 """The report on synthetic closed-form runs: every table, figure and finding, the reduced CI grid, the CLI."""
 import argparse
-import importlib.machinery
 import io
 import math
 import re
-import types
 
 import numpy as np
 import pytest
@@ -194,11 +192,12 @@ def parse(argv):
 
 
 def test_command_runs_through_the_wired_runner(tmp_path, monkeypatch, capsys):
+    from cosim.study import runner
+
     plant = SyntheticPlant()
-    module = types.ModuleType(command.RUNNER_MODULE)
-    module.__spec__ = importlib.machinery.ModuleSpec(command.RUNNER_MODULE, None)
-    module.run_case = plant
-    monkeypatch.setitem(__import__("sys").modules, command.RUNNER_MODULE, module)
+    engines = []
+    monkeypatch.setattr(runner, "case_engine", lambda fmu_dir, step: engines.append((fmu_dir, step)) or
+                        (plant, None, lambda: None))
     code = command.run(parse(["--quick", "--stop", "3", "--no-loops", "--no-reference",
                               "--set", "kpe2=pi,kvdc=pi,damping=off",
                               "--out", str(tmp_path / "r")]))
@@ -208,6 +207,7 @@ def test_command_runs_through_the_wired_runner(tmp_path, monkeypatch, capsys):
     assert set(plant.calls) == {(c, "pi,damping=off") for c in ("pe2-step@nominal", "pm-step@nominal",
                                                                  "fault-10ms@nominal")}
     assert "| Vtd at nominal loading (pu) | 0.396 |" in (tmp_path / "r" / "report.md").read_text()
+    assert engines == [("build/fmus", 1e-3)]
 
 
 def test_reduced_report_on_the_monolithic_engine(tmp_path, capsys):

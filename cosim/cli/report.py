@@ -10,15 +10,12 @@ the case up through the FMU parameters ``case.fmu_parameters()`` (skipping slots
 ``case.model``, and raises :class:`cosim.errors.CosimError` for a set that is not available. An optional
 ``reference(case, spec)`` with the same signature gives the monolithic solution for the accuracy table.
 
-Engines: ``--engine cosim`` (default) takes ``run_case``, and if present ``run_reference`` and ``paper_rows() ->
-[cosim.report.PaperRow]``, from the module ``cosim.runner`` (:data:`RUNNER_MODULE`), written with the master;
-the monolithic solution (:func:`cosim.study.runner.monolithic_run_case`) is then the reference of the accuracy table.
+Engines: ``--engine cosim`` (default) co-simulates the FMUs through :func:`cosim.study.runner.case_engine` at
+``--step``, with the monolithic solution at the same step as the reference of the accuracy table.
 ``--engine monolithic`` runs everything on the monolithic reference itself (no FMUs, no accuracy table).
 """
 from __future__ import annotations
 
-import importlib
-import importlib.util
 import math
 import sys
 import time
@@ -36,8 +33,6 @@ from cosim.study.runner import monolithic_run_case
 from cosim.study.setspec import SETS, SLOTS, SetSpec, parse_set_specs
 
 RunCase = Callable[[Case, SetSpec], tuple]
-
-RUNNER_MODULE = "cosim.study.runner"
 
 DEFAULT_SETS = ("mu", "pi", "published")
 """Sets of the report when no ``--set`` is given, those available (``mu`` once designed), in drawing order:
@@ -218,17 +213,6 @@ def plant_paper_rows() -> list[PaperRow]:
     return rows
 
 
-def _wired_runner(fmu_dir=None):
-    """``run_case``, ``run_reference`` (or None) and ``paper_rows`` (or None) from :data:`RUNNER_MODULE`."""
-    if importlib.util.find_spec(RUNNER_MODULE) is None:
-        raise CosimError(f"'upfc-cosim report' needs the co-simulation runner ({RUNNER_MODULE}.run_case), "
-                         "which this installation does not have yet")
-    module = importlib.import_module(RUNNER_MODULE)
-    if fmu_dir is not None and hasattr(module, "configure"):
-        module.configure(fmu_dir=fmu_dir)
-    return module.run_case, getattr(module, "run_reference", None), getattr(module, "paper_rows", None)
-
-
 def default_sets() -> tuple[str, ...]:
     """The sets of :data:`DEFAULT_SETS` that can be built now."""
     from controllers.definitions import available_sets
@@ -248,21 +232,26 @@ def run(args) -> int:
         return monolithic_run_case(case, spec, args.step)
 
     if args.engine == "monolithic":
-        run_case, run_reference, paper_rows = monolithic, None, plant_paper_rows
+        run_case, run_reference, paper_rows, close = monolithic, None, plant_paper_rows, None
     else:
-        run_case, run_reference, paper_rows = _wired_runner(args.fmu_dir)
-        run_reference = run_reference or monolithic
-        paper_rows = paper_rows or plant_paper_rows
+        from cosim.study import runner
+
+        run_case, run_reference, close = runner.case_engine(args.fmu_dir, step=args.step)
+        paper_rows = plant_paper_rows
     command = "upfc-cosim report " + " ".join(sys.argv[2:]) if sys.argv[1:2] == ["report"] else "upfc-cosim report"
-    path = build_report(
-        args.out,
-        run_case,
-        sets=specs,
-        cases=grid,
-        loop_cases=[] if args.no_loops else None,
-        reference=None if args.no_reference else run_reference,
-        paper_rows=paper_rows() if paper_rows else (),
-        command=command.strip(),
-    )
+    try:
+        path = build_report(
+            args.out,
+            run_case,
+            sets=specs,
+            cases=grid,
+            loop_cases=[] if args.no_loops else None,
+            reference=None if args.no_reference else run_reference,
+            paper_rows=paper_rows() if paper_rows else (),
+            command=command.strip(),
+        )
+    finally:
+        if close is not None:
+            close()
     print(path)
     return 0

@@ -282,24 +282,21 @@ def run_ssp(path: Path | str, algorithm: str = DEFAULT_ALGORITHM, step: float | 
     return run
 
 
-_DEFAULT_RUNNER: CosimRunner | None = None
+def case_engine(fmu_dir: Path | str = DEFAULT_FMU_DIR, step: float = DEFAULT_STEP, **settings) -> tuple:
+    """``(run_case, run_reference, close)`` for the report: ``run_case(case, spec) -> (time, signals)``
+    co-simulates through one :class:`CosimRunner` (``fmu_dir``, ``step`` in s, further ``settings`` of the
+    runner), ``run_reference`` solves the same case monolithically at the same ``step``; ``close()`` frees the
+    FMUs. Nothing is kept at module level: two engines with different steps can live side by side."""
+    runner = CosimRunner(fmu_dir, step=step, **settings)
 
+    def run_case(case: Case, spec: SetSpec) -> tuple:
+        run = runner.run(case, spec)
+        return run.time, run.signals
 
-def configure(**settings) -> None:
-    """Settings (``fmu_dir``, ``algorithm``, ``step``, ``steps``, ``ssp_dir``) of the runner behind :func:`run_case`."""
-    global _DEFAULT_RUNNER
-    if _DEFAULT_RUNNER is not None:
-        _DEFAULT_RUNNER.close()
-    _DEFAULT_RUNNER = CosimRunner(**settings)
+    def run_reference(case: Case, spec: SetSpec) -> tuple:
+        return monolithic_run_case(case, spec, runner.step)
 
-
-def run_case(case: Case, spec: SetSpec) -> tuple:
-    """``(time, signals)`` of a case co-simulated with the default settings (the report's engine)."""
-    global _DEFAULT_RUNNER
-    if _DEFAULT_RUNNER is None:
-        _DEFAULT_RUNNER = CosimRunner()
-    run = _DEFAULT_RUNNER.run(case, spec)
-    return run.time, run.signals
+    return run_case, run_reference, runner.close
 
 
 def run_reference(case: Case, spec: SetSpec, step: float = DEFAULT_STEP) -> tuple:
