@@ -114,3 +114,40 @@ def test_the_checker_sees_a_violation(tmp_path):
     probe.write_text("from . import ssp\ndef f():\n    from cosim.cli import main\n    import plant\n")
     found = _imports(probe, "cosim.master.probe")
     assert {"cosim.cli", "cosim.cli.main", "plant", "cosim.master.ssp"} <= found
+
+
+def _string_constants(value: str) -> list[str]:
+    """``module:line`` of every string literal equal to ``value`` in cosim/ (docstrings and help texts that merely
+    mention it are longer strings and do not count)."""
+    found = []
+    for module, path in MODULES.items():
+        if module.startswith("cosim"):
+            found += [f"{module}:{n.lineno}" for n in ast.walk(ast.parse(path.read_text()))
+                      if isinstance(n, ast.Constant) and n.value == value]
+    return found
+
+
+def test_defaults_are_defined_once():
+    """Issue 13, defect 6: the default algorithm, step and FMU folder live in one place each."""
+    from cosim.cli import report, run
+    from cosim.master import master
+    from cosim.master.algorithms import ALGORITHMS
+    from cosim.study import runner
+    from cosim.sweep.cosim_engine import default_algorithm
+    from cosim.sweep.tasks import Settings
+
+    assert [m.split(":")[0] for m in _string_constants("build/fmus")] == ["cosim.study.runner"]
+    # the algorithm's name is spelled only by the algorithm (its name and the table) and the master's default
+    assert {m.split(":")[0] for m in _string_constants("gauss-seidel")} == {"cosim.master.algorithms",
+                                                                           "cosim.master.master"}
+    assert default_algorithm() == master.DEFAULT_ALGORITHM == runner.DEFAULT_ALGORITHM
+    assert Settings().step == runner.DEFAULT_STEP == master.DEFAULT_STEP
+    assert run.ALGORITHMS is ALGORITHMS
+    import argparse
+
+    for module in (run, report):
+        parser = argparse.ArgumentParser()
+        module.add_arguments(parser)
+        args = parser.parse_args([])
+        assert args.fmu_dir == str(runner.DEFAULT_FMU_DIR)
+    assert args.step == master.DEFAULT_STEP  # report's --step

@@ -6,7 +6,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-DEFAULT_OUT = Path("build/fmus")
+from cosim.study.runner import DEFAULT_FMU_DIR as DEFAULT_OUT
 
 
 def add_arguments(parser) -> None:

@@ -29,7 +29,7 @@ from cosim.study.metrics import summarize
 from cosim.study.progress import Progress, format_duration
 from cosim.study.report import LoopRecord, PaperRow, ReportInputs, RunRecord, write_report
 from cosim.study.scenarios import SCENARIO_NAMES, SCENARIOS, Case, cases, get_case
-from cosim.study.runner import monolithic_run_case
+from cosim.study.runner import DEFAULT_FMU_DIR, DEFAULT_STEP, monolithic_run_case
 from cosim.study.setspec import SETS, SLOTS, SetSpec, parse_set_specs
 
 RunCase = Callable[[Case, SetSpec], tuple]
@@ -58,11 +58,11 @@ def add_arguments(parser) -> None:
     parser.add_argument("--model", choices=("nonlinear", "linear"),
                         help="plant model of the step scenarios (default: each case's, nonlinear); "
                              "the fault always runs on the nonlinear plant")
-    parser.add_argument("--step", type=float, default=1e-3, metavar="S",
-                        help="output (and monolithic sampling) step in s (default 1e-3)")
+    parser.add_argument("--step", type=float, default=DEFAULT_STEP, metavar="S",
+                        help=f"output (and monolithic sampling) step in s (default {DEFAULT_STEP:g})")
     parser.add_argument("--no-loops", action="store_true", help="skip the loop-at-a-time table")
     parser.add_argument("--no-reference", action="store_true", help="skip the monolithic reference runs")
-    parser.add_argument("--fmu-dir", default="build/fmus", help="where the FMUs are built (default build/fmus)")
+    parser.add_argument("--fmu-dir", default=str(DEFAULT_FMU_DIR), help=f"where the FMUs are built (default {DEFAULT_FMU_DIR})")
 
 
 def report_grid(quick: bool = False, stop_time: float | None = None, model: str | None = None) -> list[Case]:

@@ -21,7 +21,8 @@ from cosim.master.errors import CosimError
 from cosim.study.scenarios import LOADINGS, SCENARIO_NAMES, cases
 from cosim.study.setspec import SLOTS, parse_set_specs
 
-ALGORITHMS = ("jacobi", "gauss-seidel", "iterative")
+from cosim.master.algorithms import ALGORITHMS  # noqa: E402
+from cosim.study.runner import DEFAULT_ALGORITHM, DEFAULT_FMU_DIR, DEFAULT_STEP  # noqa: E402
 
 
 def add_arguments(parser) -> None:
@@ -33,9 +34,9 @@ def add_arguments(parser) -> None:
                         help="controller set or slot filling, repeatable (default: mu and pi); e.g. pi, or "
                              "kpe2=pi,kvdc=published,damping=off")
     parser.add_argument("--algorithm", default=None, help="co-simulation algorithm: " + ", ".join(ALGORITHMS)
-                        + " (default gauss-seidel)")
+                        + f" (default {DEFAULT_ALGORITHM})")
     parser.add_argument("--step", type=float, default=None,
-                        help="macro (communication) step in s (default 1e-3, or with --ssp the file's own)")
+                        help=f"macro (communication) step in s (default {DEFAULT_STEP:g}, or with --ssp the file's own)")
     parser.add_argument("--controller-step", action="append", default=[], metavar="SLOT=S",
                         help="own communication step of a controller slot in s (a multiple of --step), repeatable")
     parser.add_argument("--stop", type=float, help="stop time in s (default 16: 15 s after the disturbance at 1 s)")
@@ -43,7 +44,7 @@ def add_arguments(parser) -> None:
     parser.add_argument("--engine", choices=("cosim", "monolithic"), default="cosim",
                         help="co-simulate the FMUs (default) or solve the closed loop as one model")
     parser.add_argument("--out", default="runs/latest", help="output folder (default runs/latest)")
-    parser.add_argument("--fmu-dir", default="build/fmus", help="where the FMUs are built (default build/fmus)")
+    parser.add_argument("--fmu-dir", default=str(DEFAULT_FMU_DIR), help=f"where the FMUs are built (default {DEFAULT_FMU_DIR})")
     parser.add_argument("--no-plot", action="store_true", help="skip the PNG")
     parser.add_argument("--ssp", metavar="FILE",
                         help="co-simulate this SSP file as it is (its own parameter bindings; stop time and step "
@@ -114,7 +115,7 @@ def run_file(args) -> int:
     """``--ssp FILE``: run the file as it is; results.csv (also of a failed run, up to the failure) in --out."""
     from cosim.study.runner import RunFailed, run_ssp
 
-    algorithm = args.algorithm or "gauss-seidel"
+    algorithm = args.algorithm or DEFAULT_ALGORITHM
     if algorithm not in ALGORITHMS:
         raise CosimError(f"--algorithm {algorithm!r}: expected one of {', '.join(ALGORITHMS)}")
     if args.engine != "cosim":
@@ -147,12 +148,12 @@ def run(args) -> int:
     if args.ssp is not None:
         return run_file(args)
     if args.step is None:
-        args.step = 1e-3
+        args.step = DEFAULT_STEP
     case = _case(args)
     _check_step(args.step, case.stop_time)
     steps = _steps(args)
     specs = parse_set_specs(args.set, default=default_specs())
-    algorithm = args.algorithm or "gauss-seidel"
+    algorithm = args.algorithm or DEFAULT_ALGORITHM
     if algorithm not in ALGORITHMS:
         raise CosimError(f"--algorithm {algorithm!r}: expected one of {', '.join(ALGORITHMS)}")
     out = Path(args.out)

@@ -9,6 +9,7 @@ import sys
 from pathlib import Path
 
 from cosim.master.errors import CosimError
+from cosim.study.runner import DEFAULT_FMU_DIR
 
 DEFAULT_OUT = "runs/sweep/sweep.parquet"
 
@@ -40,8 +41,8 @@ def add_arguments(parser) -> None:
                            "fault scenario: see docs/sweep.md) or sample interval (monolithic, default 1e-2)")
     what.add_argument("--stop", type=float, default=None, help="stop time (s, default the scenario's 16 s)")
     what.add_argument("--algorithm", default=None, help="co-simulation algorithm (the master's default)")
-    what.add_argument("--fmus", metavar="DIR", default="build/fmus",
-                      help="FMUs and SSP files for --engine cosim (built there if missing; default build/fmus)")
+    what.add_argument("--fmus", metavar="DIR", default=str(DEFAULT_FMU_DIR),
+                      help=f"FMUs and SSP files for --engine cosim (built there if missing; default {DEFAULT_FMU_DIR})")
     run = parser.add_argument_group("execution")
     mode = run.add_mutually_exclusive_group()
     mode.add_argument("--workers", type=int, default=None,

@@ -8,11 +8,12 @@ from __future__ import annotations
 from pathlib import Path
 
 from cosim.master.errors import CosimError
+from cosim.study.runner import DEFAULT_FMU_DIR
 
 
 def add_arguments(parser) -> None:
-    parser.add_argument("dir", nargs="?", type=Path, default=Path("build/fmus"),
-                        help="folder written by 'upfc-cosim build' (default build/fmus)")
+    parser.add_argument("dir", nargs="?", type=Path, default=DEFAULT_FMU_DIR,
+                        help=f"folder written by 'upfc-cosim build' (default {DEFAULT_FMU_DIR})")
     parser.add_argument("--no-libcosim", action="store_true", help="skip the runs in libcosim")
 
 

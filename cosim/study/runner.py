@@ -26,11 +26,9 @@ from cosim.study.scenarios import Case
 from cosim.study.setspec import SLOTS, SetSpec
 
 DEFAULT_FMU_DIR = Path("build/fmus")
-DEFAULT_ALGORITHM = "gauss-seidel"
-"""Gauss-Seidel (plant, then the controllers on its fresh outputs) at 1 ms is stable for every set at every
-loading; Jacobi at 1 ms lets the published set diverge (its plant FMU reports a discard at t = 9.2 s), see
-docs/master.md."""
-DEFAULT_STEP = 1e-3
+"""Where ``upfc-cosim build`` writes the FMUs and the per-set SSP files, and every command looks for them."""
+# The master's defaults (Gauss-Seidel at 1 ms, stable for every set at every loading; docs/master.md) are the study's.
+from cosim.master.master import DEFAULT_ALGORITHM, DEFAULT_STEP  # noqa: E402
 
 #: The one local measurement each controller slot may read (plant output), spec §6 / docs/contracts.md.
 LOCAL_MEASUREMENT = {"kpe2": ("plant", "dPe2"), "kvdc": ("plant", "dVdc"), "damping": ("plant", "dw")}

@@ -40,16 +40,14 @@ from cosim.master.errors import CosimError
 OBSERVED = ("plant.dPe2", "plant.dVdc", "plant.dw")
 """Plant outputs recorded on every macro step (pu): what the indices of summary.json read."""
 
-FALLBACK_ALGORITHM = "gauss-seidel"
-"""Used when the master names no default algorithm."""
 
 _ROOT_ENV = "UPFC_COSIM_SWEEP_DIR"
 
 def default_algorithm() -> str:
-    """The master's default co-simulation algorithm (``cosim.algorithms.DEFAULT_ALGORITHM`` when it has one)."""
-    from cosim.master import algorithms
+    """The master's default co-simulation algorithm (:data:`cosim.master.master.DEFAULT_ALGORITHM`)."""
+    from cosim.master.master import DEFAULT_ALGORITHM
 
-    return getattr(algorithms, "DEFAULT_ALGORITHM", FALLBACK_ALGORITHM)
+    return DEFAULT_ALGORITHM
 
 
 def check_available(settings) -> None:

@@ -16,6 +16,7 @@ import traceback
 from dataclasses import dataclass, replace
 
 from cosim.master.errors import CosimError
+from cosim.master.master import DEFAULT_STEP
 from cosim.study.metrics import SUMMARY_KEYS, summarize
 from cosim.study.scenarios import MODELS, SCENARIO_NAMES, Case, get_scenario
 from cosim.study.setspec import parse_set_spec
@@ -39,7 +40,7 @@ class Settings:
 
     engine: str = "cosim"
     model: str = "nonlinear"
-    step: float = 1e-3
+    step: float = DEFAULT_STEP
     """Communication step of the co-simulation, or the monolithic engine's sample interval (s)."""
     stop: float | None = None
     """Stop time (s); ``None``: the scenario's own (16 s, 15 s after the disturbance)."""
