@@ -208,7 +208,7 @@ class Simulator:
         try:
             self.fmu.instantiate(callbacks=self._callbacks, loggingOn=True)
         except Exception as exc:
-            raise CosimError(self._message("fmi2Instantiate", detail=str(exc))) from None
+            raise self._error("fmi2Instantiate", detail=str(exc)) from None
         self.c = ctypes.c_void_p(self.fmu.component)
         self.state = "instantiated"
 
@@ -268,7 +268,7 @@ class Simulator:
             call()
         except Exception as exc:
             self.state = "failed"
-            raise CosimError(self._message(function, detail=str(exc))) from None
+            raise self._error(function, detail=str(exc)) from None
 
     # ---- typed values (slow path: parameters, start values, single reads) ------------------------------------
     def set_value(self, variable: str, value, where: str) -> None:
@@ -282,7 +282,7 @@ class Simulator:
             setter(vr, [value.encode("utf-8") if v.type == "String" else value])
         except Exception as exc:
             self.state = "failed"
-            raise CosimError(self._message(f"fmi2Set{v.type}", variable=variable, detail=str(exc))) from None
+            raise self._error(f"fmi2Set{v.type}", variable=variable, detail=str(exc)) from None
 
     def get_value(self, variable: str):
         v = self.system.variable(self.name, variable)
@@ -291,20 +291,20 @@ class Simulator:
         try:
             return getter([v.value_reference])[0]
         except Exception as exc:
-            raise CosimError(self._message(f"fmi2Get{v.type}", variable=variable, detail=str(exc))) from None
+            raise self._error(f"fmi2Get{v.type}", variable=variable, detail=str(exc)) from None
 
     # ---- state (rollback) ------------------------------------------------------------------------------------
     def get_state(self) -> ctypes.c_void_p:
         state = ctypes.c_void_p()
         status = self._fn["fmi2GetFMUstate"](self.c, ctypes.byref(state))
         if status > _ERROR:
-            raise CosimError(self._message("fmi2GetFMUstate", status))
+            raise self._error("fmi2GetFMUstate", status)
         return state
 
     def set_state(self, state: ctypes.c_void_p) -> None:
         status = self._fn["fmi2SetFMUstate"](self.c, state)
         if status > _ERROR:
-            raise CosimError(self._message("fmi2SetFMUstate", status))
+            raise self._error("fmi2SetFMUstate", status)
 
     def free_state(self, state: ctypes.c_void_p) -> None:
         if state:
@@ -327,10 +327,17 @@ class Simulator:
             parts.append(reason)
         return ": ".join(parts)
 
+    def _error(self, function: str, status: int | None = None, t: float | None = None,
+               variable: str | None = None, detail: str | None = None) -> CosimError:
+        """The CosimError of a failed FMI call, its facts also as attributes."""
+        name = None if status is None else (STATUS[status] if 0 <= status < len(STATUS) else str(status))
+        return CosimError(self._message(function, status, t, variable, detail), file=self.system.file,
+                          component=self.name, variable=variable, fmi_function=function, status=name, time=t)
+
     def failure(self, function: str, status: int, t: float, variable: str | None = None) -> CosimError:
         """The CosimError for a failed hot-path call (and remember the instance needs a reset or more)."""
         self.state = "fatal" if status == 4 else "failed"
-        return CosimError(self._message(function, status, t, variable))
+        return self._error(function, status, t, variable)
 
 
 class Clock:
@@ -538,7 +545,8 @@ class Execution:
                 name = next(s.variable for s in self.slots.values() if s.bus == "real" and s.index == i)
                 sim.state = "failed"
                 raise CosimError(f"{self.system.file}: {sim.label}, variable '{name}': the FMU returned "
-                                 f"{bus[i]!r} at t = {t:.6g} s")
+                                 f"{bus[i]!r} at t = {t:.6g} s", file=self.system.file, component=sim.name,
+                                 variable=name, time=t)
 
     # ---- run ---------------------------------------------------------------------------------------------------
     def initialize(self, start: float, stop: float, parameters: Mapping[str, object] | None = None) -> None:

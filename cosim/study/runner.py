@@ -217,7 +217,7 @@ class CosimRunner:
         signals = {c: series[c] for c in columns}
         run = CaseRun(series.time, signals, ssp, wall, series.complete, None if error is None else str(error))
         if error is not None:
-            raise RunFailed(str(error), run)
+            raise RunFailed(str(error), run, error)
         return run
 
     def close(self) -> None:
@@ -229,9 +229,10 @@ class CosimRunner:
 class RunFailed(CosimError):
     """A co-simulation stopped early; ``partial`` holds what was recorded up to the failure."""
 
-    def __init__(self, message: str, partial: CaseRun):
-        super().__init__(message)
-        self.partial = partial
+    def __init__(self, message: str, partial: CaseRun, cause: CosimError | None = None):
+        facts = {k: getattr(cause, k, None) for k in ("file", "component", "variable", "fmi_function", "status",
+                                                      "time")}
+        super().__init__(message, partial=partial, **facts)
 
 
 def ssp_outputs(system) -> list[str]:
@@ -276,7 +277,7 @@ def run_ssp(path: Path | str, algorithm: str = DEFAULT_ALGORITHM, step: float | 
     run = CaseRun(series.time, {c: series[c] for c in columns}, Path(path), _time.perf_counter() - started,
                   series.complete, None if error is None else str(error))
     if error is not None:
-        raise RunFailed(str(error), run)
+        raise RunFailed(str(error), run, error)
     return run
 
 
