@@ -151,3 +151,12 @@ def test_defaults_are_defined_once():
         args = parser.parse_args([])
         assert args.fmu_dir == str(runner.DEFAULT_FMU_DIR)
     assert args.step == master.DEFAULT_STEP  # report's --step
+
+
+def test_no_start_method_is_hard_coded():
+    """Issue 13, defect 8: no ``get_context("fork")`` (unsafe with threads, absent on Windows) in the package."""
+    forced = [f"{m}:{n.lineno}" for m, p in MODULES.items() for n in ast.walk(ast.parse(p.read_text()))
+              if isinstance(n, ast.Call) and getattr(n.func, "attr", getattr(n.func, "id", None)) in
+              ("get_context", "set_start_method") and any(isinstance(a, ast.Constant) and a.value == "fork"
+                                                           for a in n.args)]
+    assert not forced, forced

@@ -291,7 +291,9 @@ def _cosim_in_parallel(args, algorithm, steps, case, specs, out, say) -> dict:
     for spec in specs:
         ensure_fmus(Path(args.fmu_dir), spec, say)
     workers = min(len(specs), os.cpu_count() or 1)
-    with ProcessPoolExecutor(max_workers=workers, mp_context=get_context("fork")) as pool:
+    # the platform's default start method (fork on Linux up to Python 3.13, spawn on Windows and macOS): the
+    # worker's function and arguments are plain picklable values, so every method works; none is forced
+    with ProcessPoolExecutor(max_workers=workers, mp_context=get_context()) as pool:
         futures = {spec.label: pool.submit(_cosim_one, args.fmu_dir, algorithm, args.step, steps, case.label,
                                            case.stop_time, case.model, spec.label, out / f"{spec.slug}.ssp",
                                            out / f"results-{spec.slug}.csv")
