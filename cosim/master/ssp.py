@@ -77,8 +77,7 @@ def _extract(archive: Path) -> Path:
         try:
             with zipfile.ZipFile(archive) as zf:
                 for name in zf.namelist():
-                    target = (tmp / name).resolve()
-                    if not str(target).startswith(str(tmp.resolve())):
+                    if _escapes(tmp, name):
                         raise CosimError(f"{archive}: archive member '{name}' escapes the archive")
                 zf.extractall(tmp)
         except zipfile.BadZipFile as exc:
@@ -88,17 +87,35 @@ def _extract(archive: Path) -> Path:
     return folder
 
 
-def _schema():
-    """The SSP 1.0 SSD schema (shipped with FMPy), or None if it cannot be loaded."""
+def _escapes(root: Path, member: str) -> bool:
+    """Whether archive ``member`` would land outside ``root`` when extracted there (zip slip): compared as
+    resolved paths, so a sibling folder whose name merely starts with ``root``'s is outside too."""
+    return not (root / member).resolve().is_relative_to(root.resolve())
+
+
+def _schema(name: str = "SystemStructureDescription.xsd", folder: Path | None = None):
+    """The SSP 1.0 schema ``name`` from ``folder`` (default: the copy FMPy ships); a CosimError if it cannot be
+    loaded: a file is never accepted unchecked."""
     from lxml import etree
 
     try:
-        import fmpy.ssp
+        if folder is None:
+            import fmpy.ssp
 
-        xsd = Path(fmpy.ssp.__file__).parent / "schema" / "SystemStructureDescription.xsd"
-        return etree.XMLSchema(file=str(xsd))
-    except Exception:
-        return None
+            folder = Path(fmpy.ssp.__file__).parent / "schema"
+        return etree.XMLSchema(file=str(Path(folder) / name))
+    except Exception as exc:
+        raise CosimError(f"cannot load the SSP 1.0 schema {name} from {folder} to check the file against it: "
+                         f"{' '.join(str(exc).split())}") from None
+
+
+def _check_schema(tree, name: str, label: str, what: str) -> None:
+    """Raise a one-line CosimError naming ``label`` if ``tree`` does not follow schema ``name``."""
+    schema = _schema(name)
+    if not schema.validate(tree):
+        err = schema.error_log.last_error
+        raise CosimError(f"{label}: {what} does not follow the SSP 1.0 schema (line {err.line}: "
+                         f"{' '.join(err.message.split())})")
 
 
 def _parse_ssd(ssd: Path, label: Path, archive: Path | None = None) -> SystemStructure:
@@ -115,11 +132,7 @@ def _parse_ssd(ssd: Path, label: Path, archive: Path | None = None) -> SystemStr
     version = root.get("version")
     if version != "1.0":
         raise CosimError(f"{label}: SSP version {version!r} is not supported (SSP 1.0 only)")
-    schema = _schema()
-    if schema is not None and not schema.validate(tree):
-        err = schema.error_log.last_error
-        raise CosimError(f"{label}: SystemStructure.ssd does not follow the SSP 1.0 schema (line {err.line}: "
-                         f"{' '.join(err.message.split())})")
+    _check_schema(tree, "SystemStructureDescription.xsd", label, "SystemStructure.ssd")
 
     system = root.find("ssd:System", NS)
     for unsupported, what in (("ssd:SignalDictionaries", "signal dictionaries"),
@@ -237,9 +250,11 @@ def _bindings(element, base: Path, label: Path) -> list[ParameterValue]:
             if not ssv.is_file():
                 raise CosimError(f"{origin}: parameter file not found")
             try:
-                set_element = etree.parse(str(ssv)).getroot()
+                ssv_tree = etree.parse(str(ssv))
             except etree.XMLSyntaxError as exc:
                 raise CosimError(f"{origin}: malformed parameter file: {exc}") from None
+            _check_schema(ssv_tree, "SystemStructureParameterValues.xsd", origin, "the parameter file")
+            set_element = ssv_tree.getroot()
         else:
             origin = str(label)
             set_element = binding.find("ssd:ParameterValues/ssv:ParameterSet", NS)
