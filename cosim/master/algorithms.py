@@ -350,11 +350,13 @@ class Iterative(Algorithm):
         ct = ctypes.c_double(t)
         bus = self.ex.bus
         u = np.array([bus[i] for i in self.u_index])
-        if u.size == 0:  # no Real coupling: one pass, nothing to iterate on
+        if u.size == 0:  # no Real coupling: one pass, nothing to iterate on, Integer/Boolean still transferred
             for sim in self.sequence:
                 _advance(sim, sim.set_inputs, sim.do_step, sim.c, ct, self._c_steps[sim.name], t)
                 _call(sim.get_outputs, sim, "fmi2GetReal", t1)
                 self.ex.check_finite(sim, t1)
+            for sim in self.sequence:
+                self.ex.push(sim)
             return
         if self.extrapolate and self._history is not None:
             last, before = self._history
