@@ -397,33 +397,33 @@ def summarize(time, signals: Mapping[str, np.ndarray], scenario) -> dict:
 
 
 def compare(time, signals: Mapping[str, np.ndarray], ref_time, ref_signals: Mapping[str, np.ndarray],
-            events: Sequence[float] = ()) -> dict:
-    """Accuracy of a run against a reference (e.g. the monolithic solution), per signal of :data:`SIGNALS`.
-
-    The reference is interpolated linearly onto ``time`` (it should be sampled at least as finely). Samples that
-    fall exactly on an event instant (``events``, s: a reference step, a fault's start or clearing) are left out
-    of ``max_abs_error`` and reported apart as ``at_events``: there the two engines sample the two sides of a
-    discontinuity (the co-simulation's plant output is read before the controllers have reacted, the reference
-    after), which is a matter of sampling convention, not of accuracy. Returns ``{name: {"max_abs_error": pu,
-    "relative": max_abs_error / max|reference|, "at_events": pu or None}}``.
+            events: Sequence[float] = (), window: int | None = None) -> dict:
+    """Accuracy of a run against a reference (e.g. the monolithic solution), per signal of :data:`SIGNALS`, by
+    the one definition of :func:`cosim.study.accuracy.trajectory_error`: both compared at the run's instants
+    t_n (no interpolation; a finer reference must contain them), leaving out the ``window`` macro steps from each
+    event instant (``events``, s; default :data:`~cosim.study.accuracy.SETTLE_STEPS`) where a zero-order-hold
+    coupling shows the reference's algebraic jump one step late and then an alternating transient that decays
+    per step. Returns ``{name: {"max_abs_error": pu (settled), "relative": max_abs_error / max|reference|,
+    "at_events": pu (the max over every t_n, events included) or None without events}}``.
     """
+    from cosim.study.accuracy import SETTLE_STEPS, trajectory_error
+
     t = np.asarray(time, dtype=float)
     rt = np.asarray(ref_time, dtype=float)
-    inside = (t >= rt[0] - 1e-12) & (t <= rt[-1] + 1e-12)
-    at_event = np.zeros_like(inside)
-    for e in events:
-        at_event |= np.abs(t - e) <= 1e-9 * max(1.0, abs(e))
+    k = np.clip(np.searchsorted(rt, t - 1e-9), 0, len(rt) - 1)
+    if len(t) < 2 or np.max(np.abs(rt[k] - t)) > 1e-9:
+        raise CosimError("compare: the reference is not sampled at the run's instants (a reference run at the "
+                         "co-simulation's step, or at a whole fraction of it, is needed)")
+    step = float(t[1] - t[0])
     out = {}
     for name in SIGNALS:
-        y, ry = get_signal(signals, name), get_signal(ref_signals, name)
-        diff = np.abs(y - np.interp(t, rt, ry))
-        err = float(np.max(diff[inside & ~at_event]))
+        y, ry = get_signal(signals, name), get_signal(ref_signals, name)[k]
+        e = trajectory_error(t, y, ry, 1.0, step, events, SETTLE_STEPS if window is None else window)
         scale = float(np.max(np.abs(ry)))
         out[name] = {
-            "max_abs_error": _finite_or_none(err),
-            "relative": _finite_or_none(err / scale) if scale > 0 else None,
-            "at_events": _finite_or_none(float(np.max(diff[inside & at_event]))) if np.any(inside & at_event)
-            else None,
+            "max_abs_error": _finite_or_none(e.max_settled),
+            "relative": _finite_or_none(e.max_settled / scale) if scale > 0 else None,
+            "at_events": _finite_or_none(e.max) if len(events) else None,
         }
     return out
 

@@ -187,7 +187,7 @@ def accuracy_rows(runs: Sequence[RunRecord]) -> list[list]:
 
 
 ACCURACY_HEADER = ["case", "set", "max err ΔPe2 (pu)", "max err ΔVdc (pu)", "max err Δω (pu)",
-                   "rel. ΔPe2", "rel. ΔVdc", "rel. Δω", "ΔPe2 at event instants (pu)"]
+                   "rel. ΔPe2", "rel. ΔVdc", "rel. Δω", "max err ΔPe2 incl. event steps (pu)"]
 
 
 def paper_axes_rows(runs: Sequence[RunRecord]) -> tuple[list[str], list[list]]:
@@ -348,11 +348,12 @@ def write_report(out_dir, inputs: ReportInputs) -> Path:
     doc.heading("Accuracy against the monolithic reference")
     acc = accuracy_rows(runs)
     if acc:
-        doc.paragraph("Largest |co-simulation − monolithic| over the run, relative to the reference's peak, "
-                      "leaving out the samples exactly at an event instant (the reference step, the fault's start "
-                      "and clearing): there the co-simulation's plant output is read before the controllers and "
-                      "the network have reacted, the reference's after, so the two sample the two sides of a jump. "
-                      "The last column gives that jump-side difference in ΔPe2 for completeness.")
+        doc.paragraph("Largest |co-simulation − monolithic| at the communication points (the same instants, no "
+                      "interpolation), relative to the reference's peak, leaving out the 10 macro steps from each "
+                      "event instant (the reference step, the fault's start and clearing): a zero-order-hold "
+                      "coupling shows the reference's algebraic jump one step late, then an alternating transient "
+                      "that decays per step (docs/master.md, Accuracy; the same definition the tests check). The "
+                      "last column is the ΔPe2 maximum with those steps included.")
         doc.table(ACCURACY_HEADER, acc)
     else:
         doc.paragraph("No monolithic reference was computed in this run.")
