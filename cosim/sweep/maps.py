@@ -74,11 +74,9 @@ def _scale(values, how):
 def robustness_maps(rows: Sequence[dict], out_stem: str | Path, sets: Sequence[str] | None = None,
                     scenarios: Sequence[str] | None = None) -> list[Path]:
     """Write ``<out_stem>-maps-<scenario>.png`` for every scenario in ``rows``; returns the paths."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
     import numpy as np
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
 
     out_stem = Path(out_stem)
     groups = _groups(rows)
@@ -89,8 +87,10 @@ def robustness_maps(rows: Sequence[dict], out_stem: str | Path, sets: Sequence[s
         present = [s for s in sets if groups.get((scenario, s))]
         if not present:
             continue
-        fig, axes = plt.subplots(len(MAP_ROWS), len(present), figsize=(3.6 * len(present) + 1.2, 8.4),
-                                 squeeze=False, sharex=True, sharey=True, constrained_layout=True)
+        # matplotlib's object API on its own Agg canvas: no pyplot, no process-wide backend switch
+        fig = Figure(figsize=(3.6 * len(present) + 1.2, 8.4), constrained_layout=True)
+        FigureCanvasAgg(fig)
+        axes = fig.subplots(len(MAP_ROWS), len(present), squeeze=False, sharex=True, sharey=True)
         for i, (column, title, how) in enumerate(MAP_ROWS):
             for j, s in enumerate(present):
                 ax = axes[i][j]
@@ -133,7 +133,6 @@ def robustness_maps(rows: Sequence[dict], out_stem: str | Path, sets: Sequence[s
         fig.suptitle(f"Robustness over the P-Q plane: {scenario}")
         path = out_stem.with_name(f"{out_stem.name}-maps-{scenario}.png")
         fig.savefig(path, dpi=110)
-        plt.close(fig)
         written.append(path)
     return written
 
