@@ -98,13 +98,13 @@ def bare_loop(system, step: float, n_steps: int) -> float:
 
 
 def libcosim_loop(system, ssp: Path, step: float, n_steps: int) -> float:
-    from cosim.master.execution import before_foreign_instantiation
+    from cosim.master.compat.pythonfmu07 import before_foreign_instantiation
     from libcosimpy.CosimExecution import CosimExecution
     from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
 
     log_output_level(CosimLogLevel.ERROR)
     step_ns = round(step * 1e9)
-    before_foreign_instantiation(system)  # PythonFMU 0.7.0 in a shared process, see cosim.execution
+    before_foreign_instantiation(system)  # PythonFMU 0.7.0 in a shared process, see cosim.master.compat
     ex = CosimExecution.from_ssp_file(str(ssp), step_size=step_ns)
     ex.step(1)  # initialization and the first step outside the timing
     start = time.perf_counter()

@@ -3,7 +3,7 @@ when told to (``initial_sweeps=0``). The per-set cross-engine check (every set's
 tests/test_master_engines.py."""
 import numpy as np
 
-from cosim.master.execution import before_foreign_instantiation
+from cosim.master.compat.pythonfmu07 import before_foreign_instantiation
 from cosim.master import Master
 from cosim.master.algorithms import Jacobi
 from fmus_for_tests.support import lag_fmu, loop_ssp  # noqa: F401
@@ -12,7 +12,7 @@ from fmus_for_tests.support import lag_fmu, loop_ssp  # noqa: F401
 def _libcosim(system, seconds, step, outputs, instance="plant"):
     from fmus.validation import run_libcosim
 
-    before_foreign_instantiation(system)  # PythonFMU 0.7.0 in-process: see cosim.execution
+    before_foreign_instantiation(system)  # PythonFMU 0.7.0 in-process: see cosim.master.compat
     if instance == "plant":
         return run_libcosim(system.file, seconds, step, outputs)
     return _run_libcosim_instance(system.file, seconds, step, outputs, instance)

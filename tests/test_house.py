@@ -160,3 +160,19 @@ def test_no_start_method_is_hard_coded():
               ("get_context", "set_start_method") and any(isinstance(a, ast.Constant) and a.value == "fork"
                                                            for a in n.args)]
     assert not forced, forced
+
+
+def test_the_master_does_not_import_fmu_code_outside_compat():
+    """Issue 13, defect 7: only cosim/master/compat/ may import an FMU's module or touch sys.path."""
+    offending = []
+    for module, path in MODULES.items():
+        if not module.startswith("cosim.master") or module.startswith("cosim.master.compat"):
+            continue
+        for n in ast.walk(ast.parse(path.read_text())):
+            if isinstance(n, ast.Attribute) and n.attr == "path" and getattr(n.value, "id", None) == "sys":
+                offending.append(f"{module}:{n.lineno} sys.path")
+            if isinstance(n, ast.Call) and getattr(n.func, "attr", None) == "import_module":
+                own = ast.unparse(n.args[0]).lstrip("f").strip("'\"").startswith("cosim.master.")
+                if not own:  # the package's lazy exports import its own modules; anything else is FMU code
+                    offending.append(f"{module}:{n.lineno} import_module({ast.unparse(n.args[0])})")
+    assert not offending, offending

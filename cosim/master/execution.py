@@ -21,7 +21,6 @@ import ctypes
 import math
 import os
 import shutil
-import sys
 import tempfile
 from dataclasses import dataclass
 from functools import partial
@@ -75,46 +74,6 @@ def _unzip(fmu_path: Path) -> Path:
     return target
 
 
-def _donate_pythonfmu_module_reference(interface, unzip_dir: Path) -> None:
-    """Work around PythonFMU 0.7.0 releasing a reference it does not own in ``fmi2Instantiate``.
-
-    Its ``findClass`` ends with ``Py_DECREF`` of the dict it got from ``PyModule_GetDict`` (a borrowed
-    reference), so every instantiation takes one reference from the slave module's ``__dict__``. A generated
-    slave module that defines no functions holds its dict only through the module, so the dict is freed during
-    the first instantiation and the interpreter later crashes in the garbage collector (measured here: segfaults
-    in ``gc.collect`` after get/free-FMU-state loops; ``sys.getrefcount(module.__dict__)`` drops by one per
-    instantiation). So, before each instantiation, import the slave module as pythonfmu will (from the FMU's
-    resources) and give its dict the one reference pythonfmu is about to take.
-    """
-    if not (interface.generation_tool or "").startswith("PythonFMU 0.7.0"):
-        return
-    resources = unzip_dir / "resources"
-    try:
-        module_name = (resources / "slavemodule.txt").read_text().strip()
-    except OSError:
-        return
-    module = sys.modules.get(module_name)
-    if module is None:
-        import importlib
-
-        if str(resources) not in sys.path:
-            sys.path.insert(0, str(resources))  # pythonfmu puts it there too
-        try:
-            module = importlib.import_module(module_name)
-        except Exception:
-            return  # pythonfmu will fail to import it as well, and say so
-    ctypes.pythonapi.Py_IncRef(ctypes.py_object(module.__dict__))
-
-
-def before_foreign_instantiation(system: System) -> None:
-    """Call before another FMI host in this process (libcosim) instantiates ``system``'s FMUs once each: gives
-    every PythonFMU 0.7.0 slave module the reference that host's ``fmi2Instantiate`` will take (see
-    :func:`_donate_pythonfmu_module_reference`)."""
-    for name in system.component_names:
-        interface = system.interfaces[name]
-        _donate_pythonfmu_module_reference(interface, _unzip(interface.path))
-
-
 class _LogSink:
     """Keeps the last messages an FMU instance logged (to quote them in errors)."""
 
@@ -164,13 +123,14 @@ class Simulator:
     copies this simulator's outputs feed), ``inputs`` / ``outputs`` (bus index ranges).
     """
 
-    def __init__(self, name: str, system: System):
+    def __init__(self, name: str, system: System, before_instantiate=None):
         from fmpy.fmi2 import FMU2Slave, fmi2CallbackFunctions, fmi2CallbackAllocateMemoryTYPE, \
             fmi2CallbackFreeMemoryTYPE
         from fmpy import calloc, free
 
         self.name = name
         self.system = system
+        self.before_instantiate = before_instantiate
         self.interface = system.interfaces[name]
         self.fmu_path = self.interface.path
         self.label = f"component '{name}' ({self.fmu_path.name})"
@@ -204,7 +164,8 @@ class Simulator:
 
     # ---- life cycle -------------------------------------------------------------------------------------------
     def _instantiate(self) -> None:
-        _donate_pythonfmu_module_reference(self.interface, Path(self.fmu.unzipDirectory))
+        if self.before_instantiate is not None:
+            self.before_instantiate(self.interface, Path(self.fmu.unzipDirectory))
         try:
             self.fmu.instantiate(callbacks=self._callbacks, loggingOn=True)
         except Exception as exc:
@@ -220,7 +181,8 @@ class Simulator:
             raise CosimError(f"{self.system.file}: {self.label}: cannot be reset: the FMU reported a fatal error "
                              f"earlier; start a new execution")
         try:
-            _donate_pythonfmu_module_reference(self.interface, Path(self.fmu.unzipDirectory))  # reset re-finds it
+            if self.before_instantiate is not None:  # some FMUs instantiate anew inside fmi2Reset (pythonfmu)
+                self.before_instantiate(self.interface, Path(self.fmu.unzipDirectory))
             self.fmu.reset()
             self.state = "instantiated"
             self.log.messages.clear()
@@ -395,16 +357,19 @@ class Execution:
     """The simulators of one :class:`~cosim.structure.System`, their bus, and the run loop.
 
     ``observe`` names extra variables (``"instance.variable"``, outputs or locals) the bus must carry for
-    observers; connected inputs and outputs are always on it. One Execution can :meth:`run` many times; each run
+    observers; connected inputs and outputs are always on it. ``before_instantiate(interface, unzip_dir)``, if
+    given, is called before every ``fmi2Instantiate`` and ``fmi2Reset`` (an opt-in compatibility hook, such as
+    :func:`cosim.master.compat.pythonfmu07.donate_module_reference`; the master itself reaches FMUs only
+    through FMI). One Execution can :meth:`run` many times; each run
     resets the instances instead of loading the FMUs again.
     """
 
-    def __init__(self, system: System, observe: Iterable[str] = ()):
+    def __init__(self, system: System, observe: Iterable[str] = (), before_instantiate=None):
         self.system = system
         self.simulators: dict[str, Simulator] = {}
         try:
             for name in system.component_names:
-                self.simulators[name] = Simulator(name, system)
+                self.simulators[name] = Simulator(name, system, before_instantiate)
         except BaseException:
             self.close()
             raise

@@ -58,13 +58,14 @@ class Master:
     """An SSP system loaded once (``ssp``: path or validated :class:`System`) and run as often as needed.
 
     ``record`` names the variables every run records (default: every output); more can be recorded per run
-    only if named here, since the bus is laid out once.
+    only if named here, since the bus is laid out once. ``before_instantiate``: an opt-in compatibility hook
+    (see :class:`~cosim.master.execution.Execution`).
     """
 
-    def __init__(self, ssp: str | Path | System, record: Sequence[str] | None = None):
+    def __init__(self, ssp: str | Path | System, record: Sequence[str] | None = None, before_instantiate=None):
         self.system = ssp if isinstance(ssp, System) else read_system(ssp)
         self.record = list(default_record(self.system) if record is None else record)
-        self.execution = Execution(self.system, observe=self.record)
+        self.execution = Execution(self.system, observe=self.record, before_instantiate=before_instantiate)
 
     def run(self, *, stop: float | None = None, step: float | None = None, start: float | None = None,
             algorithm: str | Algorithm = DEFAULT_ALGORITHM, algorithm_options: Mapping | None = None,
@@ -108,7 +109,8 @@ class Master:
         self.close()
 
 
-def cosimulate(ssp: str | Path | System, *, record: Sequence[str] | None = None, **run_options) -> CosimResult:
+def cosimulate(ssp: str | Path | System, *, record: Sequence[str] | None = None, before_instantiate=None,
+               **run_options) -> CosimResult:
     """Load ``ssp``, run it once (see :meth:`Master.run`) and free the FMUs."""
-    with Master(ssp, record=record) as master:
+    with Master(ssp, record=record, before_instantiate=before_instantiate) as master:
         return master.run(**run_options)
