@@ -20,6 +20,7 @@ from xml.etree.ElementTree import Element, SubElement, tostring
 from xml.dom.minidom import parseString
 
 from .components import set_fmu_names
+from .wiring import CONNECTIONS  # noqa: F401 - the closed loop's connections (fmus/wiring.py), re-exported
 
 NS = {
     "ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
@@ -27,16 +28,6 @@ NS = {
     "ssv": "http://ssp-standard.org/SSP1/SystemStructureParameterValues",
     "osp": "http://opensimulationplatform.com/SSP/OSPAnnotations",
 }
-
-#: Connections of the closed loop: (start element, start connector, end element, end connector).
-CONNECTIONS = (
-    ("plant", "dPe2", "kpe2", "u"),
-    ("kpe2", "y", "plant", "dmB_kpe2"),
-    ("plant", "dVdc", "kvdc", "u"),
-    ("kvdc", "y", "plant", "ddeltaE"),
-    ("plant", "dw", "damping", "u"),
-    ("damping", "y", "plant", "dmB_damping"),
-)
 
 #: Units of the connected variables.
 CONNECTOR_UNITS = {

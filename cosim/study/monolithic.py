@@ -30,10 +30,10 @@ from scipy.linalg import expm
 from cosim.master.errors import CosimError
 from plant import PlantModel, PlantParams, Scenario, linearise, operating_point
 
-LOAD_NAMES = ("nominal", "heavy", "very-heavy")
-MEASUREMENT = {"kpe2": "dPe2", "kvdc": "dVdc", "damping": "dw"}
-ACTUATOR = {"kpe2": 2, "kvdc": 1, "damping": 2}      # index into u = [mE, δE, mB, δB]
-SLOTS = ("kpe2", "kvdc", "damping")
+from fmus.wiring import ACTUATED, LOAD_CODES, MEASUREMENT, PLANT_INPUTS, SLOTS  # noqa: E402
+
+LOAD_NAMES = tuple(sorted(LOAD_CODES, key=LOAD_CODES.get))   # index = the plant FMU's load code
+ACTUATOR = {slot: PLANT_INPUTS.index(ACTUATED[slot]) for slot in SLOTS}   # index into u = [mE, δE, mB, δB]
 
 
 @dataclass

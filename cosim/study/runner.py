@@ -30,11 +30,10 @@ DEFAULT_FMU_DIR = Path("build/fmus")
 # The master's defaults (Gauss-Seidel at 1 ms, stable for every set at every loading; docs/master.md) are the study's.
 from cosim.master.master import DEFAULT_ALGORITHM, DEFAULT_STEP  # noqa: E402
 
-#: The one local measurement each controller slot may read (plant output), spec §6 / docs/contracts.md.
-LOCAL_MEASUREMENT = {"kpe2": ("plant", "dPe2"), "kvdc": ("plant", "dVdc"), "damping": ("plant", "dw")}
+from fmus.wiring import MEASUREMENT, PLANT, PLANT_SIGNALS  # noqa: E402
 
-PLANT_SIGNALS = ("plant.Pe2", "plant.dPe2", "plant.Vdc", "plant.dVdc", "plant.dw", "plant.delta", "plant.Vt",
-                 "plant.Pe")
+#: The one local measurement each controller slot may read (plant output), from fmus/wiring.py.
+LOCAL_MEASUREMENT = {slot: (PLANT, output) for slot, output in MEASUREMENT.items()}
 
 
 def slot_fmus(spec: SetSpec) -> dict[str, str | None]:

@@ -29,6 +29,7 @@ from types import MappingProxyType
 from typing import Mapping
 
 from cosim.master.errors import CosimError
+from fmus import wiring
 
 EVENT_TIME = 1.0
 """Time of every scenario's disturbance (s)."""
@@ -45,7 +46,7 @@ SETTLING_BAND_FRACTION = 0.02
 LOADINGS = ("nominal", "heavy", "very-heavy")
 """Loadings of the paper's appendix, in the order of its operating points 1, 2, 3."""
 
-LOAD_CODES = MappingProxyType({"nominal": 0, "heavy": 1, "very-heavy": 2})
+LOAD_CODES = MappingProxyType(wiring.LOAD_CODES)  # the plant FMU's load parameter (fmus/wiring.py)
 """Value of the plant FMU's integer parameter ``load`` for each loading (docs/contracts.md)."""
 
 MODELS = ("nonlinear", "linear")

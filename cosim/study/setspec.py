@@ -17,9 +17,7 @@ from dataclasses import dataclass
 from typing import Iterable
 
 from cosim.master.errors import CosimError
-
-SLOTS = ("kpe2", "kvdc", "damping")
-"""Controller slots (FMU instance names), in wiring order."""
+from fmus.wiring import SLOTS  # noqa: F401 - the controller slots (FMU instance names), in wiring order
 
 SETS = ("published", "pi", "mu")
 """Controller sets (docs/interface.md)."""
