@@ -3,7 +3,7 @@
     PYTHONPATH=. python benchmarks/accuracy_table.py [--stop 6] [--set pi] [--fmu-dir build/fmus]
 
 Case: 0.1 pu Pe2-reference step at 1 s, nominal loading, the pi set, linear and nonlinear plant FMU. Errors of
-plant.Pe2 as % of the step, at the same instants t_n (``cosim.accuracy``): ``max`` over all t_n, ``max settled``
+plant.Pe2 as % of the step, at the same instants t_n (``cosim.study.accuracy``): ``max`` over all t_n, ``max settled``
 leaving out the 10 macro steps from the step instant, ``mean`` over the run, and the order observed in ``mean``
 between this step and the one above it. Prints Markdown (the table in docs/master.md).
 """

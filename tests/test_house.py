@@ -176,3 +176,37 @@ def test_the_master_does_not_import_fmu_code_outside_compat():
                 if not own:  # the package's lazy exports import its own modules; anything else is FMU code
                     offending.append(f"{module}:{n.lineno} import_module({ast.unparse(n.args[0])})")
     assert not offending, offending
+
+
+def test_references_in_code_and_docs_exist():
+    """Issue 13, defect 9: every ``cosim.…`` dotted name and every ``docs/….md`` path that the package, the docs,
+    the tests and the benchmarks mention exists (cosim.manipulators and docs/interface.md did not)."""
+    import importlib
+    import re
+
+    texts = [p for p in MODULES.values()] + sorted((ROOT / "docs").glob("*.md")) + [ROOT / "README.md"] + \
+        [p for p in sorted((ROOT / "tests").glob("*.py")) if p.name != "test_house.py"] + \
+        sorted((ROOT / "benchmarks").glob("*.py"))
+    missing = []
+    for path in texts:
+        text = path.read_text()
+        for doc in set(re.findall(r"\bdocs/[\w/-]+\.md\b", text)):
+            if not (ROOT / doc).is_file():
+                missing.append(f"{path.relative_to(ROOT)}: {doc}")
+        for name in set(re.findall(r"`~?(cosim(?:\.\w+)+)(?:\([^`]*\))?`", text)):  # quoted names, not code
+            parts = name.split(".")
+            for cut in range(len(parts), 0, -1):  # the longest importable prefix, then attributes on it
+                try:
+                    obj = importlib.import_module(".".join(parts[:cut]))
+                except ImportError:
+                    continue
+                for attr in parts[cut:]:
+                    fields = getattr(obj, "__dataclass_fields__", {})
+                    if attr in fields:
+                        break           # a dataclass field (an instance attribute)
+                    if not hasattr(obj, attr):
+                        missing.append(f"{path.relative_to(ROOT)}: {name}")
+                        break
+                    obj = getattr(obj, attr)
+                break
+    assert not missing, sorted(set(missing))

@@ -1,8 +1,8 @@
 """Accuracy of the master against the monolithic reference (issue 5, acceptance 1).
 
 The pi set on the plant FMU (linear, then nonlinear) co-simulated with each algorithm is compared with the
-monolithic reference (``cosim.monolithic``, no FMUs) at the same instants t_n; errors are fractions of the 0.1 pu
-Pe2-reference step (``cosim.accuracy``). The full table over macro steps is ``benchmarks/accuracy_table.py``.
+monolithic reference (``cosim.study.monolithic``, no FMUs) at the same instants t_n; errors are fractions of the 0.1 pu
+Pe2-reference step (``cosim.study.accuracy``). The full table over macro steps is ``benchmarks/accuracy_table.py``.
 """
 import numpy as np
 import pytest

@@ -1,8 +1,8 @@
 """``upfc-cosim`` command line: a thin shell over the libraries.
 
-Each subcommand lives in ``cosim/commands/<name>.py`` with ``add_arguments(parser)`` and ``run(args) -> int``;
+Each subcommand lives in ``cosim/cli/<name>.py`` with ``add_arguments(parser)`` and ``run(args) -> int``;
 modules are imported only when their command runs, so ``upfc-cosim plant`` never loads FMPy or Dask.
-User mistakes (:class:`plant.errors.UserInputError`, :class:`cosim.errors.CosimError`) print one line on stderr
+User mistakes (:class:`plant.errors.UserInputError`, :class:`cosim.master.errors.CosimError`) print one line on stderr
 and exit 2; nothing already computed is deleted.
 """
 from __future__ import annotations

@@ -2,12 +2,12 @@
 
 :func:`build_report` does the work against an injected callable, so it runs with any engine::
 
-    run_case(case: cosim.scenarios.Case, spec: cosim.setspec.SetSpec) -> (time, signals)
+    run_case(case: cosim.study.scenarios.Case, spec: cosim.study.setspec.SetSpec) -> (time, signals)
 
 ``time`` is a 1-D array (s) from 0 to ``case.stop_time``; ``signals`` maps at least ``plant.dPe2``,
 ``plant.dVdc`` and ``plant.dw`` (pu deviations, results.csv column names) to arrays sampled at ``time``. It sets
 the case up through the FMU parameters ``case.fmu_parameters()`` (skipping slots the spec switches off), runs on
-``case.model``, and raises :class:`cosim.errors.CosimError` for a set that is not available. An optional
+``case.model``, and raises :class:`cosim.master.errors.CosimError` for a set that is not available. An optional
 ``reference(case, spec)`` with the same signature gives the monolithic solution for the accuracy table.
 
 Engines: ``--engine cosim`` (default) co-simulates the FMUs through :func:`cosim.study.runner.case_engine` at

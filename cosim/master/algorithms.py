@@ -46,7 +46,6 @@ class Algorithm:
         if not self.supports_multirate and any(m != 1 for m in self.rates.values()):
             raise CosimError(f"{execution.system.file}: the {self.name} algorithm needs one communication step for "
                              f"all components (got multiples {dict(self.rates)})")
-        self.base_step = clock(1) - clock(0)
         self._c_steps = {name: ctypes.c_double(clock(m) - clock(0)) for name, m in self.rates.items()}
 
     def order(self):

@@ -10,9 +10,9 @@ Bus layout: per simulator, a contiguous block of the outputs the master reads (c
 by a contiguous block of its connected inputs; a connection is a copy ``bus[input] = factor*bus[output]+offset``.
 Real values live in ``bus`` (``array('d')``); Integer and Boolean values in ``ibus`` (``array('i')``).
 
-How a macro step is taken is the algorithm's business (:mod:`cosim.algorithms`); what is recorded is the
-observers' (:mod:`cosim.observers`); what is injected before the start is the manipulators'
-(:mod:`cosim.manipulators`). All times are in seconds.
+How a macro step is taken is the algorithm's business (:mod:`cosim.master.algorithms`); what is recorded is the
+observers' (:mod:`cosim.master.observers`); values injected before the start are parameter overrides
+(``run(parameters=...)``). All times are in seconds.
 """
 from __future__ import annotations
 
@@ -354,7 +354,7 @@ class Slot:
 
 
 class Execution:
-    """The simulators of one :class:`~cosim.structure.System`, their bus, and the run loop.
+    """The simulators of one :class:`~cosim.master.structure.System`, their bus, and the run loop.
 
     ``observe`` names extra variables (``"instance.variable"``, outputs or locals) the bus must carry for
     observers; connected inputs and outputs are always on it. ``before_instantiate(interface, unzip_dir)``, if
@@ -516,7 +516,7 @@ class Execution:
     # ---- run ---------------------------------------------------------------------------------------------------
     def initialize(self, start: float, stop: float, parameters: Mapping[str, object] | None = None) -> None:
         """Reset (or keep) every instance, set up the experiment, apply the SSP's values then ``parameters``
-        (``{"instance.variable": value}``, the manipulators' overrides), and leave initialization mode."""
+        (``{"instance.variable": value}``, overrides on top of the SSP), and leave initialization mode."""
         overrides: dict[str, dict[str, object]] = {n: {} for n in self.simulators}
         for qualified, value in (parameters or {}).items():
             comp, v = self.system.resolve(qualified)

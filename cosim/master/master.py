@@ -6,7 +6,7 @@
         again = master.run(stop=16.0, step=1e-3, parameters={"plant.load": 1})   # reset, not reloaded
     result.series["plant.Pe2"]                              # numpy array, one value per recorded step
 
-:func:`cosimulate` does the same for one run. Everything here goes through FMI (:mod:`cosim.execution`); the
+:func:`cosimulate` does the same for one run. Everything here goes through FMI (:mod:`cosim.master.execution`); the
 master knows nothing of the plant or the controllers beyond the SSP file.
 """
 from __future__ import annotations

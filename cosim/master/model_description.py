@@ -11,9 +11,6 @@ from typing import Mapping
 
 from cosim.master.errors import CosimError
 
-VALUE_TYPES = ("Real", "Integer", "Boolean", "String", "Enumeration")
-"""FMI 2.0 scalar types, the names SSP 1.0 also uses (ssc:Real, ssv:Real, ...)."""
-
 
 @dataclass(frozen=True)
 class FmuVariable:
@@ -49,10 +46,6 @@ class FmuInterface:
     feedthrough: Mapping[str, frozenset[str]]
     default_step: float | None = None
     generation_tool: str | None = None
-
-    def has_feedthrough(self) -> bool:
-        """True if any output depends directly on any input."""
-        return any(self.feedthrough.values())
 
 
 def read_interface(fmu_path: str | Path) -> FmuInterface:

@@ -8,7 +8,7 @@ The SSD is checked against the SSP 1.0 XML schema before it is read. What the ma
 systems, signal dictionaries, parameter mappings, non-FMU components) is refused with a one-line
 :class:`CosimError`, never ignored.
 
-The result is an unvalidated :class:`~cosim.structure.SystemStructure`; :func:`read_system` also validates it.
+The result is an unvalidated :class:`~cosim.master.structure.SystemStructure`; :func:`read_system` also validates it.
 """
 from __future__ import annotations
 
@@ -39,12 +39,12 @@ _extract_root: Path | None = None
 
 
 def read_system(path: str | Path) -> System:
-    """Read and validate an SSP system; the :class:`~cosim.structure.System` is ready to run."""
+    """Read and validate an SSP system; the :class:`~cosim.master.structure.System` is ready to run."""
     return validate(read_structure(path))
 
 
 def read_structure(path: str | Path) -> SystemStructure:
-    """Read an SSP system without checking it against its FMUs (see :func:`cosim.structure.validate`)."""
+    """Read an SSP system without checking it against its FMUs (see :func:`cosim.master.structure.validate`)."""
     path = Path(path)
     if not path.exists():
         raise CosimError(f"{path}: SSP file not found")

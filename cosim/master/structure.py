@@ -1,6 +1,6 @@
 """The system structure: which FMU instances exist, how they are connected, which values they are given.
 
-:class:`SystemStructure` is what an SSP file says (see :mod:`cosim.ssp`); :func:`validate` checks it against the
+:class:`SystemStructure` is what an SSP file says (see :mod:`cosim.master.ssp`); :func:`validate` checks it against the
 FMUs' model descriptions before anything runs and returns a :class:`System`, the only thing the execution accepts.
 Every problem is reported as one :class:`CosimError` line naming the file, component and variable.
 """

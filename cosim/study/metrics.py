@@ -9,7 +9,7 @@ Definitions (t0 = the disturbance instant; only samples with t >= t0 enter the i
   they tend to ``tau |A|`` and ``tau^2 |A|`` as T grows.
 * Settling time (s after t0): the earliest time after which ``|dPe2 - target|`` stays within ``band`` until the end
   of the record; target = the reference after the step (A, or 0 without a reference step), band = 2 % of the step
-  size (see :attr:`cosim.scenarios.Case.settling_band`). The crossing is interpolated linearly between the last
+  size (see :attr:`cosim.study.scenarios.Case.settling_band`). The crossing is interpolated linearly between the last
   sample outside the band and the next one. ``None`` if the last sample is outside the band (it never settles
   within the record) -- e.g. a loop without integral action on Pe2 after a Pm step. First order: ``tau ln 50``.
 * Overshoot (%): ``100 max(0, max sign(A)(dPe2 - A)) / |A|`` over t >= t0, for reference steps; ``None`` for
@@ -44,7 +44,7 @@ SUMMARY_KEYS = (
     "ITAE_dw",
     "stable",
 )
-"""The per-set keys of ``summary.json`` (docs/interface.md), in order."""
+"""The per-set keys of ``summary.json`` (docs/contracts.md), in order."""
 
 TAIL_FRACTION = 0.4
 """Share of the post-disturbance record the stability judgement looks at (two equal windows)."""
@@ -370,7 +370,7 @@ def summarize(time, signals: Mapping[str, np.ndarray], scenario) -> dict:
     """The ``summary.json`` entry of one set for one run (keys :data:`SUMMARY_KEYS`).
 
     ``signals`` holds ``plant.dPe2``, ``plant.dVdc`` and ``plant.dw`` (or the bare names) sampled at ``time``;
-    ``scenario`` is a :class:`cosim.scenarios.Case` (or its label, or a scenario name: then its first case, which
+    ``scenario`` is a :class:`cosim.study.scenarios.Case` (or its label, or a scenario name: then its first case, which
     shares event time, step sizes and band with the others). Values are floats (``None`` where undefined or not
     finite) and ``stable`` a bool.
     """
@@ -429,7 +429,7 @@ def compare(time, signals: Mapping[str, np.ndarray], ref_time, ref_signals: Mapp
 
 
 def summary_document(case, per_set: Mapping[str, Mapping], algorithm: str, step: float) -> dict:
-    """The whole ``summary.json`` (docs/interface.md): ``{<set>: summarize(...), ...}`` plus ``scenario``,
+    """The whole ``summary.json`` (docs/contracts.md): ``{<set>: summarize(...), ...}`` plus ``scenario``,
     ``load``, ``algorithm``, ``step`` (s), and ``case`` (the case label, which tells the fault durations apart).
 
     Raises :class:`CosimError` if a set label collides with one of those keys or an entry lacks a summary key.

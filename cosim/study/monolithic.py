@@ -15,7 +15,7 @@ damping Δω (pu). The plant receives ΔmB = y_kpe2 + y_damping (pu) and ΔδE =
 - ``nonlinear``: the plant ODE and the controller states under ``scipy.integrate.solve_ivp`` (Radau, rtol 1e-10),
   integrated piecewise between scenario events; the algebraic loop is solved by Newton at every evaluation.
 
-Scenario parameters use the FMU names of ``cosim.scenarios.Case.fmu_parameters`` (``plant.pm_step_size``, ...).
+Scenario parameters use the FMU names of ``cosim.study.scenarios.Case.fmu_parameters`` (``plant.pm_step_size``, ...).
 """
 from __future__ import annotations
 
@@ -30,7 +30,7 @@ from scipy.linalg import expm
 from cosim.master.errors import CosimError
 from plant import PlantModel, PlantParams, Scenario, linearise, operating_point
 
-from fmus.wiring import ACTUATED, LOAD_CODES, MEASUREMENT, PLANT_INPUTS, SLOTS  # noqa: E402
+from fmus.wiring import ACTUATED, CUSTOM_LOAD, LOAD_CODES, MEASUREMENT, PLANT_INPUTS, SLOTS  # noqa: E402
 
 LOAD_NAMES = tuple(sorted(LOAD_CODES, key=LOAD_CODES.get))   # index = the plant FMU's load code
 ACTUATOR = {slot: PLANT_INPUTS.index(ACTUATED[slot]) for slot in SLOTS}   # index into u = [mE, δE, mB, δB]
@@ -82,7 +82,7 @@ def plant_setup(parameters: Mapping, plant_params: PlantParams | None = None):
     code = int(parameters.get("plant.load", 0))
     if code in (0, 1, 2):
         op = operating_point(p, load=LOAD_NAMES[code])
-    elif code == 3:
+    elif code == CUSTOM_LOAD:
         op = operating_point(p, P=parameters.get("plant.P"), Q=parameters.get("plant.Q"),
                              Vt=parameters.get("plant.Vt0"))
     else:

@@ -152,7 +152,7 @@ def paper_window(case) -> tuple[float, float] | None:
 
 
 def case_title(case) -> str:
-    """Title for a :class:`cosim.scenarios.Case`: its paper figure and description."""
+    """Title for a :class:`cosim.study.scenarios.Case`: its paper figure and description."""
     figure = f"{case.figure}: " if getattr(case, "figure", "") else ""
     return f"{figure}{case.title}"
 

@@ -2,7 +2,7 @@
 
 Nothing here runs a simulation: :func:`write_report` takes :class:`ReportInputs` (the runs' arrays and summaries,
 the loop-at-a-time runs, the paper-vs-ours rows, timings) and writes Markdown tables and figures. The
-orchestration that produces the inputs is ``cosim/commands/report.py``.
+orchestration that produces the inputs is ``cosim/cli/report.py``.
 
 Sections: paper vs ours (printed values and findings), the figures (Figs. 13-17 layout), performance indices,
 peaks against the paper's figure axes, loop at a time, accuracy against the monolithic reference, timing, and the
@@ -194,7 +194,7 @@ def paper_axes_rows(runs: Sequence[RunRecord]) -> tuple[list[str], list[list]]:
     """Header and rows: per paper figure and signal, the paper's y-axis range beside each set's min … max.
 
     Our extremes are taken over the paper's plotted window after the disturbance. The ranges are read from the
-    extracted figures' tick labels (:attr:`cosim.scenarios.Case.paper`): a response inside the range is
+    extracted figures' tick labels (:attr:`cosim.study.scenarios.Case.paper`): a response inside the range is
     consistent with the paper's curves, one marked *outside* is not.
     """
     labels = list(dict.fromkeys(r.set_label for r in runs))

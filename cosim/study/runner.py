@@ -3,14 +3,13 @@
 This is command-level code (it may build FMUs and call the monolithic reference); the master's own modules
 (``structure``, ``execution``, ``algorithms``, ``observers``) stay free of ``plant/`` and ``controllers/``.
 
-A case (``cosim.scenarios.Case``) with a slot filling (``cosim.setspec.SetSpec``) becomes one SSP file whose
+A case (``cosim.study.scenarios.Case``) with a slot filling (``cosim.study.setspec.SetSpec``) becomes one SSP file whose
 parameter bindings carry the whole scenario, so the run can be replayed from that file by any SSP tool. The
-:class:`CosimRunner` keeps one :class:`~cosim.execution.Execution` per slot filling and resets it between cases
+:class:`CosimRunner` keeps one :class:`~cosim.master.execution.Execution` per slot filling and resets it between cases
 (FMUs loaded once).
 
-Loop independence: :func:`slot_inputs` lists what every controller instance reads, and :func:`check_local_inputs`
-refuses a structure in which a controller sees anything but its own local measurement (its reference is a
-parameter of its own FMU).
+Loop independence: :func:`check_local_inputs` refuses a structure in which a controller sees anything but its
+own local measurement (its reference is a parameter of its own FMU).
 """
 from __future__ import annotations
 
@@ -98,15 +97,6 @@ def write_case_ssp(path: Path, case: Case, spec: SetSpec, fmu_dir: Path, step: f
     scenario = SspScenario(parameters=by_instance, stop_time=case.stop_time, step_size=step, name=case.label)
     path.parent.mkdir(parents=True, exist_ok=True)
     return write_ssp(path, slot_fmus(spec), fmu_dir, scenario)
-
-
-def slot_inputs(system) -> dict[str, list[str]]:
-    """Controller instance -> the qualified outputs its inputs are connected to."""
-    out: dict[str, list[str]] = {name: [] for name in system.component_names if name != "plant"}
-    for c in system.connections:
-        if c.end_element in out:
-            out[c.end_element].append(f"{c.start_element}.{c.start_connector} -> {c.end_element}.{c.end_connector}")
-    return out
 
 
 def check_local_inputs(system) -> dict[str, str]:

@@ -20,7 +20,7 @@ from cosim.master.errors import CosimError
 from fmus.wiring import SLOTS  # noqa: F401 - the controller slots (FMU instance names), in wiring order
 
 SETS = ("published", "pi", "mu")
-"""Controller sets (docs/interface.md)."""
+"""Controller sets (docs/contracts.md)."""
 
 OFF = "off"
 _NO_BASE = object()

@@ -16,7 +16,7 @@ Several builds in one worker: the builder gives the Python modules inside each F
 a worker that ran one build of the FMUs runs a rebuilt one with its own code (pythonfmu resolves slave classes
 through ``sys.modules``); a long-lived cluster needs no restart between sweeps.
 
-Reuse: each worker keeps one :class:`cosim.execution.Execution` per set (its FMU instances loaded once) and
+Reuse: each worker keeps one :class:`cosim.master.execution.Execution` per set (its FMU instances loaded once) and
 starts every point with the master's reset (``fmi2Reset``), never by loading the FMUs again. After a failed
 point the set's execution is closed and loaded afresh for the next one, so a broken instance cannot poison the
 points after it.
@@ -136,7 +136,7 @@ def prepare_bundle(settings, sets, ssp_files: Mapping[str, str | Path]) -> FmuBu
 
 
 class CosimEvaluator:
-    """Runs points through the master with one cached :class:`~cosim.execution.Execution` per set."""
+    """Runs points through the master with one cached :class:`~cosim.master.execution.Execution` per set."""
 
     def __init__(self, settings, bundle: FmuBundle | None):
         check_available(settings)

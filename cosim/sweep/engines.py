@@ -4,13 +4,13 @@
 use and kept for the life of the process, so a Dask worker sets up its engine once and reuses it for every point
 it is given:
 
-* ``monolithic`` -- :func:`cosim.monolithic.simulate`, the reference solve without FMUs (quick screens; the only
+* ``monolithic`` -- :func:`cosim.study.monolithic.simulate`, the reference solve without FMUs (quick screens; the only
   part of the sweep that imports the physics and the controllers, lazily, through that module).
 * ``cosim`` -- the co-simulation master over the FMUs of each set (:mod:`cosim.sweep.cosim_engine`): instances
   are loaded once per worker and reset between points, never reloaded.
 
 An evaluator has one method, ``run(set_label, parameters, scales, stop) -> (time, signals)`` with ``time`` in s
-and ``signals`` keyed ``plant.dPe2``, ``plant.dVdc``, ``plant.dw`` (pu), as :func:`cosim.metrics.summarize` reads.
+and ``signals`` keyed ``plant.dPe2``, ``plant.dVdc``, ``plant.dw`` (pu), as :func:`cosim.study.metrics.summarize` reads.
 """
 from __future__ import annotations
 

@@ -17,6 +17,7 @@ from dataclasses import dataclass, replace
 
 from cosim.master.errors import CosimError
 from cosim.master.master import DEFAULT_STEP
+from fmus.wiring import CUSTOM_LOAD
 from cosim.study.metrics import SUMMARY_KEYS, summarize
 from cosim.study.scenarios import MODELS, SCENARIO_NAMES, Case, get_scenario
 from cosim.study.setspec import parse_set_spec
@@ -112,7 +113,7 @@ class Task:
 def parameters(case: Case, point: Point) -> dict:
     """FMU parameters of one run: the case's scenario at the point's custom loading (``plant.load`` = 3)."""
     params = case.fmu_parameters()
-    params.update({"plant.load": 3, "plant.P": float(point.P), "plant.Q": float(point.Q),
+    params.update({"plant.load": CUSTOM_LOAD, "plant.P": float(point.P), "plant.Q": float(point.Q),
                    "plant.Vt0": float(point.Vt)})
     return params
 
