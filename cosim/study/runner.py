@@ -173,10 +173,7 @@ class CosimRunner:
 
     def run(self, case: Case, spec: SetSpec, ssp_path: Path | None = None) -> CaseRun:
         """Co-simulate ``case`` with slot filling ``spec``; writes the case's SSP file first."""
-        import time as _time
-
         from cosim.master.algorithms import make_algorithm
-        from cosim.master.observers import TimeSeriesRecorder
 
         missing = [s for s in spec.sets_used if s not in self._built]
         if missing and not self._all_built:
@@ -187,27 +184,17 @@ class CosimRunner:
             write_case_ssp(ssp, case, spec, self.fmu_dir, self.step)
         ex = self._execution(case, spec, ssp)
         columns = list(PLANT_SIGNALS) + [f"{s}.y" for s in spec.active_slots]
-        recorder = TimeSeriesRecorder(columns)
         steps = {slot: h for slot, h in self.steps.items() if slot in spec.active_slots}
-        started = _time.perf_counter()
-        error = None
         try:
-            ex.run(make_algorithm(self.algorithm), step=self.step, stop=case.stop_time,
-                   parameters=case_parameters(case, spec), steps=steps, observers=[recorder])
-        except CosimError as exc:
-            error = exc
+            return run_recorded(ex, make_algorithm(self.algorithm), columns, step=self.step, stop=case.stop_time,
+                                parameters=case_parameters(case, spec), steps=steps, ssp=ssp)
+        except RunFailed:
             self._executions.pop(spec, None)
             try:
                 ex.close()
             except Exception:  # noqa: BLE001 - the run already failed; its error is the one to report
                 pass
-        wall = _time.perf_counter() - started
-        series = recorder.series()
-        signals = {c: series[c] for c in columns}
-        run = CaseRun(series.time, signals, ssp, wall, series.complete, None if error is None else str(error))
-        if error is not None:
-            raise RunFailed(str(error), run, error)
-        return run
+            raise
 
     def close(self) -> None:
         for ex in self._executions.values():
@@ -222,6 +209,34 @@ class RunFailed(CosimError):
         facts = {k: getattr(cause, k, None) for k in ("file", "component", "variable", "fmi_function", "status",
                                                       "time")}
         super().__init__(message, partial=partial, **facts)
+
+
+def run_recorded(execution, algorithm, columns, *, step: float, stop: float, start: float = 0.0,
+                 parameters: Mapping[str, object] | None = None, steps: Mapping[str, float] | None = None,
+                 observers=(), ssp: Path | str | None = None) -> CaseRun:
+    """The study's one way of running an :class:`~cosim.master.execution.Execution` (the case runner, ``run_ssp``
+    and the sweep's points): record ``columns`` (``instance.variable``) at every macro step (s: ``step``,
+    ``stop``, ``start``), with ``parameters`` over the SSP's and further ``observers``; returns a
+    :class:`CaseRun`. A :class:`CosimError` becomes :class:`RunFailed`, carrying the record up to the failure
+    and the error's facts; anything else (Ctrl-C) passes through untouched."""
+    import time as _time
+
+    from cosim.master.observers import TimeSeriesRecorder
+
+    recorder = TimeSeriesRecorder(columns)
+    started = _time.perf_counter()
+    error = None
+    try:
+        execution.run(algorithm, step=step, stop=stop, start=start, steps=steps, parameters=parameters,
+                      observers=[recorder, *observers])
+    except CosimError as exc:
+        error = exc
+    series = recorder.series()
+    run = CaseRun(series.time, {c: series[c] for c in columns}, Path(ssp or execution.system.file),
+                  _time.perf_counter() - started, series.complete, None if error is None else str(error))
+    if error is not None:
+        raise RunFailed(str(error), run, error)
+    return run
 
 
 def ssp_outputs(system) -> list[str]:
@@ -239,11 +254,8 @@ def run_ssp(path: Path | str, algorithm: str = DEFAULT_ALGORITHM, step: float | 
     time. Raises a one-line :class:`CosimError` for a file that cannot run, :class:`RunFailed` (with the samples
     up to the failure) for a run that stops early.
     """
-    import time as _time
-
     from cosim.master.algorithms import make_algorithm
     from cosim.master.execution import Execution
-    from cosim.master.observers import TimeSeriesRecorder
     from cosim.master.ssp import read_system
 
     chosen = make_algorithm(algorithm)
@@ -253,21 +265,9 @@ def run_ssp(path: Path | str, algorithm: str = DEFAULT_ALGORITHM, step: float | 
     if stop is None:
         raise CosimError(f"{system.file}: the file gives no stop time (DefaultExperiment stopTime); pass --stop")
     columns = ssp_outputs(system)
-    recorder = TimeSeriesRecorder(columns)
-    started = _time.perf_counter()
-    error = None
     with Execution(system, observe=columns) as ex:
-        try:
-            ex.run(chosen, step=step, stop=stop, start=system.structure.start_time or 0.0, steps=steps,
-                   observers=[recorder])
-        except CosimError as exc:
-            error = exc
-    series = recorder.series()
-    run = CaseRun(series.time, {c: series[c] for c in columns}, Path(path), _time.perf_counter() - started,
-                  series.complete, None if error is None else str(error))
-    if error is not None:
-        raise RunFailed(str(error), run, error)
-    return run
+        return run_recorded(ex, chosen, columns, step=step, stop=stop, start=system.structure.start_time or 0.0,
+                            steps=steps, ssp=path)
 
 
 def case_engine(fmu_dir: Path | str = DEFAULT_FMU_DIR, step: float = DEFAULT_STEP, **settings) -> tuple:

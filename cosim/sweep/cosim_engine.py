@@ -178,7 +178,8 @@ class CosimEvaluator:
 
     def _run(self, set_label: str, parameters: Mapping, scales: Mapping[str, float], stop: float):
         from cosim.master.algorithms import make_algorithm
-        from cosim.master.observers import TimeSeriesRecorder, WallClockLimit
+        from cosim.master.observers import WallClockLimit
+        from cosim.study.runner import run_recorded
 
         execution, nominal = self._execution(set_label)
         params = dict(parameters)
@@ -188,21 +189,19 @@ class CosimEvaluator:
             if name not in nominal:
                 raise CosimError(f"the plant FMU has no Real parameter '{name}' to spread")
             params[f"plant.{name}"] = nominal[name] * float(scale)
-        recorder = TimeSeriesRecorder(OBSERVED)
-        observers = [recorder]
+        observers = []
         if self.settings.point_timeout is not None:
             observers.append(WallClockLimit(self.settings.point_timeout))
-        try:
-            execution.run(make_algorithm(self.algorithm), step=self.settings.step, stop=stop, parameters=params,
-                          observers=observers)
+        try:   # the study's one case runner (cosim.study.runner.run_recorded)
+            run = run_recorded(execution, make_algorithm(self.algorithm), OBSERVED, step=self.settings.step,
+                               stop=stop, parameters=params, observers=observers)
         except BaseException:
             self._drop(set_label)
             raise
         self.runs += 1
         self.handles.setdefault(set_label, set()).add(
             tuple(sim.c.value for sim in execution.simulators.values()))
-        series = recorder.series()
-        return series.time, {name: series[name] for name in OBSERVED}
+        return run.time, run.signals
 
     def stats(self) -> dict:
         """Loads, runs, and per set how many distinct instance-handle tuples served its runs (1 = reused)."""
