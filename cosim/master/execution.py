@@ -179,7 +179,8 @@ class Simulator:
             return
         if self.state == "fatal":
             raise CosimError(f"{self.system.file}: {self.label}: cannot be reset: the FMU reported a fatal error "
-                             f"earlier; start a new execution")
+                             f"earlier; start a new execution", file=self.system.file, component=self.name,
+                             fmi_function="fmi2Reset", status="fatal")
         try:
             if self.before_instantiate is not None:  # some FMUs instantiate anew inside fmi2Reset (pythonfmu)
                 self.before_instantiate(self.interface, Path(self.fmu.unzipDirectory))
