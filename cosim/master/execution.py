@@ -33,9 +33,6 @@ from cosim.master.structure import System, coerce_value
 STATUS = ("OK", "warning", "discard", "error", "fatal", "pending")
 _ERROR = 1  # statuses above fmi2Warning are failures
 
-_extracted: dict[tuple[str, int, int], Path] = {}
-
-
 def _cache_root() -> Path:
     base = os.environ.get("UPFC_COSIM_CACHE") or os.path.join(tempfile.gettempdir(), f"upfc-cosim-{os.getuid()}")
     return Path(base) / "fmus"
@@ -52,10 +49,6 @@ def _unzip(fmu_path: Path) -> Path:
 
     from fmpy import extract
 
-    st = fmu_path.stat()
-    key = (str(fmu_path.resolve()), st.st_size, st.st_mtime_ns)
-    if key in _extracted:
-        return _extracted[key]
     digest = hashlib.sha256(fmu_path.read_bytes()).hexdigest()[:20]
     target = _cache_root() / f"{fmu_path.stem}-{digest}"
     if not (target / "modelDescription.xml").is_file():
@@ -70,7 +63,6 @@ def _unzip(fmu_path: Path) -> Path:
         except Exception as exc:
             shutil.rmtree(tmp, True)
             raise CosimError(f"{fmu_path}: cannot extract FMU: {' '.join(str(exc).split())}") from None
-    _extracted[key] = target
     return target
 
 
