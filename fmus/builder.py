@@ -22,7 +22,7 @@ import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from cosim.outputs import atomic_file, write_text
+from cosim.master.outputs import atomic_file, write_text
 
 from . import components as comp
 from .ssp import DEFAULT_SCENARIO, SspScenario, system_structure, write_ssp

@@ -19,9 +19,8 @@ from pathlib import Path
 from xml.etree.ElementTree import Element, SubElement, tostring
 from xml.dom.minidom import parseString
 
-from cosim.scenarios import EVENT_TIME, STOP_TIME
-
 from .components import set_fmu_names
+from .wiring import CONNECTIONS, EVENT_TIME, STOP_TIME  # noqa: F401 - the closed loop's connections (fmus/wiring.py), re-exported
 
 NS = {
     "ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
@@ -29,16 +28,6 @@ NS = {
     "ssv": "http://ssp-standard.org/SSP1/SystemStructureParameterValues",
     "osp": "http://opensimulationplatform.com/SSP/OSPAnnotations",
 }
-
-#: Connections of the closed loop: (start element, start connector, end element, end connector).
-CONNECTIONS = (
-    ("plant", "dPe2", "kpe2", "u"),
-    ("kpe2", "y", "plant", "dmB_kpe2"),
-    ("plant", "dVdc", "kvdc", "u"),
-    ("kvdc", "y", "plant", "ddeltaE"),
-    ("plant", "dw", "damping", "u"),
-    ("damping", "y", "plant", "dmB_damping"),
-)
 
 _BASE_EXPONENTS = ("kg", "m", "s", "A", "K", "mol", "cd", "rad")
 
@@ -217,7 +206,7 @@ def write_ssp(path: Path | str, set_name: str | dict, fmu_dir: Path | str,
               scenario: SspScenario = DEFAULT_SCENARIO) -> Path:
     """Write ``path`` (a .ssp archive) with the SystemStructure.ssd of a set (or of a slot filling, see
     :func:`system_structure`), its connector units read from the FMUs in ``fmu_dir``, and those FMUs."""
-    from cosim.outputs import atomic_file
+    from cosim.master.outputs import atomic_file
 
     path, fmu_dir = Path(path), Path(fmu_dir)
     slot_fmus = set_fmu_names(set_name) if isinstance(set_name, str) else dict(set_name)

@@ -6,8 +6,8 @@ import pytest
 
 from controllers.definitions import available_sets
 from cosim.master import DEFAULT_ALGORITHM, DEFAULT_STEP, Master
-from cosim.metrics import stability
-from cosim.scenarios import LOAD_CODES
+from cosim.study.metrics import stability
+from cosim.study.scenarios import LOAD_CODES
 
 SIGNALS = ("plant.dPe2", "plant.dVdc", "plant.dw")
 
@@ -15,7 +15,7 @@ SIGNALS = ("plant.dPe2", "plant.dVdc", "plant.dw")
 def test_default_algorithm_is_gauss_seidel_at_1_ms():
     """Its stability for every set at every loading on the Pe2 step is asserted, with the disturbance's effect, in
     test_study.py::test_every_case_runs_for_every_set (the same nine runs; not repeated here)."""
-    from cosim import runner
+    from cosim.study import runner
 
     assert (DEFAULT_ALGORITHM, DEFAULT_STEP) == ("gauss-seidel", 1e-3) == (runner.DEFAULT_ALGORITHM, 1e-3)
 

@@ -180,12 +180,12 @@ def test_a_signal_during_a_run_ends_it_at_a_step_boundary_with_its_time(built_fm
     """SIGINT sent to this process at step 100 of a pi-set run (its handler the Interrupt, as the CLI installs it):
     the run ends with Interrupted, not a CosimError from an FMU that caught a KeyboardInterrupt; its time is the
     last complete step, which is where the recorder's samples end."""
-    from cosim.algorithms import make_algorithm
-    from cosim.errors import Interrupted
-    from cosim.execution import Execution
-    from cosim.interrupts import Interrupt, install
-    from cosim.observers import Observer, TimeSeriesRecorder
-    from cosim.ssp import read_system
+    from cosim.master.algorithms import make_algorithm
+    from cosim.master.errors import Interrupted
+    from cosim.master.execution import Execution
+    from cosim.master.interrupts import Interrupt, install
+    from cosim.master.observers import Observer, TimeSeriesRecorder
+    from cosim.master.ssp import read_system
 
     class SignalAt(Observer):
         def step_complete(self, n):

@@ -1,17 +1,17 @@
 """Accuracy of the master against the monolithic reference (issue 5, acceptance 1).
 
 The pi set on the plant FMU (linear, then nonlinear) co-simulated with each algorithm is compared with the
-monolithic reference (``cosim.monolithic``, no FMUs) at the same instants t_n; errors are fractions of the 0.1 pu
-Pe2-reference step (``cosim.accuracy``). The full table over macro steps is ``benchmarks/accuracy_table.py``.
+monolithic reference (``cosim.study.monolithic``, no FMUs) at the same instants t_n; errors are fractions of the 0.1 pu
+Pe2-reference step (``cosim.study.accuracy``). The full table over macro steps is ``benchmarks/accuracy_table.py``.
 """
 import numpy as np
 import pytest
 
-from cosim.accuracy import trajectory_error
-from cosim.commands.report import monolithic_run_case
-from cosim.runner import CosimRunner
-from cosim.scenarios import cases
-from cosim.setspec import SetSpec
+from cosim.study.accuracy import trajectory_error
+from cosim.study.runner import monolithic_run_case
+from cosim.study.runner import CosimRunner
+from cosim.study.scenarios import cases
+from cosim.study.setspec import SetSpec
 
 ALGORITHMS = ("jacobi", "gauss-seidel", "iterative")
 PI = SetSpec.uniform("pi")

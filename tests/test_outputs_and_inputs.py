@@ -14,7 +14,7 @@ from pathlib import Path
 
 import pytest
 
-from cosim.outputs import atomic_file, staged_folder
+from cosim.master.outputs import atomic_file, staged_folder
 
 UPFC = str(Path(sys.executable).with_name("upfc-cosim"))
 ROOT = Path(__file__).resolve().parents[1]
@@ -238,7 +238,7 @@ def test_temporaries_of_a_killed_process_are_removed_by_the_next_write(tmp_path)
 
 
 def test_an_interrupt_between_the_two_renames_of_a_swap_puts_the_old_run_back(tmp_path, monkeypatch):
-    import cosim.outputs as outputs
+    import cosim.master.outputs as outputs
 
     out = tmp_path / "latest"
     with staged_folder(out) as stage:

@@ -5,8 +5,8 @@ import pathlib
 import pytest
 from numerics import EPS
 
-from cosim import scenarios
-from cosim.errors import CosimError
+from cosim.study import scenarios
+from cosim.master.errors import CosimError
 
 
 def test_catalogue_holds_the_papers_cases():
@@ -57,8 +57,8 @@ def test_fmu_parameters_follow_the_contract(built_fmus):
     loading code from docs/contracts.md); checked against the built FMUs, not a copy of the dict."""
     from fmpy import read_model_description
 
-    from cosim.runner import slot_fmus
-    from cosim.setspec import SetSpec
+    from cosim.study.runner import slot_fmus
+    from cosim.study.setspec import SetSpec
 
     declared = {inst: {v.name: v for v in read_model_description(str(built_fmus / f"{fmu}.fmu")).modelVariables}
                 for inst, fmu in slot_fmus(SetSpec.uniform("pi")).items()}

@@ -20,8 +20,8 @@ from xml.etree.ElementTree import fromstring
 import numpy as np
 import pytest
 
-from cosim.observers import read_csv
-from cosim.scenarios import get_case
+from cosim.master.observers import read_csv
+from cosim.study.scenarios import get_case
 from fmus.validation import ENGINES_RTOL
 
 UPFC_COSIM = str(Path(sys.executable).parent / "upfc-cosim")
@@ -204,7 +204,7 @@ def _add_entries(cache: Path, n: int, size: int, env: dict, first: int = 0) -> N
         archive = _archive_dir(cache) / f"a{i}.ssp"
         with zipfile.ZipFile(archive, "w") as zf:
             zf.writestr("data.bin", np.random.default_rng(i).bytes(size))
-        code = ("import sys; from pathlib import Path; from cosim import cache; from cosim.ssp import _unpack; "
+        code = ("import sys; from pathlib import Path; from cosim.master import cache; from cosim.master.ssp import _unpack; "
                 "print(cache.entry('ssp', Path(sys.argv[1]), _unpack))")
         done = subprocess.run([sys.executable, "-c", code, str(archive)], env=env, capture_output=True, text=True)
         assert done.returncode == 0, done.stderr

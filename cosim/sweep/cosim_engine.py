@@ -16,7 +16,7 @@ Several builds in one worker: the builder gives the Python modules inside each F
 a worker that ran one build of the FMUs runs a rebuilt one with its own code (pythonfmu resolves slave classes
 through ``sys.modules``); a long-lived cluster needs no restart between sweeps.
 
-Reuse: each worker keeps one :class:`cosim.execution.Execution` per set (its FMU instances loaded once) and
+Reuse: each worker keeps one :class:`cosim.master.execution.Execution` per set (its FMU instances loaded once) and
 starts every point with the master's reset (``fmi2Reset``), never by loading the FMUs again. After a failed
 point the set's execution is closed and loaded afresh for the next one, so a broken instance cannot poison the
 points after it.
@@ -35,42 +35,40 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Mapping
 
-from cosim.errors import CosimError
+from cosim.master.errors import CosimError
 
 OBSERVED = ("plant.dPe2", "plant.dVdc", "plant.dw")
 """Plant outputs recorded on every macro step (pu): what the indices of summary.json read."""
 
-FALLBACK_ALGORITHM = "gauss-seidel"
-"""Used when the master names no default algorithm."""
 
 _ROOT_ENV = "UPFC_COSIM_SWEEP_DIR"
 
 def default_algorithm() -> str:
-    """The master's default co-simulation algorithm (``cosim.algorithms.DEFAULT_ALGORITHM`` when it has one)."""
-    from cosim import algorithms
+    """The master's default co-simulation algorithm (:data:`cosim.master.DEFAULT_ALGORITHM`)."""
+    from cosim.master.master import DEFAULT_ALGORITHM
 
-    return getattr(algorithms, "DEFAULT_ALGORITHM", FALLBACK_ALGORITHM)
+    return DEFAULT_ALGORITHM
 
 
 def check_available(settings) -> None:
     """Raise a one-line CosimError if the co-simulation master is not importable here."""
     try:
-        import cosim.algorithms  # noqa: F401
-        import cosim.execution  # noqa: F401
-        import cosim.observers  # noqa: F401
-        import cosim.ssp  # noqa: F401
+        import cosim.master.algorithms  # noqa: F401
+        import cosim.master.execution  # noqa: F401
+        import cosim.master.observers  # noqa: F401
+        import cosim.master.ssp  # noqa: F401
     except ImportError as exc:
         raise CosimError(f"--engine cosim needs the co-simulation master ({exc}); use --engine monolithic") \
             from None
     if settings.algorithm is not None:
-        from cosim.algorithms import make_algorithm
+        from cosim.master.algorithms import make_algorithm
 
         make_algorithm(settings.algorithm)      # an unknown name is a one-line error now, not one per point
 
 
 def check_sets(sets) -> None:
     """The cosim engine runs whole controller sets (one SSP file each), not per-slot overrides."""
-    from cosim.setspec import SETS
+    from cosim.study.setspec import SETS
 
     odd = [s for s in sets if s not in SETS]
     if odd:
@@ -130,7 +128,7 @@ def prepare_bundle(settings, sets, ssp_files: Mapping[str, str | Path]) -> FmuBu
     missing = [s for s in sets if s not in ssp_files]
     if missing:
         raise CosimError(f"no SSP file for set(s) {', '.join(missing)}")
-    from cosim.ssp import read_system
+    from cosim.master.ssp import read_system
 
     for s in sets:
         read_system(ssp_files[s])                      # a broken file fails here once, not on every point
@@ -138,7 +136,7 @@ def prepare_bundle(settings, sets, ssp_files: Mapping[str, str | Path]) -> FmuBu
 
 
 class CosimEvaluator:
-    """Runs points through the master with one cached :class:`~cosim.execution.Execution` per set."""
+    """Runs points through the master with one cached :class:`~cosim.master.execution.Execution` per set."""
 
     def __init__(self, settings, bundle: FmuBundle | None):
         check_available(settings)
@@ -156,8 +154,8 @@ class CosimEvaluator:
     def _execution(self, set_label: str):
         entry = self._executions.get(set_label)
         if entry is None:
-            from cosim.execution import Execution
-            from cosim.ssp import read_system
+            from cosim.master.execution import Execution
+            from cosim.master.ssp import read_system
 
             path = self.paths.get(set_label)
             if path is None:
@@ -179,8 +177,9 @@ class CosimEvaluator:
             return self._run(set_label, parameters, scales, stop, interrupt)
 
     def _run(self, set_label: str, parameters: Mapping, scales: Mapping[str, float], stop: float, interrupt):
-        from cosim.algorithms import make_algorithm
-        from cosim.observers import TimeSeriesRecorder, WallClockLimit
+        from cosim.master.algorithms import make_algorithm
+        from cosim.master.observers import WallClockLimit
+        from cosim.study.runner import run_recorded
 
         execution, nominal = self._execution(set_label)
         params = dict(parameters)
@@ -190,21 +189,19 @@ class CosimEvaluator:
             if name not in nominal:
                 raise CosimError(f"the plant FMU has no Real parameter '{name}' to spread")
             params[f"plant.{name}"] = nominal[name] * float(scale)
-        recorder = TimeSeriesRecorder(OBSERVED)
-        observers = [recorder]
+        observers = []
         if self.settings.point_timeout is not None:
             observers.append(WallClockLimit(self.settings.point_timeout))
-        try:
-            execution.run(make_algorithm(self.algorithm), step=self.settings.step, stop=stop, parameters=params,
-                          observers=observers, interrupt=interrupt)
+        try:   # the study's one case runner (cosim.study.runner.run_recorded)
+            run = run_recorded(execution, make_algorithm(self.algorithm), OBSERVED, step=self.settings.step,
+                               stop=stop, parameters=params, observers=observers, interrupt=interrupt)
         except BaseException:
             self._drop(set_label)
             raise
         self.runs += 1
         self.handles.setdefault(set_label, set()).add(
             tuple(sim.c.value for sim in execution.simulators.values()))
-        series = recorder.series()
-        return series.time, {name: series[name] for name in OBSERVED}
+        return run.time, run.signals
 
     def stats(self) -> dict:
         """Loads, runs, and per set how many distinct instance-handle tuples served its runs (1 = reused)."""

@@ -4,15 +4,15 @@
 use and kept for the life of the process, so a Dask worker sets up its engine once and reuses it for every point
 it is given:
 
-* ``monolithic`` -- :func:`cosim.monolithic.simulate`, the reference solve without FMUs (quick screens; the only
+* ``monolithic`` -- :func:`cosim.study.monolithic.simulate`, the reference solve without FMUs (quick screens; the only
   part of the sweep that imports the physics and the controllers, lazily, through that module).
 * ``cosim`` -- the co-simulation master over the FMUs of each set (:mod:`cosim.sweep.cosim_engine`): instances
   are loaded once per worker and reset between points, never reloaded.
 
 An evaluator has one method, ``run(set_label, parameters, scales, stop, interrupt=None) -> (time, signals)`` with
 ``time`` in s and ``signals`` keyed ``plant.dPe2``, ``plant.dVdc``, ``plant.dw`` (pu), as
-:func:`cosim.metrics.summarize` reads; ``interrupt`` (:class:`cosim.interrupts.Interrupt`) is checked at the
-co-simulation's step boundaries (the monolithic solve has none: a stop request waits for its end).
+:func:`cosim.study.metrics.summarize` reads; ``interrupt`` (:class:`cosim.master.interrupts.Interrupt`) is checked
+at the co-simulation's step boundaries (the monolithic solve has none: a stop request waits for its end).
 """
 from __future__ import annotations
 
@@ -69,7 +69,7 @@ class MonolithicEvaluator:
         slots = self._slots.get(set_label)
         if slots is None:
             from controllers.definitions import controller_set
-            from cosim.setspec import parse_set_spec
+            from cosim.study.setspec import parse_set_spec
 
             spec = parse_set_spec(set_label)
             slots = {slot: (controller_set(src)[slot] if src else None) for slot, src in spec.sources().items()}
@@ -85,7 +85,7 @@ class MonolithicEvaluator:
         return self._nominal.with_options(**changed) if changed else self._nominal
 
     def run(self, set_label: str, parameters: Mapping, scales: Mapping[str, float], stop: float, interrupt=None):
-        from cosim.monolithic import simulate
+        from cosim.study.monolithic import simulate
 
         traj = simulate(self.slots(set_label), parameters, stop, self.settings.step, self.settings.model,
                         plant_params=self.plant_params(scales))

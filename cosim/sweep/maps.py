@@ -19,7 +19,7 @@ from collections import defaultdict
 from pathlib import Path
 from typing import Iterable, Sequence
 
-from cosim.outputs import atomic_file
+from cosim.master.outputs import atomic_file
 
 
 MAP_ROWS = (
@@ -76,11 +76,9 @@ def _scale(values, how):
 def robustness_maps(rows: Sequence[dict], out_stem: str | Path, sets: Sequence[str] | None = None,
                     scenarios: Sequence[str] | None = None) -> list[Path]:
     """Write ``<out_stem>-maps-<scenario>.png`` for every scenario in ``rows``; returns the paths."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
     import numpy as np
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
 
     out_stem = Path(out_stem)
     groups = _groups(rows)
@@ -91,8 +89,10 @@ def robustness_maps(rows: Sequence[dict], out_stem: str | Path, sets: Sequence[s
         present = [s for s in sets if groups.get((scenario, s))]
         if not present:
             continue
-        fig, axes = plt.subplots(len(MAP_ROWS), len(present), figsize=(3.6 * len(present) + 1.2, 8.4),
-                                 squeeze=False, sharex=True, sharey=True, constrained_layout=True)
+        # matplotlib's object API on its own Agg canvas: no pyplot, no process-wide backend switch
+        fig = Figure(figsize=(3.6 * len(present) + 1.2, 8.4), constrained_layout=True)
+        FigureCanvasAgg(fig)
+        axes = fig.subplots(len(MAP_ROWS), len(present), squeeze=False, sharex=True, sharey=True)
         for i, (column, title, how) in enumerate(MAP_ROWS):
             for j, s in enumerate(present):
                 ax = axes[i][j]
@@ -136,7 +136,6 @@ def robustness_maps(rows: Sequence[dict], out_stem: str | Path, sets: Sequence[s
         path = out_stem.with_name(f"{out_stem.name}-maps-{scenario}.png")
         with atomic_file(path) as tmp:
             fig.savefig(tmp, dpi=110)
-        plt.close(fig)
         written.append(path)
     return written
 

@@ -13,10 +13,10 @@ Every row is written the moment it arrives. A worker that dies takes only its cu
 that task elsewhere (a LocalCluster restarts the dead worker). A task that kills its worker again and again
 (Dask's ``allowed-failures``) becomes a ``lost`` row, which a rerun retries.
 
-Ctrl-C / SIGTERM (``interrupt``, a :class:`cosim.interrupts.Interrupt`): the serial loop stops the point at its
+Ctrl-C / SIGTERM (``interrupt``, a :class:`cosim.master.interrupts.Interrupt`): the serial loop stops the point at its
 next step; on Dask the client cancels what is left and tells its local workers (signal forwarded) to stop
 their points. Either way no row is stored for an unfinished point, every finished row is kept, and
-:class:`~cosim.errors.Interrupted` is raised; a rerun resumes.
+:class:`~cosim.master.errors.Interrupted` is raised; a rerun resumes.
 """
 from __future__ import annotations
 
@@ -27,8 +27,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable, Iterable, Sequence
 
-from cosim.errors import CosimError, Interrupted
-from cosim.interrupts import Interrupt, forward
+from cosim.master.errors import CosimError, Interrupted
+from cosim.master.interrupts import Interrupt, forward
 from cosim.sweep.grid import Point
 from cosim.sweep.progress import Progress
 from cosim.sweep.store import ResultStore
@@ -166,7 +166,7 @@ def connect(scheduler: str | None = None, workers: int | None = None):
     n = workers or default_workers()
     if n < 1:
         raise CosimError(f"--workers {n}: expected at least 1 (or --serial)")
-    from cosim.interrupts import ignoring_sigint
+    from cosim.master.interrupts import ignoring_sigint
     from cosim.sweep.worker_signals import InterruptOnSignal
 
     client = cluster = None

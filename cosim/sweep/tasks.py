@@ -15,10 +15,12 @@ import time
 import traceback
 from dataclasses import dataclass, replace
 
-from cosim.errors import CosimError
-from cosim.metrics import SUMMARY_KEYS, summarize
-from cosim.scenarios import MODELS, SCENARIO_NAMES, Case, get_scenario
-from cosim.setspec import parse_set_spec
+from cosim.master.errors import CosimError
+from cosim.master.master import DEFAULT_STEP
+from fmus.wiring import CUSTOM_LOAD
+from cosim.study.metrics import SUMMARY_KEYS, summarize
+from cosim.study.scenarios import MODELS, SCENARIO_NAMES, Case, get_scenario
+from cosim.study.setspec import parse_set_spec
 from cosim.sweep.grid import SPREAD_PARAMETERS, Point
 
 ENGINES = ("cosim", "monolithic")
@@ -39,7 +41,7 @@ class Settings:
 
     engine: str = "cosim"
     model: str = "nonlinear"
-    step: float = 1e-3
+    step: float = DEFAULT_STEP
     """Communication step of the co-simulation, or the monolithic engine's sample interval (s)."""
     stop: float | None = None
     """Stop time (s); ``None``: the scenario's own (16 s, 15 s after the disturbance)."""
@@ -111,7 +113,7 @@ class Task:
 def parameters(case: Case, point: Point) -> dict:
     """FMU parameters of one run: the case's scenario at the point's custom loading (``plant.load`` = 3)."""
     params = case.fmu_parameters()
-    params.update({"plant.load": 3, "plant.P": float(point.P), "plant.Q": float(point.Q),
+    params.update({"plant.load": CUSTOM_LOAD, "plant.P": float(point.P), "plant.Q": float(point.Q),
                    "plant.Vt0": float(point.Vt)})
     return params
 
@@ -137,8 +139,8 @@ def worker_name() -> str:
 def evaluate(task: Task, settings: Settings, bundle=None, interrupt=None) -> dict:
     """Compute one row (runs on a worker). ``bundle`` carries the FMUs for the cosim engine (see engines).
 
-    ``interrupt`` (:class:`cosim.interrupts.Interrupt`): a stop request ends the point at its next step with
-    :class:`~cosim.errors.Interrupted`, which is never a row (an unfinished point is not data).
+    ``interrupt`` (:class:`cosim.master.interrupts.Interrupt`): a stop request ends the point at its next step with
+    :class:`~cosim.master.errors.Interrupted`, which is never a row (an unfinished point is not data).
     """
     from cosim.sweep.engines import get_evaluator
 
@@ -175,10 +177,10 @@ def check_steady_state(point: Point) -> None:
 
 def evaluate_batch(tasks, settings: Settings, bundle=None) -> list[dict]:
     """:func:`evaluate` for several tasks in one go (one Dask task for many short rows), on a Dask worker: a
-    stop request of the worker (:func:`cosim.interrupts.install_in_worker`) ends the batch with the rows
+    stop request of the worker (:func:`cosim.master.interrupts.install_in_worker`) ends the batch with the rows
     finished so far, never with an exception (that would bring the worker down)."""
-    from cosim.errors import Interrupted
-    from cosim.interrupts import installed
+    from cosim.master.errors import Interrupted
+    from cosim.master.interrupts import installed
 
     interrupt = installed()
     rows = []

@@ -1,0 +1,93 @@
+"""``upfc-cosim`` command line: a thin shell over the libraries.
+
+Each subcommand lives in ``cosim/cli/<name>.py`` with ``add_arguments(parser)`` and ``run(args) -> int``;
+modules are imported only when their command runs, so ``upfc-cosim plant`` never loads FMPy or Dask.
+User mistakes (:class:`plant.errors.UserInputError`, :class:`cosim.master.errors.CosimError`) print one line on
+stderr and exit 2; nothing already computed is deleted. Ctrl-C and SIGTERM stop every command at its next step
+boundary (:mod:`cosim.master.interrupts`; commands get the process's :class:`~cosim.master.interrupts.Interrupt`
+as ``args.interrupt``) with one line, "interrupted at t = ... s" where a simulation time exists, and exit 130.
+"""
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+
+COMMANDS = {
+    "plant": "operating point, Heffron-Phillips constants, A/B/C/D and modes of the SMIB + UPFC plant",
+    "build": "write one FMU per component and one SSP file per controller set",
+    "validate": "validate every FMU and SSP file in a folder",
+    "run": "co-simulate a scenario (or solve it monolithically) and write results, summary and plots",
+    "design": "mu-synthesis (D-K iteration), reduction and mu-analysis of Kpe2 and Kvdc",
+    "report": "run every scenario for every set and write one report",
+    "sweep": "many co-simulations over the uncertainty region, on Dask",
+    "cache": "where the FMU/SSP unzip cache lives, its size, and 'cache clear' to empty it",
+}
+
+
+def _parser(only: str | None = None) -> argparse.ArgumentParser:
+    """The parser; with ``only`` the options of that command alone are loaded (its module's imports cost up to
+    2 s: python-control, scipy.signal), the other commands are listed without theirs."""
+    parser = argparse.ArgumentParser(prog="upfc-cosim", description=__doc__.splitlines()[0])
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    for name, help_text in COMMANDS.items():
+        p = sub.add_parser(name, help=help_text, description=help_text)
+        p.set_defaults(_module=name)
+        if only is None or name == only:
+            _command_module(name).add_arguments(p)
+    return parser
+
+
+def _command_module(name: str):
+    return importlib.import_module(f"cosim.cli.{name.replace('-', '_')}")
+
+
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run the command ``argv`` (default: this program's arguments); returns the exit code.
+
+    Called with ``argv`` (in-process, tests) the previous signal handlers are restored on return. Called as the
+    program, SIGINT and SIGTERM are ignored once the exit code is known: Python resets its own handlers to the
+    default while the interpreter shuts down, so a second Ctrl-C then would kill the process (exit -2) instead of
+    letting it exit 130.
+    """
+    as_program = argv is None
+    argv = sys.argv[1:] if argv is None else argv
+    first = next((a for a in argv if not a.startswith("-")), None)
+    parser = _parser(first if first in COMMANDS else None)
+    args = parser.parse_args(argv)
+    if not getattr(args, "command", None):
+        if argv:
+            parser.print_help()
+            return 2
+        args = _parser("run").parse_args(["run"])
+    from cosim.master.errors import CosimError, Interrupted
+    from cosim.master.interrupts import Interrupt, describe, ignore_signals, install
+
+    args.interrupt = Interrupt()
+    restore = install(args.interrupt)
+    try:
+        from plant.errors import UserInputError
+
+        try:
+            code = int(_command_module(args._module).run(args) or 0)
+            args.interrupt.check()  # a request that came in while nothing checked it (validate's libcosim runs)
+            return code
+        except (UserInputError, CosimError) as exc:
+            if args.interrupt.requested:  # the error is what the interrupt did to the work
+                raise Interrupted(signum=args.interrupt.signum) from None
+            print(f"upfc-cosim {args.command}: error: {exc}", file=sys.stderr)
+            return 2
+    except KeyboardInterrupt as exc:
+        message = describe(exc) if isinstance(exc, Interrupted) else "interrupted"
+        print(f"upfc-cosim {args.command}: {message}", file=sys.stderr, flush=True)
+        return 130
+    finally:
+        restore()
+        if as_program:
+            ignore_signals()
+
+
+if __name__ == "__main__":
+    sys.exit(main())

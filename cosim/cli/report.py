@@ -1,0 +1,81 @@
+"""`upfc-cosim report [--out DIR] [--set SPEC ...] [--quick] [--stop T]`: every scenario for every set, one report.
+
+Parses the options, picks the engine and calls :func:`cosim.study.report_runs.build_report`, which does the work.
+Engines: ``--engine cosim`` (default) co-simulates the FMUs through :func:`cosim.study.runner.case_engine` at
+``--step``, with the monolithic solution at the same step as the reference of the accuracy table.
+``--engine monolithic`` runs everything on the monolithic reference itself (no FMUs, no accuracy table).
+"""
+from __future__ import annotations
+
+import sys
+
+from cosim.study.report_runs import DEFAULT_SETS, QUICK_STOP, build_report, default_sets, plant_paper_rows, \
+    report_grid
+from cosim.study.runner import DEFAULT_FMU_DIR, DEFAULT_STEP, monolithic_run_case
+from cosim.study.setspec import parse_set_specs
+
+
+def add_arguments(parser) -> None:
+    parser.add_argument("--out", default="runs/report", metavar="DIR", help="folder for report.md and its PNGs")
+    parser.add_argument("--set", action="append", metavar="SPEC", dest="set",
+                        help=f"controller set or slot mix, repeatable (default: every available one of {', '.join(DEFAULT_SETS)}); "
+                             "e.g. pi or kpe2=pi,kvdc=published,damping=off")
+    parser.add_argument("--quick", action="store_true",
+                        help=f"reduced grid: one case per scenario at nominal loading, stopped at {QUICK_STOP:g} s")
+    parser.add_argument("--stop", type=float, metavar="T", help="stop time of every run (s)")
+    parser.add_argument("--engine", choices=("cosim", "monolithic"), default="cosim",
+                        help="co-simulate the FMUs (default) or solve each closed loop monolithically")
+    parser.add_argument("--model", choices=("nonlinear", "linear"),
+                        help="plant model of the step scenarios (default: each case's, nonlinear); "
+                             "the fault always runs on the nonlinear plant")
+    parser.add_argument("--step", type=float, default=DEFAULT_STEP, metavar="S",
+                        help=f"output (and monolithic sampling) step in s (default {DEFAULT_STEP:g})")
+    parser.add_argument("--no-loops", action="store_true", help="skip the loop-at-a-time table")
+    parser.add_argument("--no-reference", action="store_true", help="skip the monolithic reference runs")
+    parser.add_argument("--fmu-dir", default=str(DEFAULT_FMU_DIR), help=f"where the FMUs are built (default {DEFAULT_FMU_DIR})")
+
+
+REPORT_FILES = ("report.md", "*.png")
+"""What the report writes into its folder; an existing --out folder must hold nothing else (it is replaced whole)."""
+
+
+def run(args) -> int:
+    from cosim.cli.options import check_numbers
+    from cosim.master.outputs import check_output, staged_folder
+
+    out = check_output(args.out, "folder", "--out", owned=REPORT_FILES)
+    if args.engine == "cosim":
+        check_output(args.fmu_dir, "folder", "--fmu-dir", cache=True)
+    check_numbers(args, positive=("step", "stop"))
+    specs = parse_set_specs(args.set, default=default_sets())
+    grid = report_grid(args.quick, args.stop, args.model)
+
+    def monolithic(case, spec):
+        return monolithic_run_case(case, spec, args.step)
+
+    if args.engine == "monolithic":
+        run_case, run_reference, paper_rows, close = monolithic, None, plant_paper_rows, None
+    else:
+        from cosim.study import runner
+
+        run_case, run_reference, close = runner.case_engine(args.fmu_dir, step=args.step,
+                                                            interrupt=getattr(args, "interrupt", None))
+        paper_rows = plant_paper_rows
+    command = "upfc-cosim report " + " ".join(sys.argv[2:]) if sys.argv[1:2] == ["report"] else "upfc-cosim report"
+    try:
+        with staged_folder(out) as stage:
+            path = build_report(
+                stage,
+                run_case,
+                sets=specs,
+                cases=grid,
+                loop_cases=[] if args.no_loops else None,
+                reference=None if args.no_reference else run_reference,
+                paper_rows=paper_rows() if paper_rows else (),
+                command=command.strip(),
+            )
+    finally:
+        if close is not None:
+            close()
+    print(out / path.name)
+    return 0

@@ -1,0 +1,407 @@
+"""``upfc-cosim run``: co-simulate a scenario with one or more controller sets (or solve it monolithically).
+
+With no options this is the main job: build the FMUs if missing or stale, co-simulate the 0.1 pu Pe2 reference
+step at nominal loading with the mu set and the PI set, write ``runs/latest/`` and print the comparison table.
+Files: ``results-<set>.csv`` (``results.csv`` with one set), ``summary.json``, a PNG in the paper's layout, and
+the SSP file of every co-simulated set (it replays the run in any SSP tool). A run that fails mid-way still
+writes what it computed, then exits non-zero with a one-line error.
+"""
+from __future__ import annotations
+
+import json
+import math
+import os
+import sys
+import threading
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+from cosim.master.errors import CosimError
+from cosim.study.scenarios import LOADINGS, SCENARIO_NAMES, cases
+from cosim.study.setspec import SLOTS, parse_set_specs
+
+from cosim.master.algorithms import ALGORITHMS  # noqa: E402
+from cosim.study.runner import DEFAULT_ALGORITHM, DEFAULT_FMU_DIR, DEFAULT_STEP  # noqa: E402
+
+
+def add_arguments(parser) -> None:
+    parser.add_argument("--scenario", help="one of " + ", ".join(SCENARIO_NAMES) + " (default pe2-step)")
+    parser.add_argument("--load", help="loading: " + ", ".join(LOADINGS) + " (default nominal)")
+    parser.add_argument("--fault-ms", type=float, help="fault duration in ms (the fault scenario's cases: "
+                        "10 or 15 at nominal, 12 at heavy; default the first)")
+    parser.add_argument("--set", action="append", dest="set", metavar="SPEC",
+                        help="controller set or slot filling, repeatable (default: mu and pi); e.g. pi, or "
+                             "kpe2=pi,kvdc=published,damping=off")
+    parser.add_argument("--algorithm", default=None, help="co-simulation algorithm: " + ", ".join(ALGORITHMS)
+                        + f" (default {DEFAULT_ALGORITHM})")
+    parser.add_argument("--step", type=float, default=None,
+                        help=f"macro (communication) step in s (default {DEFAULT_STEP:g}, or with --ssp the file's own)")
+    parser.add_argument("--controller-step", action="append", default=[], metavar="SLOT=S",
+                        help="own communication step of a controller slot in s (a multiple of --step), repeatable")
+    parser.add_argument("--stop", type=float, help="stop time in s (default 16: 15 s after the disturbance at 1 s)")
+    parser.add_argument("--model", choices=("nonlinear", "linear"), help="plant model (default: the scenario's)")
+    parser.add_argument("--engine", choices=("cosim", "monolithic"), default="cosim",
+                        help="co-simulate the FMUs (default) or solve the closed loop as one model")
+    parser.add_argument("--out", default="runs/latest", help="output folder (default runs/latest)")
+    parser.add_argument("--fmu-dir", default=str(DEFAULT_FMU_DIR), help=f"where the FMUs are built (default {DEFAULT_FMU_DIR})")
+    parser.add_argument("--no-plot", action="store_true", help="skip the PNG")
+    parser.add_argument("--ssp", metavar="FILE",
+                        help="co-simulate this SSP file as it is (its own parameter bindings; stop time and step "
+                             "from the file unless --stop / --step), writing every output to DIR/results.csv; "
+                             "--scenario, --load, --fault-ms, --set, --model and --engine monolithic are refused")
+
+
+RUN_FILES = ("results.csv", "results-*.csv", "summary.json", "*.png", "*.ssp")
+"""What a run writes into its folder; an existing --out folder must hold nothing else (it is replaced whole)."""
+
+
+def check_outputs(args) -> Path:
+    """The output folders, checked before any work (:func:`cosim.master.outputs.check_output`); returns --out."""
+    from cosim.master.outputs import check_output
+
+    out = check_output(args.out, "folder", "--out", owned=RUN_FILES)
+    if args.ssp is None and args.engine == "cosim":
+        check_output(args.fmu_dir, "folder", "--fmu-dir", cache=True)
+    return out
+
+
+def _case(args):
+    args.scenario = args.scenario or "pe2-step"
+    args.load = args.load or "nominal"
+    chosen = cases(args.scenario, args.load)
+    if args.fault_ms is not None:
+        if args.scenario != "fault":
+            raise CosimError("--fault-ms applies only to --scenario fault")
+        chosen = [c for c in chosen if abs(c.fault_duration * 1e3 - args.fault_ms) < 1e-9]
+        if not chosen:
+            allowed = ", ".join(f"{c.fault_duration * 1e3:g}" for c in cases("fault", args.load))
+            raise CosimError(f"--fault-ms {args.fault_ms:g}: the fault at {args.load} loading lasts {allowed} ms")
+    case = chosen[0]
+    if args.stop is not None:
+        if not (math.isfinite(args.stop) and args.stop > 0):
+            raise CosimError(f"--stop {args.stop}: expected a positive time in s")
+        case = case.with_stop_time(args.stop)
+        if case.clearing_time is not None and case.clearing_time > case.stop_time:
+            raise CosimError(f"--stop {args.stop:g} s: the fault ({case.fault_duration * 1e3:g} ms from "
+                             f"{case.event_time:g} s) is longer than the run")
+    if args.model is not None:
+        case = case.with_model(args.model)
+    return case
+
+
+def _steps(args) -> dict[str, float]:
+    out = {}
+    for item in args.controller_step:
+        slot, _, value = item.partition("=")
+        if slot not in SLOTS:
+            raise CosimError(f"--controller-step {item!r}: unknown slot {slot!r}; expected one of {', '.join(SLOTS)}")
+        try:
+            h = float(value)
+        except ValueError:
+            raise CosimError(f"--controller-step {item!r}: expected SLOT=SECONDS") from None
+        base = args.step if args.step is not None else 1e-3
+        ratio = h / base
+        if not (h > 0 and math.isfinite(h)) or abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
+            raise CosimError(f"--controller-step {item!r}: expected a positive multiple of --step {base:g} s")
+        out[slot] = h
+    return out
+
+
+def _check_step(step: float, stop: float) -> None:
+    if not (math.isfinite(step) and step > 0):
+        raise CosimError(f"--step {step}: expected a positive time in s")
+    n = stop / step
+    if abs(n - round(n)) > 1e-9 * max(1.0, n):
+        raise CosimError(f"--stop {stop:g} s is not a whole number of steps of {step:g} s")
+
+
+def default_specs() -> list[str]:
+    """mu and pi, or published and pi while the mu design file does not exist (checked without importing
+    controllers.definitions, whose python-control import costs seconds)."""
+    from pathlib import Path
+
+    import controllers
+
+    designed = (Path(controllers.__file__).parent / "designs" / "mu.json").is_file()
+    return ["mu", "pi"] if designed else ["published", "pi"]
+
+
+def run_file(args) -> int:
+    """``--ssp FILE``: run the file as it is; results.csv (also of a failed run, up to the failure) in --out."""
+    from cosim.master.outputs import staged_folder
+    from cosim.study.runner import RunFailed, run_ssp
+
+    ignored = [opt for opt, value in (("--scenario", args.scenario), ("--load", args.load), ("--set", args.set),
+                                      ("--fault-ms", args.fault_ms), ("--model", args.model)) if value is not None]
+    if ignored:
+        raise CosimError(f"--ssp {args.ssp} runs the file as it is: {ignored[0]} does not apply (edit the file's "
+                         "parameter bindings, or run a scenario without --ssp)")
+    algorithm = args.algorithm or DEFAULT_ALGORITHM
+    if algorithm not in ALGORITHMS:
+        raise CosimError(f"--algorithm {algorithm!r}: expected one of {', '.join(ALGORITHMS)}")
+    if args.engine != "cosim":
+        raise CosimError("--ssp runs the co-simulation; --engine monolithic needs a scenario, not a file")
+    if args.step is not None and not (math.isfinite(args.step) and args.step > 0):
+        raise CosimError(f"--step {args.step}: expected a positive time in s")
+    steps = _steps(args) if args.controller_step else {}
+    out = Path(args.out)
+    failure = None
+    started = time.perf_counter()
+    try:
+        result = run_ssp(args.ssp, algorithm, args.step, args.stop, steps, interrupt=getattr(args, "interrupt", None))
+    except RunFailed as exc:
+        failure, result = exc, exc.partial
+    if failure is not None and not len(result.time):
+        raise CosimError(str(failure))  # refused before the first sample: nothing to write, nothing overwritten
+    with staged_folder(out) as stage:
+        _write_results(result.time, result.signals, stage / "results.csv")
+    path = out / "results.csv"
+    if failure is not None:
+        raise CosimError(f"{failure} (results up to the failure, t = {result.time[-1]:g} s, are in {path})")
+    _say(f"{args.ssp}: {algorithm}, {len(result.time) - 1} steps to t = {result.time[-1]:g} s in "
+         f"{time.perf_counter() - started:.2f} s")
+    print(f"results in {path}")
+    return 0
+
+
+def run(args) -> int:
+    from cosim.cli.options import check_numbers
+
+    out = check_outputs(args)
+    check_numbers(args, positive=("step", "stop", "fault_ms"))
+    if args.ssp is not None:
+        return run_file(args)
+    from cosim.master.outputs import staged_folder
+
+    with staged_folder(out) as stage:
+        failure, per_set, walls = _run_cases(args, stage)
+    if failure is not None:
+        spec, exc, written = failure
+        where = f"results up to the failure are in {out}" if written else f"no results for it in {out}"
+        raise CosimError(f"set {spec.label}: {exc} ({where})")
+    _print_table(_case(args), per_set, walls, out)
+    return 0
+
+
+def _run_cases(args, out: Path):
+    """Every set's run, written into the folder ``out``; returns (failure or None, summaries, wall times).
+    A failure is (spec, error, whether its partial results were written)."""
+    from cosim.study.metrics import summarize, summary_document
+
+    if args.step is None:
+        args.step = DEFAULT_STEP
+    case = _case(args)
+    _check_step(args.step, case.stop_time)
+    steps = _steps(args)
+    specs = parse_set_specs(args.set, default=default_specs())
+    algorithm = args.algorithm or DEFAULT_ALGORITHM
+    if algorithm not in ALGORITHMS:
+        raise CosimError(f"--algorithm {algorithm!r}: expected one of {', '.join(ALGORITHMS)}")
+    say = _say
+    runs, per_set, walls = {}, {}, {}
+    runner = None
+    failure = None
+    if args.engine == "cosim":
+        from cosim.study.runner import CosimRunner, RunFailed
+
+        runner = CosimRunner(args.fmu_dir, algorithm, args.step, steps, ssp_dir=out, say=say,
+                             interrupt=getattr(args, "interrupt", None))
+    say(f"{case.title}: {case.model} plant, {args.engine} engine"
+        + (f", {algorithm} at {args.step * 1e3:g} ms" if args.engine == "cosim" else ""))
+    parallel = {}
+    if args.engine == "cosim" and len(specs) > 1 and (os.cpu_count() or 1) > 1:
+        parallel = _cosim_in_parallel(args, algorithm, steps, case, specs, out, say)
+    try:
+        for spec in specs:
+            name = "results.csv" if len(specs) == 1 else f"results-{spec.slug}.csv"
+            if spec.label in parallel:  # run, written and summarised in its own process
+                done = parallel[spec.label]
+                walls[spec.label] = done.wall
+                if len(done.time):
+                    runs[spec.label] = (done.time, done.signals)
+                for line in done.notes:
+                    say(f"  [{spec.label}] {line}")
+                if done.error is not None:
+                    failure = (spec, done.error)
+                    break
+                per_set[spec.label] = done.summary
+                continue
+            started = time.perf_counter()
+            if args.engine == "cosim":
+                try:
+                    result = runner.run(case, spec, ssp_path=out / f"{spec.slug}.ssp")
+                except RunFailed as exc:
+                    failure = (spec, exc)
+                    result = exc.partial
+                if failure is None:
+                    for line in _local_input_notes(result):
+                        say(f"  [{spec.label}] {line}")
+                t, signals = result.time, result.signals
+            else:
+                from cosim.study.runner import monolithic_run_case
+
+                t, signals = monolithic_run_case(case, spec, args.step)
+            walls[spec.label] = time.perf_counter() - started
+            runs[spec.label] = (t, signals)
+            _write_results(t, signals, out / name)
+            if failure is not None:
+                break
+            per_set[spec.label] = summarize(t, signals, case)
+    finally:
+        if runner is not None:
+            runner.close()
+    doc = summary_document(case, per_set, algorithm if args.engine == "cosim" else "monolithic", args.step)
+    doc["engine"] = args.engine
+    doc["model"] = case.model
+    doc["wall_time_s"] = walls
+    (out / "summary.json").write_text(json.dumps(doc, indent=1))
+    if not args.no_plot and runs:
+        from cosim.study.plots import plot_case
+
+        plot_case(runs, out / f"{case.label.replace('@', '_')}.png", case)
+    if failure is not None:
+        spec, exc = failure
+        return (spec, exc, spec.label in runs), per_set, walls
+    return None, per_set, walls
+
+
+@dataclass
+class _SetDone:
+    """What a worker process hands back for one set: the signals (for the plot), its summary (None after a
+    failure), the run's wall time (s), its notes on local inputs and the error message or None. The worker has
+    already written the set's results CSV, the partial one too."""
+
+    time: object
+    signals: dict
+    summary: dict | None
+    wall: float
+    notes: list
+    error: str | None
+    interrupted_at: float | None = None
+    """Simulation time (s) where a stop request ended the set (nothing of it is written), else None."""
+
+
+def _write_results(t, signals, path: Path) -> Path:
+    from cosim.master.observers import TimeSeries, write_csv
+
+    columns = tuple(signals)
+    return write_csv(TimeSeries(t, columns, _stack(signals, columns)), path)
+
+
+def _local_input_notes(result) -> list[str]:
+    from cosim.study.runner import check_local_inputs
+    from cosim.master.ssp import read_system
+
+    return [f"{slot}: {line}" for slot, line in check_local_inputs(read_system(result.ssp)).items()]
+
+
+def _cosim_one(fmu_dir, algorithm, step, steps, case_label, stop, model, spec_label, ssp_path, csv_path):
+    """One set's co-simulation in a worker process, its results CSV written there too: a :class:`_SetDone`."""
+    from cosim.study.metrics import summarize
+    from cosim.study.runner import CosimRunner, RunFailed
+    from cosim.study.scenarios import get_case
+    from cosim.study.setspec import parse_set_spec
+
+    from cosim.master.errors import Interrupted
+    from cosim.master.interrupts import installed
+
+    case = get_case(case_label).with_stop_time(stop).with_model(model)
+    runner = CosimRunner(fmu_dir, algorithm, step, steps, ssp_dir=Path(ssp_path).parent, built=True,
+                         interrupt=installed())
+    started = time.perf_counter()
+    error = None
+    try:
+        result = runner.run(case, parse_set_spec(spec_label), ssp_path=Path(ssp_path))
+    except RunFailed as exc:
+        result, error = exc.partial, str(exc)
+    except Interrupted as exc:  # the parent asked this worker to stop: an unfinished set writes nothing
+        return _SetDone((), {}, None, time.perf_counter() - started, [], None, interrupted_at=exc.time)
+    finally:
+        runner.close()
+    wall = time.perf_counter() - started
+    _write_results(result.time, result.signals, Path(csv_path))
+    if error is not None:
+        return _SetDone(result.time, result.signals, None, wall, [], error)
+    return _SetDone(result.time, result.signals, summarize(result.time, result.signals, case), wall,
+                    _local_input_notes(result), None)
+
+
+def _cosim_in_parallel(args, algorithm, steps, case, specs, out, say) -> dict:
+    """Co-simulate the sets side by side, one process each (at most one per core): the sets are independent,
+    and each run is single-threaded Python inside pythonfmu. The FMUs are built first, in this process."""
+    from concurrent.futures import ProcessPoolExecutor, wait
+    from multiprocessing import active_children, get_context
+
+    from cosim.master.errors import Interrupted
+    from cosim.master.interrupts import Interrupt, forward, install_in_worker
+    from cosim.study.runner import ensure_fmus
+
+    for spec in specs:
+        ensure_fmus(Path(args.fmu_dir), spec, say)
+    workers = min(len(specs), os.cpu_count() or 1)
+    interrupt = getattr(args, "interrupt", None) or Interrupt(raises=False)
+    # the platform's default start method (fork on Linux up to Python 3.13, spawn on Windows and macOS): the
+    # worker's function and arguments are plain picklable values, so every method works; none is forced
+    with interrupt.deferred(), ProcessPoolExecutor(max_workers=workers, mp_context=get_context(),
+                                                   initializer=install_in_worker) as pool:
+        futures = {spec.label: pool.submit(_cosim_one, args.fmu_dir, algorithm, args.step, steps, case.label,
+                                           case.stop_time, case.model, spec.label, out / f"{spec.slug}.ssp",
+                                           out / f"results-{spec.slug}.csv")
+                   for spec in specs}
+        if not args.no_plot:  # this process idles meanwhile: load the plotting stack now, not after the runs
+            threading.Thread(target=_load_plotting, daemon=True).start()
+        pending, told = set(futures.values()), False
+        while pending:  # wait, checking for Ctrl-C / SIGTERM: the workers are told to stop at their next step
+            pending = wait(pending, timeout=0.1)[1]
+            if interrupt.requested and not told:
+                forward(interrupt.signum, [p.pid for p in active_children()])
+                told = True
+        done = {}
+        for label, future in futures.items():
+            try:
+                done[label] = future.result()
+            except Exception as exc:  # the process died under the set (e.g. killed): one line, not a traceback
+                done[label] = _SetDone((), {}, None, 0.0, [], f"its co-simulation process ended abnormally "
+                                                               f"({type(exc).__name__}: {exc})")
+    if interrupt.requested:
+        stopped = {label: d.interrupted_at for label, d in done.items() if d.interrupted_at is not None}
+        where = ", ".join(f"set {label} at t = {t:.6g} s" for label, t in stopped.items())
+        raise Interrupted(min(stopped.values(), default=None), interrupt.signum,
+                          f"{where or 'no set'} unfinished, not written")
+    return done
+
+
+def _load_plotting() -> None:
+    try:
+        import cosim.study.plots  # noqa: F401
+    except Exception:  # noqa: BLE001 - the real import, after the runs, reports any problem
+        pass
+
+
+def _stack(signals, columns):
+    import numpy as np
+
+    return np.column_stack([signals[c] for c in columns]) if columns else np.zeros((0, 0))
+
+
+def _say(message: str) -> None:
+    print(message, file=sys.stderr, flush=True)
+
+
+def _fmt(v, spec=".4g"):
+    return "—" if v is None else (f"{v:{spec}}" if isinstance(v, float) else str(v))
+
+
+def _print_table(case, per_set, walls, out: Path) -> None:
+    keys = [("IAE_Pe2", "IAE Pe2"), ("ITAE_Pe2", "ITAE Pe2"), ("settling_time_Pe2_s", "settle (s)"),
+            ("overshoot_Pe2_pct", "overshoot %"), ("max_abs_dVdc", "max|dVdc|"), ("max_abs_dw", "max|dw|"),
+            ("ITAE_dw", "ITAE dw"), ("stable", "stable")]
+    labels = list(per_set)
+    width = max([12] + [len(x) + 2 for x in labels])
+    print(f"{case.title} ({case.model} plant)")
+    print(f"{'index':<14}" + "".join(f"{x:>{width}}" for x in labels))
+    for key, title in keys:
+        print(f"{title:<14}" + "".join(f"{_fmt(per_set[x][key]):>{width}}" for x in labels))
+    print(f"{'wall time (s)':<14}" + "".join(f"{walls[x]:>{width}.2f}" for x in labels))
+    print(f"results in {out}/")
