@@ -1,0 +1,159 @@
+"""Build the native FMUs: ``build_native_fmus(out_dir, sets) -> {fmu name: path}``.
+
+For each FMU (the plant, the shared damping controller, each set's kpe2 and kvdc) the builder generates the
+variable table, the identity and the controller's matrices (:mod:`fmus.native.generate`), the modelDescription
+(:mod:`fmus.native.model_description`), compiles ``fmu.c`` with the host's C compiler (and, with ``cross=True``
+and the ``ziglang`` package, for every platform of :data:`fmus.native.compiler.CROSS_TARGETS`), and zips::
+
+    modelDescription.xml
+    binaries/<platform>/<fmu>.so|.dll|.dylib
+    sources/   fmu.c and everything it includes (model, FMI 2.0 layer, FMPy's FMI 2.0 headers)
+
+An FMU whose GUID (a hash of every source and of its model description) is unchanged and whose file exists is not
+rebuilt. Each archive is written under a temporary name and renamed when complete.
+"""
+from __future__ import annotations
+
+import json
+import tempfile
+import zipfile
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass
+from pathlib import Path
+
+from plant.errors import UserInputError
+
+from . import compiler as cc
+from .generate import config_header, guid_for, source_files
+from .model_description import model_description
+from .variables import ModelInfo, controller_model, controller_spec, plant_model
+
+MANIFEST = "native-manifest.json"
+
+
+def _version() -> str:
+    try:
+        from importlib.metadata import version
+
+        return version("upfc-cosim")
+    except Exception:  # noqa: BLE001 - not installed: a source checkout
+        return "0.1.0"
+
+
+@dataclass(frozen=True)
+class NativeComponent:
+    """One native FMU to build: its model (variables, description), its kind and (controllers) K's matrices."""
+
+    info: ModelInfo
+    kind: str
+    matrices: tuple | None = None
+
+    @property
+    def name(self) -> str:
+        return self.info.name
+
+
+def native_components(sets) -> dict[str, NativeComponent]:
+    """Every native FMU the controller sets need (plant and damping once), by FMU name."""
+    from controllers.definitions import controller_set
+
+    from fmus.components import DAMPING_FMU, PLANT_FMU, controller_fmu_name
+
+    out = {PLANT_FMU: NativeComponent(plant_model(), "plant")}
+    for set_name in sets:
+        ctrls = controller_set(set_name)
+        slots = [("kpe2", set_name), ("kvdc", set_name)] + ([("damping", "all")] if DAMPING_FMU not in out else [])
+        for slot, label in slots:
+            name = controller_fmu_name(set_name, slot)
+            spec = controller_spec(name, ctrls[slot], label)
+            out[name] = NativeComponent(controller_model(spec), "controller",
+                                        (spec["A"], spec["B"], spec["C"], spec["D"]))
+    return out
+
+
+def _sources_and_guid(component: NativeComponent, compilers: list[cc.Compiler], version: str):
+    """The FMU's generated and static sources, and its GUID (sources, model description, target platforms)."""
+    files = source_files(component.info, component.kind, component.matrices)
+    md_probe = model_description(component.info, "", version)
+    targets = json.dumps([[c.command[-1], c.platform] for c in compilers])
+    return files, guid_for(files, md_probe.decode() + targets)
+
+
+def _write_fmu(component: NativeComponent, files: dict, guid: str, out_dir: Path, compilers: list[cc.Compiler],
+               version: str) -> str:
+    files = dict(files)
+    files["config.h"] = config_header(component.name, guid, version).encode()
+    with tempfile.TemporaryDirectory(prefix=f"{component.name}_") as tmp:
+        stage = Path(tmp)
+        src = stage / "sources"
+        src.mkdir()
+        for name, data in files.items():
+            (src / name).write_bytes(data)
+        (stage / "modelDescription.xml").write_bytes(model_description(component.info, guid, version))
+        for comp in compilers:
+            comp.compile(src, "fmu.c", stage / "binaries" / comp.platform / f"{component.name}{comp.suffix}")
+        partial = out_dir / f"{component.name}.partial.fmu"
+        with zipfile.ZipFile(partial, "w", zipfile.ZIP_DEFLATED) as zf:
+            for path in sorted(stage.rglob("*")):
+                if path.is_file():
+                    zf.write(path, path.relative_to(stage).as_posix())
+        partial.replace(out_dir / f"{component.name}.fmu")
+    return guid
+
+
+def build_native_fmus(out_dir: Path | str, sets=None, *, cross: bool = False, force: bool = False,
+                      compiler: cc.Compiler | None = None, log=None) -> dict[str, Path]:
+    """Build the native FMUs of ``sets`` (default: every available set) into ``out_dir``; returns name -> path.
+
+    Raises :class:`UserInputError` when no C compiler is found, an unknown set is named or ``out_dir`` cannot be
+    written; :class:`fmus.native.compiler.CompileError` when compiling fails.
+    """
+    from controllers.definitions import available_sets
+
+    out_dir = Path(out_dir)
+    try:
+        out_dir.mkdir(parents=True, exist_ok=True)
+        probe = out_dir / ".write-probe"
+        probe.write_bytes(b"")
+        probe.unlink()
+    except OSError as exc:
+        raise UserInputError(f"native FMU folder {out_dir}: cannot write there ({exc.strerror})") from None
+    host = compiler or cc.host_compiler()
+    if host is None:
+        raise UserInputError("no C compiler found ($CC, cc, gcc or clang): the native FMUs cannot be built")
+    compilers = [host] + ([c for c in cc.cross_compilers() if c.platform != host.platform] if cross else [])
+    say = log or (lambda msg: None)
+    components = native_components(tuple(available_sets() if sets is None else sets))
+    version = _version()
+    try:
+        manifest = {} if force else json.loads((out_dir / MANIFEST).read_text())
+    except (OSError, ValueError):
+        manifest = {}
+
+    def one(component: NativeComponent) -> tuple[str, str]:
+        files, guid = _sources_and_guid(component, compilers, version)
+        if manifest.get(component.name) == guid and (out_dir / f"{component.name}.fmu").is_file():
+            return component.name, guid
+        say(f"building native {component.name}.fmu")
+        return component.name, _write_fmu(component, files, guid, out_dir, compilers, version)
+
+    with ThreadPoolExecutor(max_workers=2) as pool:
+        results = dict(pool.map(one, components.values()))
+    manifest.update(results)
+    tmp_manifest = out_dir / (MANIFEST + ".partial")
+    tmp_manifest.write_text(json.dumps(manifest, indent=1, sort_keys=True))
+    tmp_manifest.replace(out_dir / MANIFEST)
+    return {name: out_dir / f"{name}.fmu" for name in components}
+
+
+def extract_sources(fmu: Path | str, dest: Path | str) -> Path:
+    """Unzip an FMU's ``sources/`` into ``dest`` (for an importer's own build); returns the sources folder."""
+    dest = Path(dest)
+    with zipfile.ZipFile(fmu) as zf:
+        for member in zf.namelist():
+            if member.startswith("sources/"):
+                zf.extract(member, dest)
+    return dest / "sources"
+
+
+__all__ = ["build_native_fmus", "native_components", "extract_sources"]

@@ -1,0 +1,640 @@
+/* The FMI 2.0 Co-Simulation layer of the upfc-cosim native FMUs: a thin face over the model API (upfc_model.h).
+ *
+ * State machine (FMI 2.0.4, section 4.2.4): each function names the instance states it is allowed in and refuses a
+ * call in any other with fmi2Error and a logged reason, leaving the state unchanged. A failure of the model (bad
+ * parameter, no steady state, non-finite input or state) or of a step (h <= 0, a communication point that does not
+ * continue the last one) is fmi2Error with the reason logged, and moves the instance to the error state, where only
+ * getters, FMU-state functions, fmi2Reset and fmi2FreeInstance are allowed. Nothing here is global or mutable:
+ * several instances live side by side in one process.
+ *
+ * FMU state: a copy of the instance's phase, time and the model's pointer-free data block; serialised behind a
+ * header naming the FMU (model identifier, GUID, version), so a state of another FMU is refused.
+ */
+#include <stdlib.h>
+#include <string.h>
+#include <math.h>
+#include "fmi2Functions.h"
+#include "upfc_util.h"
+#include "config.h"
+
+enum {
+    PH_INSTANTIATED = 1, PH_INIT = 2, PH_STEP_COMPLETE = 4, PH_STEP_FAILED = 8, PH_TERMINATED = 16, PH_ERROR = 32
+};
+#define PH_ANY (PH_INSTANTIATED | PH_INIT | PH_STEP_COMPLETE | PH_STEP_FAILED | PH_TERMINATED | PH_ERROR)
+#define PH_GET (PH_INIT | PH_STEP_COMPLETE | PH_STEP_FAILED | PH_TERMINATED | PH_ERROR)
+#define PH_SET (PH_INSTANTIATED | PH_INIT | PH_STEP_COMPLETE)
+
+enum { CAT_EVENTS = 1, CAT_WARNING = 2, CAT_ERROR = 4, CAT_ALL = 7 };
+static const char *const CATEGORIES[] = {"logEvents", "logStatusWarning", "logStatusError", "logAll"};
+static const unsigned CATEGORY_BITS[] = {CAT_EVENTS, CAT_WARNING, CAT_ERROR, CAT_ALL};
+
+#define STATE_MAGIC 0x55504643u /* "UPFC" */
+#define SERIAL_MAGIC "UPFCSTA"
+#define SERIAL_LAYOUT 1u
+
+typedef struct {
+    fmi2CallbackLogger logger;
+    fmi2CallbackAllocateMemory allocate;
+    fmi2CallbackFreeMemory release;
+    fmi2ComponentEnvironment env;
+    char *name;
+    int phase;
+    unsigned categories;
+    double time;
+    ModelLogger lg;
+    ModelData *model;
+} Instance;
+
+typedef struct {
+    unsigned magic;
+    int phase;
+    double time;
+    size_t model_size;
+    /* followed by model_size bytes of model data */
+} FmuState;
+
+typedef struct {
+    char magic[8];
+    char identifier[64];
+    char guid[48];
+    char version[32];
+    unsigned layout;
+    unsigned payload_size;
+} SerialHeader;
+
+/* ---- logging ----------------------------------------------------------------------------------------------- */
+
+static void instance_log(void *env, ModelStatus status, const char *category, const char *message) {
+    Instance *S = (Instance *)env;
+    char buf[2048];
+    size_t i, j = 0;
+    unsigned bit = strcmp(category, "logStatusError") == 0 ? CAT_ERROR
+                 : strcmp(category, "logStatusWarning") == 0 ? CAT_WARNING : CAT_EVENTS;
+    if (!S->logger || !(S->categories & bit)) return;
+    for (i = 0; message[i] && j + 2 < sizeof buf; i++) { /* the logger takes a printf format: escape '%' */
+        if (message[i] == '%') buf[j++] = '%';
+        buf[j++] = message[i];
+    }
+    buf[j] = '\0';
+    S->logger(S->env, S->name, (fmi2Status)status, category, buf);
+}
+
+static fmi2Status fail(Instance *S, int to_error_state, const char *fmt, ...) {
+    va_list ap;
+    va_start(ap, fmt);
+    upfc_vlog(&S->lg, MODEL_ERROR, "logStatusError", fmt, ap);
+    va_end(ap);
+    if (to_error_state) S->phase = PH_ERROR;
+    return fmi2Error;
+}
+
+static const char *phase_name(int phase) {
+    switch (phase) {
+    case PH_INSTANTIATED: return "instantiated";
+    case PH_INIT: return "initialization mode";
+    case PH_STEP_COMPLETE: return "step complete";
+    case PH_STEP_FAILED: return "step failed";
+    case PH_TERMINATED: return "terminated";
+    default: return "error";
+    }
+}
+
+/* Refuse a call outside the allowed states (logged, state unchanged). */
+static int refused(Instance *S, int allowed, const char *function) {
+    if (S->phase & allowed) return 0;
+    fail(S, 0, "%s: not allowed in the %s state (illegal call sequence)", function, phase_name(S->phase));
+    return 1;
+}
+
+static fmi2Status model_result(Instance *S, ModelStatus st) {
+    if (st == MODEL_ERROR) { S->phase = PH_ERROR; return fmi2Error; }
+    return st == MODEL_WARNING ? fmi2Warning : fmi2OK;
+}
+
+#define BEGIN(F, ALLOWED) \
+    Instance *S = (Instance *)c; \
+    if (!S) return fmi2Error; \
+    if (refused(S, ALLOWED, F)) return fmi2Error
+
+/* ---- common functions -------------------------------------------------------------------------------------- */
+
+const char *fmi2GetTypesPlatform(void) { return fmi2TypesPlatform; }
+const char *fmi2GetVersion(void) { return fmi2Version; }
+
+fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean loggingOn, size_t nCategories,
+                               const fmi2String categories[]) {
+    size_t i;
+    BEGIN("fmi2SetDebugLogging", PH_ANY);
+    if (nCategories == 0) {
+        S->categories = loggingOn ? CAT_ALL : 0u;
+        return fmi2OK;
+    }
+    if (!categories) return fail(S, 0, "fmi2SetDebugLogging: categories is NULL with nCategories=%u", (unsigned)nCategories);
+    for (i = 0; i < nCategories; i++) {
+        size_t k;
+        unsigned bit = 0;
+        for (k = 0; k < sizeof CATEGORIES / sizeof CATEGORIES[0]; k++)
+            if (categories[i] && strcmp(categories[i], CATEGORIES[k]) == 0) bit = CATEGORY_BITS[k];
+        if (!bit)
+            return fail(S, 0, "fmi2SetDebugLogging: unknown log category '%s': expected logEvents, logStatusWarning, "
+                        "logStatusError or logAll", categories[i] ? categories[i] : "(null)");
+        if (loggingOn) S->categories |= bit; else S->categories &= ~bit;
+    }
+    return fmi2OK;
+}
+
+static void *allocate(const Instance *S, size_t n) {
+    return S->allocate ? S->allocate(1, n) : calloc(1, n);
+}
+
+static void release(const Instance *S, void *p) {
+    if (!p) return;
+    if (S->release) S->release(p); else free(p);
+}
+
+fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2String fmuGUID,
+                              fmi2String fmuResourceLocation, const fmi2CallbackFunctions *functions,
+                              fmi2Boolean visible, fmi2Boolean loggingOn) {
+    Instance tmp, *S;
+    size_t n;
+    (void)fmuResourceLocation;
+    (void)visible;
+    if (!functions || !functions->logger) return NULL; /* no way to report anything */
+    memset(&tmp, 0, sizeof tmp);
+    tmp.logger = functions->logger;
+    tmp.allocate = functions->allocateMemory;
+    tmp.release = functions->freeMemory;
+    tmp.env = functions->componentEnvironment;
+    tmp.name = (char *)(instanceName ? instanceName : "?");
+    tmp.categories = CAT_ERROR | CAT_WARNING | (loggingOn ? CAT_EVENTS : 0u);
+    tmp.lg.fn = instance_log;
+    tmp.lg.env = &tmp;
+    if (!instanceName || !instanceName[0]) {
+        fail(&tmp, 0, "fmi2Instantiate: the instance name is missing: expected a non-empty string");
+        return NULL;
+    }
+    if (fmuType != fmi2CoSimulation) {
+        fail(&tmp, 0, "fmi2Instantiate: %s supports Co-Simulation only, not Model Exchange", MODEL_IDENTIFIER);
+        return NULL;
+    }
+    if (!fmuGUID || strcmp(fmuGUID, MODEL_GUID) != 0) {
+        fail(&tmp, 0, "fmi2Instantiate: GUID %s does not match this binary's %s (%s %s): expected the GUID of the "
+             "modelDescription.xml shipped with it", fmuGUID ? fmuGUID : "(null)", MODEL_GUID, MODEL_IDENTIFIER,
+             MODEL_VERSION);
+        return NULL;
+    }
+    S = (Instance *)allocate(&tmp, sizeof(Instance));
+    if (!S) { fail(&tmp, 0, "fmi2Instantiate: out of memory"); return NULL; }
+    *S = tmp;
+    S->lg.env = S;
+    n = strlen(instanceName);
+    S->name = (char *)allocate(S, n + 1);
+    S->model = (ModelData *)allocate(S, model_data_size());
+    if (!S->name || !S->model) {
+        fail(S, 0, "fmi2Instantiate: out of memory");
+        release(S, S->model);
+        release(S, S->name);
+        release(&tmp, S);
+        return NULL;
+    }
+    memcpy(S->name, instanceName, n + 1);
+    model_reset(S->model);
+    S->phase = PH_INSTANTIATED;
+    S->time = 0.0;
+    return S;
+}
+
+void fmi2FreeInstance(fmi2Component c) {
+    Instance *S = (Instance *)c;
+    fmi2CallbackFreeMemory rel;
+    if (!S) return;
+    rel = S->release;
+    release(S, S->model);
+    release(S, S->name);
+    if (rel) rel(S); else free(S);
+}
+
+fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean toleranceDefined, fmi2Real tolerance,
+                               fmi2Real startTime, fmi2Boolean stopTimeDefined, fmi2Real stopTime) {
+    BEGIN("fmi2SetupExperiment", PH_INSTANTIATED);
+    (void)toleranceDefined; (void)tolerance;
+    if (!upfc_isfinite(startTime))
+        return fail(S, 1, "fmi2SetupExperiment: startTime=%g: expected a finite number of seconds", startTime);
+    if (stopTimeDefined && !(stopTime >= startTime))
+        return fail(S, 1, "fmi2SetupExperiment: stopTime=%.17g before startTime=%.17g", stopTime, startTime);
+    S->time = startTime;
+    return fmi2OK;
+}
+
+fmi2Status fmi2EnterInitializationMode(fmi2Component c) {
+    BEGIN("fmi2EnterInitializationMode", PH_INSTANTIATED);
+    S->phase = PH_INIT;
+    return fmi2OK;
+}
+
+fmi2Status fmi2ExitInitializationMode(fmi2Component c) {
+    fmi2Status st;
+    BEGIN("fmi2ExitInitializationMode", PH_INIT);
+    st = model_result(S, model_start(S->model, S->time, &S->lg));
+    if (st != fmi2Error) S->phase = PH_STEP_COMPLETE;
+    return st;
+}
+
+fmi2Status fmi2Terminate(fmi2Component c) {
+    BEGIN("fmi2Terminate", PH_STEP_COMPLETE | PH_STEP_FAILED);
+    S->phase = PH_TERMINATED;
+    return fmi2OK;
+}
+
+fmi2Status fmi2Reset(fmi2Component c) {
+    BEGIN("fmi2Reset", PH_ANY);
+    model_reset(S->model);
+    S->time = 0.0;
+    S->phase = PH_INSTANTIATED;
+    return fmi2OK;
+}
+
+/* ---- getters and setters ----------------------------------------------------------------------------------- */
+
+static int bad_variable(Instance *S, const char *function, fmi2ValueReference vr, ModelVarType type,
+                        const ModelVariable **var) {
+    static const char *const TYPE_NAMES[] = {"Real", "Integer", "Boolean", "String"};
+    *var = model_variable(vr);
+    if (!*var) {
+        fail(S, 0, "%s: unknown value reference %u", function, (unsigned)vr);
+        return 1;
+    }
+    if ((*var)->type != type) {
+        fail(S, 0, "%s: variable %s (value reference %u) is a %s, not a %s", function, (*var)->name, (unsigned)vr,
+             TYPE_NAMES[(*var)->type], TYPE_NAMES[type]);
+        return 1;
+    }
+    return 0;
+}
+
+static int not_settable(Instance *S, const char *function, const ModelVariable *var) {
+    if (var->causality == CA_OUTPUT) {
+        fail(S, 0, "%s: %s is an output and cannot be set", function, var->name);
+        return 1;
+    }
+    if (var->causality == CA_PARAMETER && !(S->phase & (PH_INSTANTIATED | PH_INIT))) {
+        fail(S, 0, "%s: %s is a fixed parameter and cannot change after initialisation", function, var->name);
+        return 1;
+    }
+    return 0;
+}
+
+/* Outputs read during initialisation follow the parameters set so far. */
+static fmi2Status ready_for_outputs(Instance *S) {
+    if (S->phase == PH_INIT) return model_result(S, model_configure(S->model, S->time, &S->lg));
+    return fmi2OK;
+}
+
+#define CHECK_ARRAYS(F) \
+    if (nvr > 0 && (!vr || !value)) return fail(S, 0, "%s: NULL array with nvr=%u", F, (unsigned)nvr)
+
+fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2Real value[]) {
+    size_t i;
+    const ModelVariable *var;
+    BEGIN("fmi2GetReal", PH_GET);
+    CHECK_ARRAYS("fmi2GetReal");
+    for (i = 0; i < nvr; i++) {
+        if (bad_variable(S, "fmi2GetReal", vr[i], VT_REAL, &var)) return fmi2Error;
+        if (var->causality == CA_OUTPUT && ready_for_outputs(S) == fmi2Error) return fmi2Error;
+        if (model_get_real(S->model, vr[i], &value[i], &S->lg) != MODEL_OK) return model_result(S, MODEL_ERROR);
+    }
+    return fmi2OK;
+}
+
+fmi2Status fmi2GetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2Integer value[]) {
+    size_t i;
+    const ModelVariable *var;
+    BEGIN("fmi2GetInteger", PH_GET);
+    CHECK_ARRAYS("fmi2GetInteger");
+    for (i = 0; i < nvr; i++) {
+        int v = 0;
+        if (bad_variable(S, "fmi2GetInteger", vr[i], VT_INTEGER, &var)) return fmi2Error;
+        if (model_get_integer(S->model, vr[i], &v, &S->lg) != MODEL_OK) return model_result(S, MODEL_ERROR);
+        value[i] = v;
+    }
+    return fmi2OK;
+}
+
+fmi2Status fmi2GetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2Boolean value[]) {
+    size_t i;
+    const ModelVariable *var;
+    BEGIN("fmi2GetBoolean", PH_GET);
+    CHECK_ARRAYS("fmi2GetBoolean");
+    for (i = 0; i < nvr; i++) {
+        int v = 0;
+        if (bad_variable(S, "fmi2GetBoolean", vr[i], VT_BOOLEAN, &var)) return fmi2Error;
+        if (model_get_integer(S->model, vr[i], &v, &S->lg) != MODEL_OK) return model_result(S, MODEL_ERROR);
+        value[i] = v ? fmi2True : fmi2False;
+    }
+    return fmi2OK;
+}
+
+fmi2Status fmi2GetString(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2String value[]) {
+    size_t i;
+    const ModelVariable *var;
+    BEGIN("fmi2GetString", PH_GET);
+    CHECK_ARRAYS("fmi2GetString");
+    for (i = 0; i < nvr; i++) {
+        if (bad_variable(S, "fmi2GetString", vr[i], VT_STRING, &var)) return fmi2Error;
+        if (model_get_string(S->model, vr[i], &value[i], &S->lg) != MODEL_OK) return model_result(S, MODEL_ERROR);
+    }
+    return fmi2OK;
+}
+
+fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2Real value[]) {
+    size_t i;
+    const ModelVariable *var;
+    BEGIN("fmi2SetReal", PH_SET);
+    CHECK_ARRAYS("fmi2SetReal");
+    for (i = 0; i < nvr; i++) {
+        if (bad_variable(S, "fmi2SetReal", vr[i], VT_REAL, &var) || not_settable(S, "fmi2SetReal", var))
+            return fmi2Error;
+        if (model_set_real(S->model, vr[i], value[i], &S->lg) != MODEL_OK) return model_result(S, MODEL_ERROR);
+    }
+    return fmi2OK;
+}
+
+fmi2Status fmi2SetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2Integer value[]) {
+    size_t i;
+    const ModelVariable *var;
+    BEGIN("fmi2SetInteger", PH_SET);
+    CHECK_ARRAYS("fmi2SetInteger");
+    for (i = 0; i < nvr; i++) {
+        if (bad_variable(S, "fmi2SetInteger", vr[i], VT_INTEGER, &var) || not_settable(S, "fmi2SetInteger", var))
+            return fmi2Error;
+        if (model_set_integer(S->model, vr[i], value[i], &S->lg) != MODEL_OK) return model_result(S, MODEL_ERROR);
+    }
+    return fmi2OK;
+}
+
+fmi2Status fmi2SetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2Boolean value[]) {
+    size_t i;
+    const ModelVariable *var;
+    BEGIN("fmi2SetBoolean", PH_SET);
+    CHECK_ARRAYS("fmi2SetBoolean");
+    for (i = 0; i < nvr; i++) {
+        if (bad_variable(S, "fmi2SetBoolean", vr[i], VT_BOOLEAN, &var) || not_settable(S, "fmi2SetBoolean", var))
+            return fmi2Error;
+        if (model_set_integer(S->model, vr[i], value[i] ? 1 : 0, &S->lg) != MODEL_OK)
+            return model_result(S, MODEL_ERROR);
+    }
+    return fmi2OK;
+}
+
+fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2String value[]) {
+    size_t i;
+    const ModelVariable *var;
+    BEGIN("fmi2SetString", PH_SET);
+    CHECK_ARRAYS("fmi2SetString");
+    for (i = 0; i < nvr; i++) {
+        if (bad_variable(S, "fmi2SetString", vr[i], VT_STRING, &var) || not_settable(S, "fmi2SetString", var))
+            return fmi2Error;
+        if (!value[i]) return fail(S, 0, "fmi2SetString: NULL value for %s", var->name);
+        if (model_set_string(S->model, vr[i], value[i], &S->lg) != MODEL_OK) return model_result(S, MODEL_ERROR);
+    }
+    return fmi2OK;
+}
+
+/* ---- FMU state --------------------------------------------------------------------------------------------- */
+
+static size_t state_size(void) { return sizeof(FmuState) + model_data_size(); }
+
+fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *FMUstate) {
+    FmuState *st;
+    BEGIN("fmi2GetFMUstate", PH_ANY);
+    if (!FMUstate) return fail(S, 0, "fmi2GetFMUstate: FMUstate is NULL");
+    st = (FmuState *)*FMUstate;
+    if (!st) {
+        st = (FmuState *)allocate(S, state_size());
+        if (!st) return fail(S, 0, "fmi2GetFMUstate: out of memory");
+    } else if (st->magic != STATE_MAGIC || st->model_size != model_data_size()) {
+        return fail(S, 0, "fmi2GetFMUstate: *FMUstate is not a state of %s to overwrite", MODEL_IDENTIFIER);
+    }
+    st->magic = STATE_MAGIC;
+    st->phase = S->phase;
+    st->time = S->time;
+    st->model_size = model_data_size();
+    memcpy(st + 1, S->model, model_data_size());
+    *FMUstate = st;
+    return fmi2OK;
+}
+
+fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate FMUstate) {
+    const FmuState *st = (const FmuState *)FMUstate;
+    BEGIN("fmi2SetFMUstate", PH_ANY);
+    if (!st) return fail(S, 0, "fmi2SetFMUstate: FMUstate is NULL");
+    if (st->magic != STATE_MAGIC || st->model_size != model_data_size())
+        return fail(S, 0, "fmi2SetFMUstate: not a state of %s", MODEL_IDENTIFIER);
+    S->phase = st->phase;
+    S->time = st->time;
+    memcpy(S->model, st + 1, model_data_size());
+    return fmi2OK;
+}
+
+fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *FMUstate) {
+    BEGIN("fmi2FreeFMUstate", PH_ANY);
+    if (!FMUstate) return fail(S, 0, "fmi2FreeFMUstate: FMUstate is NULL");
+    release(S, *FMUstate);
+    *FMUstate = NULL;
+    return fmi2OK;
+}
+
+fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate FMUstate, size_t *size) {
+    BEGIN("fmi2SerializedFMUstateSize", PH_ANY);
+    if (!FMUstate || !size) return fail(S, 0, "fmi2SerializedFMUstateSize: NULL argument");
+    *size = sizeof(SerialHeader) + state_size();
+    return fmi2OK;
+}
+
+fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate FMUstate, fmi2Byte serializedState[], size_t size) {
+    SerialHeader h;
+    const FmuState *st = (const FmuState *)FMUstate;
+    BEGIN("fmi2SerializeFMUstate", PH_ANY);
+    if (!st || !serializedState) return fail(S, 0, "fmi2SerializeFMUstate: NULL argument");
+    if (st->magic != STATE_MAGIC || st->model_size != model_data_size())
+        return fail(S, 0, "fmi2SerializeFMUstate: not a state of %s", MODEL_IDENTIFIER);
+    if (size < sizeof h + state_size())
+        return fail(S, 0, "fmi2SerializeFMUstate: buffer of %u bytes, expected %u", (unsigned)size,
+                    (unsigned)(sizeof h + state_size()));
+    memset(&h, 0, sizeof h);
+    memcpy(h.magic, SERIAL_MAGIC, sizeof SERIAL_MAGIC);
+    strncpy(h.identifier, MODEL_IDENTIFIER, sizeof h.identifier - 1);
+    strncpy(h.guid, MODEL_GUID, sizeof h.guid - 1);
+    strncpy(h.version, MODEL_VERSION, sizeof h.version - 1);
+    h.layout = SERIAL_LAYOUT;
+    h.payload_size = (unsigned)state_size();
+    memcpy(serializedState, &h, sizeof h);
+    memcpy(serializedState + sizeof h, st, state_size());
+    return fmi2OK;
+}
+
+fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte serializedState[], size_t size,
+                                   fmi2FMUstate *FMUstate) {
+    SerialHeader h;
+    FmuState *st;
+    BEGIN("fmi2DeSerializeFMUstate", PH_ANY);
+    if (!serializedState || !FMUstate) return fail(S, 0, "fmi2DeSerializeFMUstate: NULL argument");
+    if (size < sizeof h) return fail(S, 0, "fmi2DeSerializeFMUstate: %u bytes are no serialised upfc-cosim state",
+                                     (unsigned)size);
+    memcpy(&h, serializedState, sizeof h);
+    h.identifier[sizeof h.identifier - 1] = h.guid[sizeof h.guid - 1] = h.version[sizeof h.version - 1] = '\0';
+    if (memcmp(h.magic, SERIAL_MAGIC, sizeof SERIAL_MAGIC) != 0)
+        return fail(S, 0, "fmi2DeSerializeFMUstate: not a serialised upfc-cosim state");
+    if (strcmp(h.identifier, MODEL_IDENTIFIER) != 0)
+        return fail(S, 0, "fmi2DeSerializeFMUstate: the state was serialised by FMU %s %s, not by %s", h.identifier,
+                    h.version, MODEL_IDENTIFIER);
+    if (strcmp(h.guid, MODEL_GUID) != 0 || h.layout != SERIAL_LAYOUT || h.payload_size != state_size()
+        || size != sizeof h + state_size())
+        return fail(S, 0, "fmi2DeSerializeFMUstate: the state was serialised by another build of %s (GUID %s, "
+                    "version %s; this one is %s, %s)", MODEL_IDENTIFIER, h.guid, h.version, MODEL_GUID, MODEL_VERSION);
+    st = (FmuState *)*FMUstate;
+    if (!st) {
+        st = (FmuState *)allocate(S, state_size());
+        if (!st) return fail(S, 0, "fmi2DeSerializeFMUstate: out of memory");
+    }
+    memcpy(st, serializedState + sizeof h, state_size());
+    if (st->magic != STATE_MAGIC || st->model_size != model_data_size()) {
+        if (!*FMUstate) release(S, st);
+        return fail(S, 0, "fmi2DeSerializeFMUstate: corrupt state");
+    }
+    *FMUstate = st;
+    return fmi2OK;
+}
+
+fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueReference vUnknown_ref[], size_t nUnknown,
+                                        const fmi2ValueReference vKnown_ref[], size_t nKnown,
+                                        const fmi2Real dvKnown[], fmi2Real dvUnknown[]) {
+    BEGIN("fmi2GetDirectionalDerivative", PH_ANY);
+    (void)vUnknown_ref; (void)nUnknown; (void)vKnown_ref; (void)nKnown; (void)dvKnown; (void)dvUnknown;
+    return fail(S, 0, "fmi2GetDirectionalDerivative: not provided (providesDirectionalDerivative=false)");
+}
+
+/* ---- Co-Simulation ----------------------------------------------------------------------------------------- */
+
+fmi2Status fmi2SetRealInputDerivatives(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
+                                       const fmi2Integer order[], const fmi2Real value[]) {
+    BEGIN("fmi2SetRealInputDerivatives", PH_ANY);
+    (void)vr; (void)nvr; (void)order; (void)value;
+    return fail(S, 0, "fmi2SetRealInputDerivatives: inputs are held constant over a step (canInterpolateInputs=false)");
+}
+
+fmi2Status fmi2GetRealOutputDerivatives(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
+                                        const fmi2Integer order[], fmi2Real value[]) {
+    BEGIN("fmi2GetRealOutputDerivatives", PH_ANY);
+    (void)vr; (void)nvr; (void)order; (void)value;
+    return fail(S, 0, "fmi2GetRealOutputDerivatives: not provided (maxOutputDerivativeOrder=0)");
+}
+
+fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint, fmi2Real communicationStepSize,
+                      fmi2Boolean noSetFMUStatePriorToCurrentPoint) {
+    double t = currentCommunicationPoint, h = communicationStepSize;
+    fmi2Status st;
+    BEGIN("fmi2DoStep", PH_STEP_COMPLETE);
+    (void)noSetFMUStatePriorToCurrentPoint;
+    if (!(upfc_isfinite(h) && h > 0.0))
+        return fail(S, 1, "fmi2DoStep at t=%.17g s: communication step h=%g s rejected, expected a finite positive "
+                    "number", t, h);
+    if (!(upfc_isfinite(t) && fabs(t - S->time) <= 1e-9 * (1.0 + fabs(S->time))))
+        return fail(S, 1, "fmi2DoStep: currentCommunicationPoint=%.17g s does not continue the last communication "
+                    "point %.17g s", t, S->time);
+    st = model_result(S, model_step(S->model, t, h, &S->lg));
+    if (st != fmi2Error) S->time = t + h;
+    return st;
+}
+
+fmi2Status fmi2CancelStep(fmi2Component c) {
+    BEGIN("fmi2CancelStep", PH_ANY);
+    return fail(S, 0, "fmi2CancelStep: no asynchronous step in progress (fmi2DoStep never returns fmi2Pending)");
+}
+
+fmi2Status fmi2GetStatus(fmi2Component c, const fmi2StatusKind s, fmi2Status *value) {
+    BEGIN("fmi2GetStatus", PH_GET);
+    (void)s; (void)value;
+    return fail(S, 0, "fmi2GetStatus: no asynchronous step in progress (fmi2DoStep never returns fmi2Pending)");
+}
+
+fmi2Status fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind s, fmi2Real *value) {
+    BEGIN("fmi2GetRealStatus", PH_GET);
+    if (s != fmi2LastSuccessfulTime || !value)
+        return fail(S, 0, "fmi2GetRealStatus: only fmi2LastSuccessfulTime is available");
+    *value = S->time;
+    return fmi2OK;
+}
+
+fmi2Status fmi2GetIntegerStatus(fmi2Component c, const fmi2StatusKind s, fmi2Integer *value) {
+    BEGIN("fmi2GetIntegerStatus", PH_GET);
+    (void)s; (void)value;
+    return fail(S, 0, "fmi2GetIntegerStatus: no integer status is defined");
+}
+
+fmi2Status fmi2GetBooleanStatus(fmi2Component c, const fmi2StatusKind s, fmi2Boolean *value) {
+    BEGIN("fmi2GetBooleanStatus", PH_GET);
+    if (s != fmi2Terminated || !value) return fail(S, 0, "fmi2GetBooleanStatus: only fmi2Terminated is available");
+    *value = fmi2False;
+    return fmi2OK;
+}
+
+fmi2Status fmi2GetStringStatus(fmi2Component c, const fmi2StatusKind s, fmi2String *value) {
+    BEGIN("fmi2GetStringStatus", PH_GET);
+    (void)s; (void)value;
+    return fail(S, 0, "fmi2GetStringStatus: no string status is defined");
+}
+
+/* ---- Model Exchange: not supported (exported so that every fmi2 symbol resolves) --------------------------- */
+
+static fmi2Status no_model_exchange(fmi2Component c, const char *function) {
+    if (!c) return fmi2Error;
+    return fail((Instance *)c, 0, "%s: %s is a Co-Simulation FMU (no Model Exchange)", function, MODEL_IDENTIFIER);
+}
+
+fmi2Status fmi2EnterEventMode(fmi2Component c) { return no_model_exchange(c, "fmi2EnterEventMode"); }
+
+fmi2Status fmi2NewDiscreteStates(fmi2Component c, fmi2EventInfo *fmi2eventInfo) {
+    (void)fmi2eventInfo;
+    return no_model_exchange(c, "fmi2NewDiscreteStates");
+}
+
+fmi2Status fmi2EnterContinuousTimeMode(fmi2Component c) {
+    return no_model_exchange(c, "fmi2EnterContinuousTimeMode");
+}
+
+fmi2Status fmi2CompletedIntegratorStep(fmi2Component c, fmi2Boolean noSetFMUStatePriorToCurrentPoint,
+                                       fmi2Boolean *enterEventMode, fmi2Boolean *terminateSimulation) {
+    (void)noSetFMUStatePriorToCurrentPoint; (void)enterEventMode; (void)terminateSimulation;
+    return no_model_exchange(c, "fmi2CompletedIntegratorStep");
+}
+
+fmi2Status fmi2SetTime(fmi2Component c, fmi2Real time) {
+    (void)time;
+    return no_model_exchange(c, "fmi2SetTime");
+}
+
+fmi2Status fmi2SetContinuousStates(fmi2Component c, const fmi2Real x[], size_t nx) {
+    (void)x; (void)nx;
+    return no_model_exchange(c, "fmi2SetContinuousStates");
+}
+
+fmi2Status fmi2GetDerivatives(fmi2Component c, fmi2Real derivatives[], size_t nx) {
+    (void)derivatives; (void)nx;
+    return no_model_exchange(c, "fmi2GetDerivatives");
+}
+
+fmi2Status fmi2GetEventIndicators(fmi2Component c, fmi2Real eventIndicators[], size_t ni) {
+    (void)eventIndicators; (void)ni;
+    return no_model_exchange(c, "fmi2GetEventIndicators");
+}
+
+fmi2Status fmi2GetContinuousStates(fmi2Component c, fmi2Real x[], size_t nx) {
+    (void)x; (void)nx;
+    return no_model_exchange(c, "fmi2GetContinuousStates");
+}
+
+fmi2Status fmi2GetNominalsOfContinuousStates(fmi2Component c, fmi2Real x_nominal[], size_t nx) {
+    (void)x_nominal; (void)nx;
+    return no_model_exchange(c, "fmi2GetNominalsOfContinuousStates");
+}

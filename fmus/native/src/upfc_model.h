@@ -1,0 +1,61 @@
+/* The model API of the upfc-cosim native FMUs: free of FMI types, so an FMI 2.0 layer (fmi2_cs.c) and later an
+ * FMI 3.0 layer can sit side by side over one model (plant_model.c or controller_model.c).
+ *
+ * A model keeps every piece of its state in one ModelData block without pointers: the FMI layer copies that block
+ * for get/set FMU state and serialises its bytes, so a restore is bit-identical, also in another instance.
+ * Every function reports a failure as MODEL_ERROR with a one-line reason sent through the ModelLogger.
+ */
+#ifndef UPFC_MODEL_H
+#define UPFC_MODEL_H
+
+#include <stddef.h>
+
+#ifndef UPFC_INTERNAL
+#define UPFC_INTERNAL static
+#endif
+
+typedef enum { MODEL_OK = 0, MODEL_WARNING = 1, MODEL_ERROR = 3 } ModelStatus;
+typedef enum { VT_REAL, VT_INTEGER, VT_BOOLEAN, VT_STRING } ModelVarType;
+typedef enum { CA_PARAMETER, CA_INPUT, CA_OUTPUT } ModelCausality;
+
+/* One variable of the model; its value reference is its index in the table (model_vars.h, generated). */
+typedef struct {
+    const char *name;
+    ModelVarType type;
+    ModelCausality causality;
+} ModelVariable;
+
+/* Where a model sends its messages: category is "logStatusError", "logStatusWarning" or "logEvents". */
+typedef void (*ModelLogFn)(void *env, ModelStatus status, const char *category, const char *message);
+typedef struct {
+    ModelLogFn fn;
+    void *env;
+} ModelLogger;
+
+typedef struct ModelData ModelData;
+
+/* Size of the model's data block (allocated, zeroed, by the FMI layer). */
+UPFC_INTERNAL size_t model_data_size(void);
+/* The variable with value reference vr, or NULL. */
+UPFC_INTERNAL const ModelVariable *model_variable(unsigned vr);
+/* Defaults of every parameter and input, as right after instantiation. */
+UPFC_INTERNAL void model_reset(ModelData *m);
+
+/* Setters store a value (type and causality already checked by the caller); they refuse non-finite inputs. */
+UPFC_INTERNAL ModelStatus model_set_real(ModelData *m, unsigned vr, double value, const ModelLogger *lg);
+UPFC_INTERNAL ModelStatus model_set_integer(ModelData *m, unsigned vr, int value, const ModelLogger *lg);
+UPFC_INTERNAL ModelStatus model_set_string(ModelData *m, unsigned vr, const char *value, const ModelLogger *lg);
+/* Getters of parameters and outputs; outputs are computed from the current state and inputs (feed-through). */
+UPFC_INTERNAL ModelStatus model_get_real(ModelData *m, unsigned vr, double *value, const ModelLogger *lg);
+UPFC_INTERNAL ModelStatus model_get_integer(ModelData *m, unsigned vr, int *value, const ModelLogger *lg);
+UPFC_INTERNAL ModelStatus model_get_string(ModelData *m, unsigned vr, const char **value, const ModelLogger *lg);
+
+/* Build the model from the parameters (operating point, matrices) if they changed since the last build, with the
+ * state at its initial value at t0 (s). Called for outputs read during initialisation and at its end. */
+UPFC_INTERNAL ModelStatus model_configure(ModelData *m, double t0, const ModelLogger *lg);
+/* End of initialisation: configure and put the state to its initial value at t0 (s). */
+UPFC_INTERNAL ModelStatus model_start(ModelData *m, double t0, const ModelLogger *lg);
+/* Advance from t to t + h (s) with the inputs held (zero-order hold); h > 0 checked by the caller. */
+UPFC_INTERNAL ModelStatus model_step(ModelData *m, double t, double h, const ModelLogger *lg);
+
+#endif
