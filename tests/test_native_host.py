@@ -1,0 +1,86 @@
+"""No Python needed: a small C host (tests/native_host/host.c) loads each native FMU's binary in an empty
+environment (``env -i``: no PYTHONPATH, no LD_PRELOAD), runs two instances side by side 20 times, and prints what
+an FMPy run of the same inputs prints; under valgrind, no invalid access and no leak."""
+import os
+import shutil
+import subprocess
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from controllers.definitions import available_sets
+from fmus.native.build import native_components
+from fmus.native.compiler import host_compiler
+from fmus.native.generate import fmi_headers_dir
+from fmus_for_tests.native import extracted
+
+NATIVE = sorted(native_components(available_sets()))
+HOST_SOURCE = Path(__file__).parent / "native_host" / "host.c"
+STEPS, H = 1000, 1e-3
+RUNS = 20
+
+pytestmark = pytest.mark.skipif(host_compiler() is None or not shutil.which("env"),
+                                reason="needs a C compiler and env(1)")
+
+
+@pytest.fixture(scope="module")
+def host(tmp_path_factory):
+    cc = host_compiler()
+    exe = tmp_path_factory.mktemp("host") / "host"
+    subprocess.run([*cc.command, "-std=c99", "-D_POSIX_C_SOURCE=200809L", "-O2", f"-I{fmi_headers_dir()}",
+                    str(HOST_SOURCE), "-o", str(exe), "-ldl", "-lm"], check=True, capture_output=True)
+    return exe
+
+
+def _io(name):
+    """(input, output) value references the host drives and reads."""
+    md, _ = extracted(name)
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    return (vr["dmB_kpe2"], vr["Pe2"]) if name == "upfc_plant" else (vr["u"], vr["y"])
+
+
+def _args(name):
+    md, unzip = extracted(name)
+    library = Path(unzip) / "binaries" / host_compiler().platform / f"{name}{host_compiler().suffix}"
+    vr_in, vr_out = _io(name)
+    return [str(library), md.guid, str(STEPS), repr(H), str(vr_in), str(vr_out)]
+
+
+def _fmpy_value(name) -> float:
+    """The same run through FMPy: input 1e-3 sin(t_k) at t_k = k h, doStep(t_k, h), output after the last step."""
+    from fmus_for_tests.native import open_native
+
+    vr_in, vr_out = _io(name)
+    inst = open_native(name)
+    try:
+        inst.initialize()
+        for k in range(STEPS):
+            inst.fmu.setReal([vr_in], [1e-3 * np.sin(k * H)])
+            inst.fmu.doStep(currentCommunicationPoint=k * H, communicationStepSize=H)
+        return inst.fmu.getReal([vr_out])[0]
+    finally:
+        inst.free()
+
+
+@pytest.mark.parametrize("name", NATIVE)
+def test_c_host_runs_each_fmu_without_python(host, name):
+    outputs = set()
+    for _ in range(RUNS):
+        proc = subprocess.run(["env", "-i", str(host), *_args(name)], capture_output=True, text=True, timeout=60)
+        assert proc.returncode == 0, proc.stderr
+        outputs.add(proc.stdout.strip())
+    assert len(outputs) == 1  # deterministic
+    assert float(outputs.pop()) == _fmpy_value(name)  # the same bits as through FMPy
+
+
+@pytest.mark.skipif(not shutil.which("valgrind"), reason="valgrind is not installed")
+@pytest.mark.parametrize("name", ["upfc_plant", "upfc_published_kvdc"])
+def test_no_invalid_access_and_no_leak_under_valgrind(host, name):
+    args = _args(name)
+    args[2] = "100"
+    proc = subprocess.run(["env", "-i", shutil.which("valgrind"), "--error-exitcode=9", "--leak-check=full",
+                           "--errors-for-leak-kinds=definite,indirect,possible", "-q", str(host), *args],
+                          capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    assert os.path.isfile(args[0])
