@@ -43,7 +43,10 @@ class Compiler:
         """Compile ``sources/unit`` into the shared library ``out``; ``strict``: a warning is an error too."""
         out.parent.mkdir(parents=True, exist_ok=True)
         argv = [*self.command, *flags, *self.extra, f"-I{sources}", str(sources / unit), "-o", str(out), "-lm"]
-        proc = subprocess.run(argv, capture_output=True, text=True)
+        try:
+            proc = subprocess.run(argv, capture_output=True, text=True)
+        except OSError as exc:
+            raise CompileError(f"C compiler {self.command[0]} cannot run: {exc.strerror}") from None
         if proc.returncode != 0:
             raise CompileError(f"{shlex.join(argv)} failed (exit {proc.returncode}):\n{proc.stderr.strip()}")
         if strict and proc.stderr.strip():

@@ -1,0 +1,117 @@
+"""Building the native FMUs: portable, warning-free C99; a binary that exports the fmi2 functions and nothing else;
+sources an importer can compile itself (FMPy's own build tooling); a build that skips what is up to date and says in
+one line what is wrong."""
+import shutil
+import subprocess
+import zipfile
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from controllers.definitions import available_sets
+from fmus.native.build import build_native_fmus, extract_sources, native_components
+from fmus.native.compiler import CompileError, Compiler, host_compiler
+from fmus_for_tests.native import native_dir
+from plant.errors import UserInputError
+
+NATIVE = sorted(native_components(available_sets()))
+STRICT = ("-std=c99", "-Wall", "-Wextra", "-pedantic", "-Werror", "-O2", "-fPIC", "-shared", "-fvisibility=hidden")
+FMI2_CS_FUNCTIONS = {
+    "fmi2GetTypesPlatform", "fmi2GetVersion", "fmi2SetDebugLogging", "fmi2Instantiate", "fmi2FreeInstance",
+    "fmi2SetupExperiment", "fmi2EnterInitializationMode", "fmi2ExitInitializationMode", "fmi2Terminate",
+    "fmi2Reset", "fmi2GetReal", "fmi2GetInteger", "fmi2GetBoolean", "fmi2GetString", "fmi2SetReal",
+    "fmi2SetInteger", "fmi2SetBoolean", "fmi2SetString", "fmi2GetFMUstate", "fmi2SetFMUstate",
+    "fmi2FreeFMUstate", "fmi2SerializedFMUstateSize", "fmi2SerializeFMUstate", "fmi2DeSerializeFMUstate",
+    "fmi2GetDirectionalDerivative", "fmi2SetRealInputDerivatives", "fmi2GetRealOutputDerivatives", "fmi2DoStep",
+    "fmi2CancelStep", "fmi2GetStatus", "fmi2GetRealStatus", "fmi2GetIntegerStatus", "fmi2GetBooleanStatus",
+    "fmi2GetStringStatus"}
+FMI2_ME_FUNCTIONS = {
+    "fmi2EnterEventMode", "fmi2NewDiscreteStates", "fmi2EnterContinuousTimeMode", "fmi2CompletedIntegratorStep",
+    "fmi2SetTime", "fmi2SetContinuousStates", "fmi2GetDerivatives", "fmi2GetEventIndicators",
+    "fmi2GetContinuousStates", "fmi2GetNominalsOfContinuousStates"}
+
+needs_cc = pytest.mark.skipif(host_compiler() is None, reason="no C compiler")
+
+
+@needs_cc
+@pytest.mark.parametrize("name", ["upfc_plant", "upfc_damping", "upfc_published_kvdc"])
+def test_sources_are_warning_free_c99(tmp_path, name):
+    src = extract_sources(native_dir() / f"{name}.fmu", tmp_path)
+    host_compiler().compile(src, "fmu.c", tmp_path / "strict.so", flags=STRICT, strict=True)
+    text = "".join(p.read_text() for p in src.glob("*.[ch]") if not p.name.startswith("fmi2"))
+    assert "complex.h" not in text and "#include <complex" not in text
+
+
+@needs_cc
+@pytest.mark.skipif(not shutil.which("nm"), reason="nm is not installed")
+@pytest.mark.parametrize("name", NATIVE)
+def test_binary_exports_the_fmi2_functions_and_nothing_else(name):
+    plat, suffix = host_compiler().platform, host_compiler().suffix
+    with zipfile.ZipFile(native_dir() / f"{name}.fmu") as zf:
+        data = zf.read(f"binaries/{plat}/{name}{suffix}")
+    lib = Path(native_dir()) / f".{name}.probe{suffix}"
+    lib.write_bytes(data)
+    try:
+        out = subprocess.run(["nm", "-D", "--defined-only", str(lib)], capture_output=True, text=True, check=True)
+        undefined = subprocess.run(["nm", "-D", "--undefined-only", str(lib)], capture_output=True, text=True,
+                                   check=True).stdout
+    finally:
+        lib.unlink()
+    exported = {line.split()[-1] for line in out.stdout.splitlines() if line.split()[1:2] == ["T"]}
+    assert exported == FMI2_CS_FUNCTIONS | FMI2_ME_FUNCTIONS
+    imported = {line.split()[-1].split("@")[0] for line in undefined.splitlines()}
+    assert not any(s.startswith("Py") or s.startswith("_Py") for s in imported)  # no Python
+
+
+@needs_cc
+@pytest.mark.skipif(not shutil.which("cmake"), reason="cmake is not installed")
+@pytest.mark.parametrize("name", ["upfc_plant", "upfc_mu_kvdc"])
+def test_fmpy_compiles_the_sources_into_a_working_binary(tmp_path, name):
+    """An importer on another platform builds the binary from sources/ with FMPy's CMake tooling; on this platform
+    that binary gives the same bits as the shipped one."""
+    from fmpy import extract, simulate_fmu
+    from fmpy.build import build_platform_binary
+
+    path = native_dir() / f"{name}.fmu"
+    unzip = Path(extract(str(path), unzipdir=str(tmp_path / "unzipped")))
+    shipped = simulate_fmu(str(unzip), stop_time=0.3, start_values=_scenario(name))
+    shutil.rmtree(unzip / "binaries")
+    build_platform_binary(unzip, build_dir=None)
+    assert any((unzip / "binaries").rglob(f"{name}*"))
+    rebuilt = simulate_fmu(str(unzip), stop_time=0.3, start_values=_scenario(name))
+    for n in shipped.dtype.names:
+        assert np.array_equal(shipped[n], rebuilt[n]), n
+
+
+def _scenario(name):
+    return {"pm_step_time": 0.1, "pm_step_size": 0.05} if name == "upfc_plant" else \
+        {"ref_step_time": 0.1, "ref_step_size": 0.1}
+
+
+@needs_cc
+def test_second_build_skips_what_is_up_to_date(tmp_path):
+    first = build_native_fmus(tmp_path, sets=("pi",))
+    stamps = {n: p.stat().st_mtime_ns for n, p in first.items()}
+    second = build_native_fmus(tmp_path, sets=("pi",))
+    assert set(second) == {"upfc_plant", "upfc_damping", "upfc_pi_kpe2", "upfc_pi_kvdc"}
+    assert {n: p.stat().st_mtime_ns for n, p in second.items()} == stamps
+    assert not list(tmp_path.glob("*.partial*"))
+
+
+def test_builder_errors_are_one_line_user_errors(tmp_path, monkeypatch):
+    blocker = tmp_path / "file"
+    blocker.write_text("")
+    with pytest.raises(UserInputError, match="cannot write"):
+        build_native_fmus(blocker / "sub", sets=("pi",))
+    with pytest.raises(UserInputError, match="unknown controller set"):
+        build_native_fmus(tmp_path / "out", sets=("nope",))
+    missing = Compiler(("/nonexistent/cc",), "linux64", ".so")
+    with pytest.raises(CompileError, match="cannot run"):
+        build_native_fmus(tmp_path / "out2", sets=("pi",), compiler=missing)
+    assert not list((tmp_path / "out2").glob("*.fmu"))
+    import fmus.native.compiler as compiler
+
+    monkeypatch.setattr(compiler, "host_compiler", lambda: None)  # a machine without cc, gcc or clang
+    with pytest.raises(UserInputError, match="no C compiler"):
+        build_native_fmus(tmp_path / "out3", sets=("pi",))
