@@ -2,11 +2,14 @@
  * instances side by side for N steps of h seconds with input vr_in = 1e-3 * sin(t) (or none), and prints
  * output vr_out of the first instance at the end as %.17g.
  *
- * usage: host LIBRARY GUID STEPS H VR_IN VR_OUT      (VR_IN = -1: no input)
+ * usage: host LIBRARY GUID STEPS H VR_IN VR_OUT [time]      (VR_IN = -1: no input)
+ * With "time", a second line gives the microseconds per step per instance, set + doStep + get measured in C
+ * (benchmarks/bench_native.py: the FMU's own cost, without Python's call overhead).
  * exit: 0 ok; 2 usage or loading failure; 3 an FMI call did not return fmi2OK; 4 the instances disagree;
  *       5 a non-finite output. Compiled by tests/test_native_host.py against FMPy's FMI 2.0 headers.
  */
 #include <dlfcn.h>
+#include <time.h>
 #include <math.h>
 #include <stdarg.h>
 #include <stdio.h>
@@ -35,7 +38,8 @@ int main(int argc, char **argv) {
     double h, t = 0.0, ya = 0.0, yb = 0.0;
     long vr_in_l;
     fmi2ValueReference vr_in, vr_out;
-    if (argc != 7) { fprintf(stderr, "usage: host LIBRARY GUID STEPS H VR_IN VR_OUT\n"); return 2; }
+    struct timespec t_start, t_end;
+    if (argc != 7 && argc != 8) { fprintf(stderr, "usage: host LIBRARY GUID STEPS H VR_IN VR_OUT [time]\n"); return 2; }
     steps = strtol(argv[3], NULL, 10);
     h = strtod(argv[4], NULL);
     vr_in_l = strtol(argv[5], NULL, 10);
@@ -67,6 +71,7 @@ int main(int argc, char **argv) {
         CHECK(fmi2EnterInitializationMode(b));
         CHECK(fmi2ExitInitializationMode(a));
         CHECK(fmi2ExitInitializationMode(b));
+        clock_gettime(CLOCK_MONOTONIC, &t_start);
         for (k = 0; k < steps; k++) {
             double u = 1e-3 * sin(t);
             if (vr_in_l >= 0) {
@@ -81,12 +86,16 @@ int main(int argc, char **argv) {
             if (ya != yb) { fprintf(stderr, "instances disagree at step %ld: %.17g %.17g\n", k, ya, yb); return 4; }
             if (!(ya - ya == 0.0)) { fprintf(stderr, "non-finite output %g\n", ya); return 5; }
         }
+        clock_gettime(CLOCK_MONOTONIC, &t_end);
         CHECK(fmi2Terminate(a));
         CHECK(fmi2Terminate(b));
         fmi2FreeInstance(a);
         fmi2FreeInstance(b);
     }
     printf("%.17g\n", ya);
+    if (argc == 8)
+        printf("%.4f\n", ((t_end.tv_sec - t_start.tv_sec) * 1e6 + (t_end.tv_nsec - t_start.tv_nsec) * 1e-3)
+                              / (2.0 * (double)steps));
     dlclose(lib);
     return 0;
 }

@@ -1,0 +1,195 @@
+"""Per-step cost of each native FMU in the bare ctypes loop (set the inputs, doStep, get the outputs), 1 ms steps.
+
+Run: PYTHONPATH=. python benchmarks/bench_native.py [BUILD_DIR] [--python PYTHON_BUILD_DIR]
+Builds the native FMUs into BUILD_DIR (default build/fmus/native) unless up to date, and prints microseconds per FMU
+per macro step (median of 5 repeats of 20000 steps) against the targets of issue 14 (controllers <= 1.5 us,
+plant <= 3 us nonlinear at 1 ms), with the hypervisor's steal over the run. With --python, the same loop over the
+Python kind's FMUs in that folder (fmus.builder output) is printed beside, with the ratio.
+"""
+from __future__ import annotations
+
+import argparse
+import ctypes
+import statistics
+import sys
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+
+from benchmarks.machine import stolen_cpu_s  # noqa: E402
+
+H = 1e-3
+N = 20000
+REPEATS = 5
+TARGETS_US = {"controller": 1.5, "plant": 3.0}
+PLANT_IO = (["dmB_kpe2", "dmB_damping", "ddeltaE"], ["Pe2", "dPe2", "dVdc", "dw"])
+CTRL_IO = (["u"], ["y"])
+
+
+def step_us(path: Path, inputs, outputs, start_values=None) -> float:
+    """Median microseconds per (setReal, doStep, getReal) over REPEATS runs of N steps, raw ctypes calls."""
+    from fmpy import extract, read_model_description
+    from fmpy.fmi2 import FMU2Slave
+
+    md = read_model_description(str(path))
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    unzip = extract(str(path))
+    times = []
+    for _ in range(REPEATS):
+        fmu = FMU2Slave(guid=md.guid, unzipDirectory=unzip, modelIdentifier=md.coSimulation.modelIdentifier,
+                        instanceName="bench")
+        fmu.instantiate()
+        fmu.setupExperiment(startTime=0.0)
+        for name, value in (start_values or {}).items():
+            fmu.setReal([vr[name]], [value])
+        fmu.enterInitializationMode()
+        fmu.exitInitializationMode()
+        times.append(_loop(fmu, [vr[n] for n in inputs], [vr[n] for n in outputs], path.name))
+        fmu.terminate()
+        fmu.freeInstance()
+    return statistics.median(times)
+
+
+def _loop(fmu, in_vr, out_vr, label, floor=False) -> float:
+    """Microseconds per step of the bare loop: pre-built ctypes arguments, no argtypes conversion. ``floor``: the
+    same three calls with nvr = 0 instead of set/doStep/get (what ctypes itself costs per step here)."""
+    lib = ctypes.CDLL(fmu.dll._name)  # fresh function objects, no argtypes: the cheapest ctypes calls
+    set_real, get_real, do_step = lib.fmi2SetReal, lib.fmi2GetReal, lib.fmi2DoStep
+    c = ctypes.c_void_p(fmu.component)
+    ivr, ovr = (ctypes.c_uint * len(in_vr))(*in_vr), (ctypes.c_uint * len(out_vr))(*out_vr)
+    ival, oval = (ctypes.c_double * len(in_vr))(*([1e-3] * len(in_vr))), (ctypes.c_double * len(out_vr))()
+    n_in, n_out = ctypes.c_size_t(0 if floor else len(in_vr)), ctypes.c_size_t(0 if floor else len(out_vr))
+    t, h, yes = ctypes.c_double(0.0), ctypes.c_double(H), ctypes.c_int(1)
+    t0 = time.perf_counter()
+    if floor:
+        for k in range(N):
+            set_real(c, ivr, n_in, ival)
+            t.value = k * H
+            get_real(c, ovr, n_in, oval)
+            get_real(c, ovr, n_out, oval)
+    else:
+        for k in range(N):
+            set_real(c, ivr, n_in, ival)
+            t.value = k * H
+            if do_step(c, t, h, yes):
+                raise RuntimeError(f"{label}: doStep failed at step {k}")
+            get_real(c, ovr, n_out, oval)
+    return (time.perf_counter() - t0) / N * 1e6
+
+
+def floor_us(path: Path) -> float:
+    """The ctypes floor: three calls per step that return at once, through the same loop."""
+    from fmpy import extract, read_model_description
+    from fmpy.fmi2 import FMU2Slave
+
+    md = read_model_description(str(path))
+    fmu = FMU2Slave(guid=md.guid, unzipDirectory=extract(str(path)),
+                    modelIdentifier=md.coSimulation.modelIdentifier, instanceName="floor")
+    fmu.instantiate()
+    fmu.setupExperiment(startTime=0.0)
+    fmu.enterInitializationMode()
+    fmu.exitInitializationMode()
+    us = statistics.median(_loop(fmu, [2], [3], "floor", floor=True) for _ in range(REPEATS))
+    fmu.terminate()
+    fmu.freeInstance()
+    return us
+
+
+def c_host_us(path: Path, inputs, outputs) -> float | None:
+    """Microseconds per step measured inside the C host (tests/native_host/host.c), None without a compiler."""
+    import subprocess
+    import tempfile
+
+    from fmpy import extract, read_model_description
+
+    from fmus.native.compiler import host_compiler
+    from fmus.native.generate import fmi_headers_dir
+
+    cc = host_compiler()
+    if cc is None:
+        return None
+    root = Path(__file__).resolve().parent.parent
+    with tempfile.TemporaryDirectory() as tmp:
+        exe = Path(tmp) / "host"
+        subprocess.run([*cc.command, "-std=c99", "-D_POSIX_C_SOURCE=200809L", "-O2", f"-I{fmi_headers_dir()}",
+                        str(root / "tests" / "native_host" / "host.c"), "-o", str(exe), "-ldl", "-lm"], check=True)
+        md = read_model_description(str(path))
+        vr = {v.name: v.valueReference for v in md.modelVariables}
+        unzip = Path(extract(str(path), unzipdir=str(Path(tmp) / "fmu")))
+        lib = unzip / "binaries" / cc.platform / f"{md.coSimulation.modelIdentifier}{cc.suffix}"
+        runs = []
+        for _ in range(REPEATS):
+            out = subprocess.run([str(exe), str(lib), md.guid, "100000", repr(H), str(vr[inputs[0]]),
+                                  str(vr[outputs[0]]), "time"], capture_output=True, text=True, check=True)
+            runs.append(float(out.stdout.split()[1]))
+        return statistics.median(runs)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("build_dir", nargs="?", default="build/fmus/native")
+    ap.add_argument("--python", dest="python_dir", default=None, help="folder with the Python kind's FMUs")
+    args = ap.parse_args()
+    from controllers.definitions import available_sets
+    from fmus.native.build import build_native_fmus
+
+    out = Path(args.build_dir)
+    t0 = time.perf_counter()
+    paths = build_native_fmus(out, sets=available_sets())
+    print(f"build (or up-to-date check) of {len(paths)} native FMUs: {time.perf_counter() - t0:.2f} s")
+    cases = [("upfc_plant", "plant", PLANT_IO, None),
+             ("upfc_plant (linear)", "plant", PLANT_IO, {"linear": 1.0}),
+             ("upfc_plant (fault 0.1-0.2 s)", "plant", PLANT_IO, {"fault_start": 0.1, "fault_duration": 0.1})]
+    cases += [(name, "controller", CTRL_IO, None) for name in sorted(paths) if name != "upfc_plant"]
+    steal0 = stolen_cpu_s()
+    wall0 = time.perf_counter()
+    floor = floor_us(paths["upfc_pi_kpe2"])
+    print(f"ctypes floor (3 calls per step that return at once): {floor:.2f} us per step")
+    print(f"{'FMU':30s} {'native us':>10s} {'target':>7s} {'ok':>3s} {'in C us':>8s}"
+          + ("  python us   ratio" if args.python_dir else ""))
+    for label, kind, (ins, outs), start in cases:
+        name = label.split()[0]
+        start_real = {k: v for k, v in (start or {}).items() if k != "linear"}
+        if start and "linear" in start:
+            us = _linear_us(paths[name], ins, outs)
+        else:
+            us = step_us(paths[name], ins, outs, start_real)
+        target = TARGETS_US[kind]
+        in_c = c_host_us(paths[name], ins, outs) if label == name else None
+        line = (f"{label:30s} {us:10.2f} {target:7.1f} {'yes' if us <= target else 'NO':>3s} "
+                f"{'' if in_c is None else f'{in_c:8.3f}':>8s}")
+        if args.python_dir and label == name:
+            py = step_us(Path(args.python_dir) / f"{name}.fmu", ins, outs)
+            line += f"  {py:9.2f} {py / us:6.1f}x"
+        print(line)
+    wall = time.perf_counter() - wall0
+    print(f"hypervisor steal during the timed loops: {stolen_cpu_s() - steal0:.2f} CPU s over {wall:.1f} s wall")
+
+
+def _linear_us(path: Path, ins, outs) -> float:
+    """The plant with linear=true (a Boolean parameter, set through fmi2SetBoolean)."""
+    from fmpy import read_model_description
+    from fmpy.fmi2 import FMU2Slave
+
+    original = FMU2Slave.exitInitializationMode
+    vr = {v.name: v.valueReference for v in read_model_description(str(path)).modelVariables}
+
+    def exit_linear(self):
+        return original(self)
+
+    original_enter = FMU2Slave.enterInitializationMode
+
+    def enter_linear(self):
+        self.setBoolean([vr["linear"]], [True])
+        return original_enter(self)
+
+    FMU2Slave.enterInitializationMode = enter_linear
+    try:
+        return step_us(path, ins, outs)
+    finally:
+        FMU2Slave.enterInitializationMode = original_enter
+
+
+if __name__ == "__main__":
+    main()
