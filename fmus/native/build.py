@@ -15,6 +15,7 @@ rebuilt. Each archive is written under a temporary name and renamed when complet
 from __future__ import annotations
 
 import json
+import shutil
 import tempfile
 import zipfile
 from concurrent.futures import ThreadPoolExecutor
@@ -90,8 +91,12 @@ def _write_fmu(component: NativeComponent, files: dict, guid: str, out_dir: Path
         for name, data in files.items():
             (src / name).write_bytes(data)
         (stage / "modelDescription.xml").write_bytes(model_description(component.info, guid, version))
-        for comp in compilers:
-            comp.compile(src, "fmu.c", stage / "binaries" / comp.platform / f"{component.name}{comp.suffix}")
+        for comp in compilers:  # compile beside the stage; only the library goes into binaries/ (no .pdb, .lib)
+            lib = comp.compile(src, "fmu.c", Path(tmp + "_build") / comp.platform / f"{component.name}{comp.suffix}")
+            target = stage / "binaries" / comp.platform / lib.name
+            target.parent.mkdir(parents=True, exist_ok=True)
+            lib.replace(target)
+        shutil.rmtree(tmp + "_build", ignore_errors=True)
         partial = out_dir / f"{component.name}.partial.fmu"
         with zipfile.ZipFile(partial, "w", zipfile.ZIP_DEFLATED) as zf:
             for path in sorted(stage.rglob("*")):
@@ -104,6 +109,9 @@ def _write_fmu(component: NativeComponent, files: dict, guid: str, out_dir: Path
 def build_native_fmus(out_dir: Path | str, sets=None, *, cross: bool = False, force: bool = False,
                       compiler: cc.Compiler | None = None, log=None) -> dict[str, Path]:
     """Build the native FMUs of ``sets`` (default: every available set) into ``out_dir``; returns name -> path.
+
+    ``cross``: binaries for every platform of :data:`fmus.native.compiler.CROSS_TARGETS` from zig's compiler (the
+    ``ziglang`` package) instead of the host's; ``compiler``: a host compiler to use instead of the one found.
 
     Raises :class:`UserInputError` when no C compiler is found, an unknown set is named or ``out_dir`` cannot be
     written; :class:`fmus.native.compiler.CompileError` when compiling fails.
@@ -118,10 +126,16 @@ def build_native_fmus(out_dir: Path | str, sets=None, *, cross: bool = False, fo
         probe.unlink()
     except OSError as exc:
         raise UserInputError(f"native FMU folder {out_dir}: cannot write there ({exc.strerror})") from None
-    host = compiler or cc.host_compiler()
-    if host is None:
-        raise UserInputError("no C compiler found ($CC, cc, gcc or clang): the native FMUs cannot be built")
-    compilers = [host] + ([c for c in cc.cross_compilers() if c.platform != host.platform] if cross else [])
+    if cross:  # every platform from zig, the Linux binaries pinned to glibc 2.17 (the host's cc may need newer)
+        compilers = cc.cross_compilers()
+        if not compilers:
+            raise UserInputError("cross-compiling needs the ziglang package (pip install ziglang); "
+                                 "without it, build for this machine only")
+    else:
+        host = compiler or cc.host_compiler()
+        if host is None:
+            raise UserInputError("no C compiler found ($CC, cc, gcc or clang): the native FMUs cannot be built")
+        compilers = [host]
     say = log or (lambda msg: None)
     components = native_components(tuple(available_sets() if sets is None else sets))
     version = _version()

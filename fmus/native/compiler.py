@@ -17,11 +17,15 @@ from pathlib import Path
 
 CFLAGS = ("-std=c99", "-O2", "-fPIC", "-shared", "-fvisibility=hidden", "-Wall", "-Wextra", "-pedantic")
 
-#: FMI 2.0 platform folder -> (zig target, shared-library suffix). Linux pinned to glibc 2.17.
+#: Platform folder -> (zig target, shared-library suffix). Linux pinned to glibc 2.17. FMI 2.0 names only linux64,
+#: win64 and darwin64 (all x86_64 here); the aarch64 binaries go under FMI 3.0's platform tuples, which FMI 2.0
+#: importers that look for them (and FMI 3.0 tools) understand.
 CROSS_TARGETS = {
     "linux64": ("x86_64-linux-gnu.2.17", ".so"),
+    "aarch64-linux": ("aarch64-linux-gnu.2.17", ".so"),
     "win64": ("x86_64-windows-gnu", ".dll"),
     "darwin64": ("x86_64-macos", ".dylib"),
+    "aarch64-darwin": ("aarch64-macos", ".dylib"),
 }
 
 
