@@ -184,3 +184,37 @@ def test_native_controller_equals_python_controller_fmu(name, built_fmus):
         scale = max(float(np.max(np.abs(b))), 1e-300)
         tol = max(1e-12, 3000 * eps) * scale
         assert np.max(np.abs(a - b)) <= tol, (k, float(np.max(np.abs(a - b))) / scale, tol / scale)
+
+
+@pytest.mark.parametrize("options", [{}, {"off_nominal": "fix-mE"}])
+def test_native_operating_point_over_the_uncertainty_region_and_beyond(options):
+    """The sweep's 10 x 10 grid of the uncertainty region (0.7 <= P <= 1.15, 0.1 <= Q <= 0.3) and loadings outside
+    it that need the continuation from the nominal point: the same steady state as plant.operating_point (OP_TOL);
+    where Python finds none (P = 2 with fix-Vb), the native FMU refuses the loading too."""
+    from fmpy.fmi1 import FMICallException
+
+    from plant import PlantParams, operating_point
+    from plant.errors import UserInputError
+
+    grid = [(float(P), float(Q), 1.032) for P in np.linspace(0.7, 1.15, 10) for Q in np.linspace(0.1, 0.3, 10)]
+    beyond = [(1.3, 0.3, 1.032), (1.5, 0.5, 1.0), (0.3, 0.0, 1.05), (1.25, 0.1, 0.98), (2.0, 0.4, 1.032)]
+    for P, Q, Vt in grid + beyond:
+        try:
+            op = operating_point(PlantParams(**options), P=P, Q=Q, Vt=Vt)
+        except UserInputError:
+            op = None
+        inst = open_native("upfc_plant")
+        try:
+            if op is None:
+                with pytest.raises(FMICallException):
+                    inst.initialize(load=3, P=P, Q=Q, Vt0=Vt, **options)
+                assert "steady state" in inst.errors()[-1]
+                continue
+            inst.initialize(load=3, P=P, Q=Q, Vt0=Vt, **options)
+            got = inst.get("delta", "Pe2", "Eqp", "Efd")
+        finally:
+            inst.free()
+        for a, b in zip(got, (op.delta, op.Pe2, op.Eqp, op.Efd)):
+            assert abs(a - b) <= OP_TOL, (P, Q, Vt, a, b)
+    if not options:  # with fix-Vb the last loading (P = 2) has no steady state: the refusal was exercised
+        assert op is None
