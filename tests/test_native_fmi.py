@@ -289,3 +289,37 @@ def test_state_restore_leaves_the_error_state(fmu):
     inst.fmu.setFMUstate(state)  # back to before the failure: the run continues
     inst.step(1e-3)
     assert inst.get("dw") == 0.0
+
+
+def test_null_arguments_are_errors_not_crashes(fmu):
+    """Raw calls with NULL pointers (what a careless C master may pass) return fmi2Error and log why."""
+    import ctypes
+
+    inst = fmu("upfc_plant")
+    inst.initialize()
+    lib = ctypes.CDLL(inst.fmu.dll._name)  # own function objects: argtypes as declared here
+    c, P, D = ctypes.c_void_p(inst.fmu.component), ctypes.c_void_p, ctypes.c_double
+    vr = (ctypes.c_uint * 1)(inst.vars["topology"].valueReference)
+    calls = [
+        ("fmi2DoStep", [P, D, D, ctypes.c_int], (None, 0.0, 1e-3, 1)),
+        ("fmi2GetReal", [P, P, ctypes.c_size_t, P], (c, None, 1, None)),
+        ("fmi2SetReal", [P, P, ctypes.c_size_t, P], (c, None, 2, None)),
+        ("fmi2SetString", [P, P, ctypes.c_size_t, P], (c, vr, 1, (ctypes.c_char_p * 1)(None))),
+        ("fmi2GetFMUstate", [P, P], (c, None)),
+        ("fmi2SetFMUstate", [P, P], (c, None)),
+        ("fmi2SerializedFMUstateSize", [P, P, P], (c, None, None)),
+        ("fmi2DeSerializeFMUstate", [P, P, ctypes.c_size_t, P], (c, None, 10, None)),
+        ("fmi2SetDebugLogging", [P, ctypes.c_int, ctypes.c_size_t, P], (c, 1, 2, None)),
+        ("fmi2GetRealStatus", [P, ctypes.c_int, P], (c, 2, None)),
+    ]
+    for name, argtypes, args in calls:
+        f = getattr(lib, name)
+        f.argtypes, f.restype = argtypes, ctypes.c_int
+        n_logged = len(inst.messages)
+        assert f(*args) == ERROR, name
+        if args[0] is not None:
+            assert len(inst.messages) > n_logged and inst.messages[-1][0] == ERROR, name
+    lib.fmi2FreeInstance.argtypes = [P]
+    lib.fmi2FreeInstance(None)  # a no-op
+    inst.step(1e-3)  # the instance was never harmed
+    assert inst.get("dw") == 0.0
