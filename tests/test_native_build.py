@@ -43,25 +43,41 @@ def test_sources_are_warning_free_c99(tmp_path, name):
     assert "complex.h" not in text and "#include <complex" not in text
 
 
-@needs_cc
-@pytest.mark.skipif(not shutil.which("nm"), reason="nm is not installed")
-@pytest.mark.parametrize("name", NATIVE)
-def test_binary_exports_the_fmi2_functions_and_nothing_else(name):
+def _host_binary(name, tmp_path) -> Path:
     plat, suffix = host_compiler().platform, host_compiler().suffix
     with zipfile.ZipFile(native_dir() / f"{name}.fmu") as zf:
-        data = zf.read(f"binaries/{plat}/{name}{suffix}")
-    lib = Path(native_dir()) / f".{name}.probe{suffix}"
-    lib.write_bytes(data)
-    try:
-        out = subprocess.run(["nm", "-D", "--defined-only", str(lib)], capture_output=True, text=True, check=True)
-        undefined = subprocess.run(["nm", "-D", "--undefined-only", str(lib)], capture_output=True, text=True,
-                                   check=True).stdout
-    finally:
-        lib.unlink()
-    exported = {line.split()[-1] for line in out.stdout.splitlines() if line.split()[1:2] == ["T"]}
-    assert exported == FMI2_CS_FUNCTIONS | FMI2_ME_FUNCTIONS
-    imported = {line.split()[-1].split("@")[0] for line in undefined.splitlines()}
-    assert not any(s.startswith("Py") or s.startswith("_Py") for s in imported)  # no Python
+        lib = tmp_path / f"{name}{suffix}"
+        lib.write_bytes(zf.read(f"binaries/{plat}/{name}{suffix}"))
+    return lib
+
+
+@needs_cc
+@pytest.mark.skipif(host_compiler() is None or host_compiler().suffix != ".so", reason="reads ELF binaries")
+@pytest.mark.parametrize("name", NATIVE)
+def test_binary_exports_the_fmi2_functions_and_nothing_else(tmp_path, name):
+    from fmus.native.binaries import exported_functions, glibc_versions
+
+    lib = _host_binary(name, tmp_path)
+    assert exported_functions(lib) == FMI2_CS_FUNCTIONS | FMI2_ME_FUNCTIONS
+    assert glibc_versions(lib)  # a glibc binary: validate reports the newest version it needs
+
+
+@needs_cc
+@pytest.mark.skipif(not shutil.which("objdump"), reason="objdump is not installed")
+@pytest.mark.skipif(host_compiler() is None or host_compiler().suffix != ".so", reason="reads ELF binaries")
+def test_elf_reader_agrees_with_objdump(tmp_path):
+    import re
+
+    from fmus.native.binaries import exported_functions, glibc_versions
+
+    lib = _host_binary("upfc_plant", tmp_path)
+    text = subprocess.run(["objdump", "-T", str(lib)], capture_output=True, text=True, check=True).stdout
+    versions = sorted({tuple(int(p) for p in v.split(".")) for v in re.findall(r"GLIBC_([0-9.]+)", text)})
+    defined = {line.split()[-1] for line in text.splitlines() if " g " in line and " DF .text" in line}
+    undefined = {line.split()[-1] for line in text.splitlines() if "*UND*" in line}
+    assert glibc_versions(lib) == versions
+    assert exported_functions(lib) == defined
+    assert not any(s.startswith(("Py", "_Py")) for s in undefined)  # no Python symbol needed
 
 
 @needs_cc

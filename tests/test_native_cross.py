@@ -17,10 +17,11 @@ pytestmark = [pytest.mark.slow,
 
 
 def _exports(lib) -> set[str]:
-    text = subprocess.run(["objdump", "-T" if lib.suffix == ".so" else "-p", str(lib)], capture_output=True,
-                          text=True).stdout
+    from fmus.native.binaries import exported_functions
+
     if lib.suffix == ".so":
-        return {line.split()[-1] for line in text.splitlines() if " g " in line and ".text" in line}
+        return exported_functions(lib)
+    text = subprocess.run(["objdump", "-p", str(lib)], capture_output=True, text=True).stdout
     if lib.suffix == ".dll":
         table = text.split("[Ordinal/Name Pointer] Table", 1)[-1].split("\n\n", 1)[0]
         return set(re.findall(r"\]\s+(\w+)", table))
@@ -42,6 +43,7 @@ def test_every_platform_binary_exports_only_fmi2_and_linux_needs_glibc_2_17(tmp_
         else:
             assert FMI2_CS_FUNCTIONS <= exported, comp.platform
         if lib.suffix == ".so":
-            text = subprocess.run(["objdump", "-T", str(lib)], capture_output=True, text=True).stdout
-            versions = {tuple(int(p) for p in v.split(".")) for v in re.findall(r"GLIBC_([0-9.]+)", text)}
-            assert versions and max(versions) <= (2, 17), (comp.platform, sorted(versions))
+            from fmus.native.binaries import glibc_versions
+
+            versions = glibc_versions(lib)
+            assert versions and max(versions) <= (2, 17), (comp.platform, versions)

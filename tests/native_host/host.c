@@ -8,13 +8,39 @@
  * exit: 0 ok; 2 usage or loading failure; 3 an FMI call did not return fmi2OK; 4 the instances disagree;
  *       5 a non-finite output. Compiled by tests/test_native_host.py against FMPy's FMI 2.0 headers.
  */
-#include <dlfcn.h>
-#include <time.h>
 #include <math.h>
 #include <stdarg.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include "fmi2Functions.h"
+
+#ifdef _WIN32
+#include <windows.h>
+typedef HMODULE Library;
+static Library open_library(const char *path) { return LoadLibraryA(path); }
+static void *symbol(Library lib, const char *name) { return (void *)GetProcAddress(lib, name); }
+static void close_library(Library lib) { FreeLibrary(lib); }
+static const char *load_error(void) { return "LoadLibrary failed"; }
+static double now_us(void) {
+    LARGE_INTEGER f, c;
+    QueryPerformanceFrequency(&f);
+    QueryPerformanceCounter(&c);
+    return (double)c.QuadPart * 1e6 / (double)f.QuadPart;
+}
+#else
+#include <dlfcn.h>
+#include <time.h>
+typedef void *Library;
+static Library open_library(const char *path) { return dlopen(path, RTLD_NOW | RTLD_LOCAL); }
+static void *symbol(Library lib, const char *name) { return dlsym(lib, name); }
+static void close_library(Library lib) { dlclose(lib); }
+static const char *load_error(void) { return dlerror(); }
+static double now_us(void) {
+    struct timespec ts;
+    clock_gettime(CLOCK_MONOTONIC, &ts);
+    return ts.tv_sec * 1e6 + ts.tv_nsec * 1e-3;
+}
+#endif
 
 static void logger(fmi2ComponentEnvironment env, fmi2String name, fmi2Status status, fmi2String category,
                    fmi2String message, ...) {
@@ -27,26 +53,26 @@ static void logger(fmi2ComponentEnvironment env, fmi2String name, fmi2Status sta
     fputc('\n', stderr);
 }
 
-#define LOAD(T, name) T name = (T)dlsym(lib, #name); if (!name) { fprintf(stderr, "missing %s\n", #name); return 2; }
+#define LOAD(T, name) T name = (T)symbol(lib, #name); if (!name) { fprintf(stderr, "missing %s\n", #name); return 2; }
 #define CHECK(call) do { if ((call) != fmi2OK) { fprintf(stderr, "failed: %s\n", #call); return 3; } } while (0)
 
 int main(int argc, char **argv) {
-    void *lib;
+    Library lib;
+    double t_start = 0.0, t_end = 0.0;
     fmi2CallbackFunctions cb;
     fmi2Component a, b;
     long steps, k;
     double h, t = 0.0, ya = 0.0, yb = 0.0;
     long vr_in_l;
     fmi2ValueReference vr_in, vr_out;
-    struct timespec t_start, t_end;
     if (argc != 7 && argc != 8) { fprintf(stderr, "usage: host LIBRARY GUID STEPS H VR_IN VR_OUT [time]\n"); return 2; }
     steps = strtol(argv[3], NULL, 10);
     h = strtod(argv[4], NULL);
     vr_in_l = strtol(argv[5], NULL, 10);
     vr_in = (fmi2ValueReference)vr_in_l;
     vr_out = (fmi2ValueReference)strtol(argv[6], NULL, 10);
-    lib = dlopen(argv[1], RTLD_NOW | RTLD_LOCAL);
-    if (!lib) { fprintf(stderr, "dlopen: %s\n", dlerror()); return 2; }
+    lib = open_library(argv[1]);
+    if (!lib) { fprintf(stderr, "cannot load %s: %s\n", argv[1], load_error()); return 2; }
     {
         LOAD(fmi2InstantiateTYPE *, fmi2Instantiate)
         LOAD(fmi2FreeInstanceTYPE *, fmi2FreeInstance)
@@ -71,7 +97,7 @@ int main(int argc, char **argv) {
         CHECK(fmi2EnterInitializationMode(b));
         CHECK(fmi2ExitInitializationMode(a));
         CHECK(fmi2ExitInitializationMode(b));
-        clock_gettime(CLOCK_MONOTONIC, &t_start);
+        t_start = now_us();
         for (k = 0; k < steps; k++) {
             double u = 1e-3 * sin(t);
             if (vr_in_l >= 0) {
@@ -86,7 +112,7 @@ int main(int argc, char **argv) {
             if (ya != yb) { fprintf(stderr, "instances disagree at step %ld: %.17g %.17g\n", k, ya, yb); return 4; }
             if (!(ya - ya == 0.0)) { fprintf(stderr, "non-finite output %g\n", ya); return 5; }
         }
-        clock_gettime(CLOCK_MONOTONIC, &t_end);
+        t_end = now_us();
         CHECK(fmi2Terminate(a));
         CHECK(fmi2Terminate(b));
         fmi2FreeInstance(a);
@@ -94,8 +120,7 @@ int main(int argc, char **argv) {
     }
     printf("%.17g\n", ya);
     if (argc == 8)
-        printf("%.4f\n", ((t_end.tv_sec - t_start.tv_sec) * 1e6 + (t_end.tv_nsec - t_start.tv_nsec) * 1e-3)
-                              / (2.0 * (double)steps));
-    dlclose(lib);
+        printf("%.4f\n", (t_end - t_start) / (2.0 * (double)steps));
+    close_library(lib);
     return 0;
 }
