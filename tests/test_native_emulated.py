@@ -1,5 +1,5 @@
 """The C-host test on other platforms' binaries where an emulator exists here: the win64 build under wine, the
-aarch64-linux build under qemu-user. Each runs the plant and a controller and must print what the linux64 build
+aarch64-linux build under qemu-user (with Debian's aarch64 glibc). Each runs the plant and a controller and must print what the linux64 build
 prints, to the rounding of another libm. Slow (cross-compiling, wine's start-up): run with -m slow."""
 import shutil
 import subprocess
@@ -63,6 +63,21 @@ def test_win64_binary_runs_under_wine(tmp_path, name):
     assert abs(got[0] - want) <= LIBM_RTOL * max(abs(want), 1e-300)
 
 
+AARCH64_SYSROOT = Path("/usr/aarch64-linux-gnu")  # Debian's libc6-arm64-cross
+
+
 @pytest.mark.skipif(not shutil.which("qemu-aarch64"), reason="qemu-user is not installed (apt-get install qemu-user)")
-def test_aarch64_binary_runs_under_qemu():
-    pytest.skip("the aarch64 host needs an aarch64 glibc sysroot for qemu-aarch64 -L: not set up yet")
+@pytest.mark.skipif(not (AARCH64_SYSROOT / "lib").is_dir(),
+                    reason="no aarch64 glibc for qemu-aarch64 -L (apt-get install libc6-arm64-cross)")
+@pytest.mark.parametrize("name", ["upfc_plant", "upfc_published_kvdc"])
+def test_aarch64_linux_binary_runs_under_qemu(tmp_path, name):
+    arm = _compiler("aarch64-linux")
+    host = tmp_path / "host-aarch64"
+    subprocess.run([*arm.command, "-std=c99", "-D_POSIX_C_SOURCE=200809L", "-O2", f"-I{fmi_headers_dir()}",
+                    str(HOST), "-o", str(host), "-ldl", "-lm"], check=True, capture_output=True)
+    src = extract_sources(native_dir() / f"{name}.fmu", tmp_path)
+    lib = arm.compile(src, "fmu.c", tmp_path / "aarch64" / f"{name}.so", flags=CFLAGS)
+    got = [_run(["qemu-aarch64", "-L", str(AARCH64_SYSROOT)], host, lib, name) for _ in range(2)]
+    want = _native_value(tmp_path, name)
+    assert got[0] == got[1]
+    assert abs(got[0] - want) <= LIBM_RTOL * max(abs(want), 1e-300)
