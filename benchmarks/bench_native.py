@@ -28,7 +28,8 @@ CTRL_IO = (["u"], ["y"])
 
 
 def step_us(path: Path, inputs, outputs, start_values=None) -> float:
-    """Median microseconds per (setReal, doStep, getReal) over REPEATS runs of N steps, raw ctypes calls."""
+    """Median microseconds per (setReal, doStep, getReal) over REPEATS runs of N steps, raw ctypes calls.
+    ``start_values``: parameters set before initialisation (bool values through fmi2SetBoolean)."""
     from fmpy import extract, read_model_description
     from fmpy.fmi2 import FMU2Slave
 
@@ -42,7 +43,7 @@ def step_us(path: Path, inputs, outputs, start_values=None) -> float:
         fmu.instantiate()
         fmu.setupExperiment(startTime=0.0)
         for name, value in (start_values or {}).items():
-            fmu.setReal([vr[name]], [value])
+            (fmu.setBoolean if isinstance(value, bool) else fmu.setReal)([vr[name]], [value])
         fmu.enterInitializationMode()
         fmu.exitInitializationMode()
         times.append(_loop(fmu, [vr[n] for n in inputs], [vr[n] for n in outputs], path.name))
@@ -139,7 +140,7 @@ def main() -> None:
     paths = build_native_fmus(out, sets=available_sets())
     print(f"build (or up-to-date check) of {len(paths)} native FMUs: {time.perf_counter() - t0:.2f} s")
     cases = [("upfc_plant", "plant", PLANT_IO, None),
-             ("upfc_plant (linear)", "plant", PLANT_IO, {"linear": 1.0}),
+             ("upfc_plant (linear)", "plant", PLANT_IO, {"linear": True}),
              ("upfc_plant (fault 0.1-0.2 s)", "plant", PLANT_IO, {"fault_start": 0.1, "fault_duration": 0.1})]
     cases += [(name, "controller", CTRL_IO, None) for name in sorted(paths) if name != "upfc_plant"]
     steal0 = stolen_cpu_s()
@@ -150,11 +151,7 @@ def main() -> None:
           + ("  python us   ratio" if args.python_dir else ""))
     for label, kind, (ins, outs), start in cases:
         name = label.split()[0]
-        start_real = {k: v for k, v in (start or {}).items() if k != "linear"}
-        if start and "linear" in start:
-            us = _linear_us(paths[name], ins, outs)
-        else:
-            us = step_us(paths[name], ins, outs, start_real)
+        us = step_us(paths[name], ins, outs, start)
         target = TARGETS_US[kind]
         in_c = c_host_us(paths[name], ins, outs) if label == name else None
         line = (f"{label:30s} {us:10.2f} {target:7.1f} {'yes' if us <= target else 'NO':>3s} "
@@ -165,30 +162,6 @@ def main() -> None:
         print(line)
     wall = time.perf_counter() - wall0
     print(f"hypervisor steal during the timed loops: {stolen_cpu_s() - steal0:.2f} CPU s over {wall:.1f} s wall")
-
-
-def _linear_us(path: Path, ins, outs) -> float:
-    """The plant with linear=true (a Boolean parameter, set through fmi2SetBoolean)."""
-    from fmpy import read_model_description
-    from fmpy.fmi2 import FMU2Slave
-
-    original = FMU2Slave.exitInitializationMode
-    vr = {v.name: v.valueReference for v in read_model_description(str(path)).modelVariables}
-
-    def exit_linear(self):
-        return original(self)
-
-    original_enter = FMU2Slave.enterInitializationMode
-
-    def enter_linear(self):
-        self.setBoolean([vr["linear"]], [True])
-        return original_enter(self)
-
-    FMU2Slave.enterInitializationMode = enter_linear
-    try:
-        return step_us(path, ins, outs)
-    finally:
-        FMU2Slave.enterInitializationMode = original_enter
 
 
 if __name__ == "__main__":
