@@ -131,3 +131,26 @@ def test_builder_errors_are_one_line_user_errors(tmp_path, monkeypatch):
     monkeypatch.setattr(compiler, "host_compiler", lambda: None)  # a machine without cc, gcc or clang
     with pytest.raises(UserInputError, match="no C compiler"):
         build_native_fmus(tmp_path / "out3", sets=("pi",))
+
+
+@needs_cc
+def test_a_pure_gain_design_builds_and_runs(tmp_path):
+    """A design file may hold an order-0 controller (D only): it compiles and gives y = D (r - u)."""
+    import control
+    from fmpy import simulate_fmu
+    from fmpy.validation import validate_fmu
+
+    from controllers.definitions import Controller
+    from fmus.native.build import NativeComponent, _sources_and_guid, _write_fmu
+    from fmus.native.variables import controller_model, controller_spec
+
+    gain = control.ss(np.zeros((0, 0)), np.zeros((0, 1)), np.zeros((1, 0)), [[2.0]])
+    spec = controller_spec("upfc_gain_kpe2", Controller("gain", "kpe2", "K = 2", gain, "K = 2", "test"), "gain")
+    comp = NativeComponent(controller_model(spec), "controller", (spec["A"], spec["B"], spec["C"], spec["D"]))
+    files, guid = _sources_and_guid(comp, [host_compiler()], "test")
+    _write_fmu(comp, files, guid, tmp_path, [host_compiler()], "test")
+    path = tmp_path / "upfc_gain_kpe2.fmu"
+    assert validate_fmu(str(path)) == []
+    u = np.array([(0.0, 0.5), (1.0, 0.5)], dtype=[("time", float), ("u", float)])
+    out = simulate_fmu(str(path), stop_time=0.01, input=u, start_values={"ref_step_time": 0.0, "ref_step_size": 1.0})
+    assert out["y"][-1] == 2.0 * (1.0 - 0.5)
