@@ -154,3 +154,13 @@ def test_a_pure_gain_design_builds_and_runs(tmp_path):
     u = np.array([(0.0, 0.5), (1.0, 0.5)], dtype=[("time", float), ("u", float)])
     out = simulate_fmu(str(path), stop_time=0.01, input=u, start_values={"ref_step_time": 0.0, "ref_step_size": 1.0})
     assert out["y"][-1] == 2.0 * (1.0 - 0.5)
+
+
+def test_build_folder_passes_the_projects_validation():
+    """The native folder carries cross-check data, and fmus.validation (FMPy's validate_fmu, a fresh simulate_fmu
+    against the library reference to rtol 1e-9) passes on every FMU in it."""
+    from fmus.validation import validate_dir
+
+    report = validate_dir(native_dir(), libcosim=False)
+    assert report.ok, [c.line() for c in report.checks if not c.ok]
+    assert {c.subject for c in report.checks if c.what == "cross-check"} == {f"{n}.fmu" for n in NATIVE}

@@ -139,6 +139,8 @@ def test_non_finite_state_is_an_error_not_a_crash(fmu):
     _refused(inst, inst.fmu.doStep, 0.0, 1e-3)
     _error_logged(inst, "non-finite")
     assert inst.fmu.getReal([inst.vars["dw"].valueReference])[0] == 0.0  # getters still answer with the last state
+    inst.fmu.terminate()  # allowed after an error (libcosim terminates every instance on the way out)
+    _refused(inst, inst.fmu.doStep, 0.0, 1e-3)
 
 
 @pytest.mark.parametrize("h", [0.0, -1e-3, math.nan, math.inf])

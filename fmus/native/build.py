@@ -48,6 +48,7 @@ class NativeComponent:
     info: ModelInfo
     kind: str
     matrices: tuple | None = None
+    controller: object = None  # controllers.definitions.Controller of a controller FMU
 
     @property
     def name(self) -> str:
@@ -68,7 +69,7 @@ def native_components(sets) -> dict[str, NativeComponent]:
             name = controller_fmu_name(set_name, slot)
             spec = controller_spec(name, ctrls[slot], label)
             out[name] = NativeComponent(controller_model(spec), "controller",
-                                        (spec["A"], spec["B"], spec["C"], spec["D"]))
+                                        (spec["A"], spec["B"], spec["C"], spec["D"]), ctrls[slot])
     return out
 
 
@@ -106,12 +107,22 @@ def _write_fmu(component: NativeComponent, files: dict, guid: str, out_dir: Path
     return guid
 
 
+def write_cross_check_data(component: NativeComponent, out_dir: Path) -> None:
+    """``<fmu>_in.csv``, ``<fmu>_ref.csv``, ``<fmu>_ref.opt`` beside the FMU (the Python kind's cross-check data,
+    computed from the library: :mod:`fmus.crosscheck`), so ``fmus.validation.validate_dir`` checks it."""
+    from fmus.crosscheck import controller_reference, plant_reference, write_cross_check
+
+    inputs, reference = plant_reference() if component.kind == "plant" else controller_reference(component.controller)
+    write_cross_check(out_dir, component.name, inputs, reference)
+
+
 def build_native_fmus(out_dir: Path | str, sets=None, *, cross: bool = False, force: bool = False,
-                      compiler: cc.Compiler | None = None, log=None) -> dict[str, Path]:
+                      compiler: cc.Compiler | None = None, cross_check: bool = True, log=None) -> dict[str, Path]:
     """Build the native FMUs of ``sets`` (default: every available set) into ``out_dir``; returns name -> path.
 
     ``cross``: binaries for every platform of :data:`fmus.native.compiler.CROSS_TARGETS` from zig's compiler (the
-    ``ziglang`` package) instead of the host's; ``compiler``: a host compiler to use instead of the one found.
+    ``ziglang`` package) instead of the host's; ``compiler``: a host compiler to use instead of the one found;
+    ``cross_check``: write each FMU's cross-check data beside it.
 
     Raises :class:`UserInputError` when no C compiler is found, an unknown set is named or ``out_dir`` cannot be
     written; :class:`fmus.native.compiler.CompileError` when compiling fails.
@@ -146,10 +157,15 @@ def build_native_fmus(out_dir: Path | str, sets=None, *, cross: bool = False, fo
 
     def one(component: NativeComponent) -> tuple[str, str]:
         files, guid = _sources_and_guid(component, compilers, version)
-        if manifest.get(component.name) == guid and (out_dir / f"{component.name}.fmu").is_file():
+        ref = out_dir / f"{component.name}_ref.csv"
+        if manifest.get(component.name) == guid and (out_dir / f"{component.name}.fmu").is_file() \
+                and (ref.is_file() or not cross_check):
             return component.name, guid
         say(f"building native {component.name}.fmu")
-        return component.name, _write_fmu(component, files, guid, out_dir, compilers, version)
+        guid = _write_fmu(component, files, guid, out_dir, compilers, version)
+        if cross_check:
+            write_cross_check_data(component, out_dir)
+        return component.name, guid
 
     with ThreadPoolExecutor(max_workers=2) as pool:
         results = dict(pool.map(one, components.values()))

@@ -4,7 +4,7 @@
  * call in any other with fmi2Error and a logged reason, leaving the state unchanged. A failure of the model (bad
  * parameter, no steady state, non-finite input or state) or of a step (h <= 0, a communication point that does not
  * continue the last one) is fmi2Error with the reason logged, and moves the instance to the error state, where only
- * getters, FMU-state functions, fmi2Reset and fmi2FreeInstance are allowed. Nothing here is global or mutable:
+ * getters, FMU-state functions, fmi2Terminate, fmi2Reset and fmi2FreeInstance are allowed. Nothing here is global or mutable:
  * several instances live side by side in one process.
  *
  * FMU state: a copy of the instance's phase, time and the model's pointer-free data block; serialised behind a
@@ -241,7 +241,8 @@ fmi2Status fmi2ExitInitializationMode(fmi2Component c) {
 }
 
 fmi2Status fmi2Terminate(fmi2Component c) {
-    BEGIN("fmi2Terminate", PH_STEP_COMPLETE | PH_STEP_FAILED);
+    /* also after an error: masters such as libcosim terminate every instance on the way out */
+    BEGIN("fmi2Terminate", PH_STEP_COMPLETE | PH_STEP_FAILED | PH_ERROR);
     S->phase = PH_TERMINATED;
     return fmi2OK;
 }
