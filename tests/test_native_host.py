@@ -84,3 +84,37 @@ def test_no_invalid_access_and_no_leak_under_valgrind(host, name):
                           capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stderr
     assert os.path.isfile(args[0])
+
+
+STRESS_SOURCE = Path(__file__).parent / "native_host" / "stress.c"
+
+
+@pytest.fixture(scope="module")
+def stress(tmp_path_factory):
+    cc = host_compiler()
+    exe = tmp_path_factory.mktemp("stress") / "stress"
+    subprocess.run([*cc.command, "-std=c99", "-D_POSIX_C_SOURCE=200809L", "-O2", f"-I{fmi_headers_dir()}",
+                    str(STRESS_SOURCE), "-o", str(exe), "-ldl", "-lm"], check=True, capture_output=True)
+    return exe
+
+
+def _stress_args(name):
+    library, guid, _, _, vr_in, vr_out = _args(name)
+    return [library, guid, vr_in, vr_out]
+
+
+@pytest.mark.parametrize("name", NATIVE)
+def test_error_and_state_paths_from_c(stress, name):
+    """Wrong GUID, calls out of order, NaN input, h <= 0, a gap in time, state across instances (bit-identical),
+    corrupt serialised state: every call answers as FMI 2.0 says (tests/native_host/stress.c)."""
+    proc = subprocess.run(["env", "-i", str(stress), *_stress_args(name)], capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 0, proc.stderr
+
+
+@pytest.mark.skipif(not shutil.which("valgrind"), reason="valgrind is not installed")
+@pytest.mark.parametrize("name", ["upfc_plant", "upfc_mu_kvdc"])
+def test_error_and_state_paths_are_clean_under_valgrind(stress, name):
+    proc = subprocess.run(["env", "-i", shutil.which("valgrind"), "--error-exitcode=9", "--leak-check=full",
+                           "--errors-for-leak-kinds=definite,indirect,possible", "-q", str(stress),
+                           *_stress_args(name)], capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr
