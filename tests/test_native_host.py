@@ -13,7 +13,7 @@ from controllers.definitions import available_sets
 from fmus.native.build import native_components
 from fmus.native.compiler import host_compiler
 from fmus.native.generate import fmi_headers_dir
-from fmus_for_tests.native import extracted
+from fmus_for_tests.native import extracted, native_dir
 
 NATIVE = sorted(native_components(available_sets()))
 HOST_SOURCE = Path(__file__).parent / "native_host" / "host.c"
@@ -118,3 +118,30 @@ def test_error_and_state_paths_are_clean_under_valgrind(stress, name):
                            "--errors-for-leak-kinds=definite,indirect,possible", "-q", str(stress),
                            *_stress_args(name)], capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stderr
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", ["upfc_plant", "upfc_published_kpe2"])
+def test_sources_and_hosts_are_clean_under_address_and_undefined_behaviour_sanitizers(tmp_path, name):
+    """The FMU's sources and both C programs built with -fsanitize=address,undefined: the normal run and the
+    error and state paths finish without a report (slow: three sanitized builds)."""
+    from fmus.native.build import extract_sources
+
+    cc = host_compiler()
+    san = ["-O1", "-g", "-fsanitize=address,undefined", "-fno-sanitize-recover=all"]
+    src = extract_sources(native_dir() / f"{name}.fmu", tmp_path)
+    lib = tmp_path / f"{name}{cc.suffix}"
+    probe = subprocess.run([*cc.command, "-std=c99", *san, "-fPIC", "-shared", f"-I{src}", str(src / "fmu.c"), "-o",
+                            str(lib), "-lm"], capture_output=True, text=True)
+    if probe.returncode != 0:
+        pytest.skip(f"the compiler has no sanitizers: {probe.stderr.strip()[:200]}")
+    exes = {}
+    for prog, source in (("host", HOST_SOURCE), ("stress", STRESS_SOURCE)):
+        exes[prog] = tmp_path / prog
+        subprocess.run([*cc.command, "-std=c99", "-D_POSIX_C_SOURCE=200809L", *san, f"-I{fmi_headers_dir()}",
+                        str(source), "-o", str(exes[prog]), "-ldl", "-lm"], check=True, capture_output=True)
+    args = _args(name)
+    args[0] = str(lib)
+    for prog, argv in (("host", args), ("stress", [args[0], args[1], args[4], args[5]])):
+        proc = subprocess.run([str(exes[prog]), *argv], capture_output=True, text=True, timeout=300)
+        assert proc.returncode == 0, (prog, proc.stderr[-2000:])
