@@ -127,6 +127,41 @@ def c_host_us(path: Path, inputs, outputs) -> float | None:
         return statistics.median(runs)
 
 
+def engines_us(native_dir: Path, set_name: str, stop: float = 15.0) -> dict[str, float]:
+    """Microseconds per FMU per macro step of the study's SSP (4 FMUs, 1 ms, the default scenario) run by our
+    master (its default coupling: FMUs loaded once, and loading included; Jacobi) and by libcosim (loading included,
+    if libcosimpy is installed): median of 3."""
+    import tempfile
+
+    from cosim.master import Master, cosimulate
+    from fmus.ssp import DEFAULT_SCENARIO, SspScenario, write_ssp
+
+    steps = int(round(stop / H))
+    out = {}
+    with tempfile.TemporaryDirectory() as tmp:
+        scenario = SspScenario(parameters=DEFAULT_SCENARIO.parameters, stop_time=stop, step_size=H)
+        ssp = write_ssp(Path(tmp) / f"{set_name}.ssp", set_name, native_dir, scenario)
+        loaded = Master(ssp)
+        runs = {"master, loaded once": lambda: loaded.run(),
+                "master incl. loading": lambda: cosimulate(ssp),
+                "master jacobi incl.": lambda: cosimulate(ssp, algorithm="jacobi")}
+        try:
+            from fmus.validation import run_libcosim
+
+            runs["libcosim"] = lambda: run_libcosim(ssp, seconds=stop)
+        except ImportError:
+            pass
+        for label, run in runs.items():
+            times = []
+            for _ in range(3):
+                t0 = time.perf_counter()
+                run()
+                times.append(time.perf_counter() - t0)
+            out[label] = statistics.median(times) / (steps * 4) * 1e6
+        loaded.close()
+    return out
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("build_dir", nargs="?", default="build/fmus/native")
@@ -160,6 +195,11 @@ def main() -> None:
             py = step_us(Path(args.python_dir) / f"{name}.fmu", ins, outs)
             line += f"  {py:9.2f} {py / us:6.1f}x"
         print(line)
+    bare = statistics.mean([step_us(paths["upfc_plant"], *PLANT_IO)] + [
+        step_us(paths[n], *CTRL_IO) for n in ("upfc_pi_kpe2", "upfc_pi_kvdc", "upfc_damping")])
+    print(f"pi set, 15 s at 1 ms, us per FMU per macro step (the bare loop's mean over its 4 FMUs: {bare:.2f} us):")
+    for label, us in engines_us(out, "pi").items():
+        print(f"  {label:20s} {us:6.2f} us  ({us / bare:4.2f}x the bare loop)")
     wall = time.perf_counter() - wall0
     print(f"hypervisor steal during the timed loops: {stolen_cpu_s() - steal0:.2f} CPU s over {wall:.1f} s wall")
 
