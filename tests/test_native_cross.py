@@ -47,3 +47,26 @@ def test_every_platform_binary_exports_only_fmi2_and_linux_needs_glibc_2_17(tmp_
 
             versions = glibc_versions(lib)
             assert versions and max(versions) <= (2, 17), (comp.platform, versions)
+
+
+def test_cross_build_holds_a_binary_per_platform_and_its_linux64_runs(tmp_path):
+    """build_native_fmus(cross=True): every FMU of a set holds the five platforms' binaries; the zig-built linux64
+    plant (glibc 2.17) runs here and agrees with the host-built one to libm rounding (1e-12 relative)."""
+    import zipfile
+
+    import numpy as np
+    from fmpy import simulate_fmu
+
+    from fmus.native.build import build_native_fmus
+    from fmus.native.compiler import CROSS_TARGETS
+
+    paths = build_native_fmus(tmp_path, sets=("pi",), cross=True)
+    for name, path in paths.items():
+        with zipfile.ZipFile(path) as zf:
+            binaries = {n.split("/")[1] for n in zf.namelist() if n.startswith("binaries/") and not n.endswith("/")}
+        assert binaries == set(CROSS_TARGETS), name
+    start = {"pm_step_time": 0.05, "pm_step_size": 0.05}
+    zig = simulate_fmu(str(paths["upfc_plant"]), stop_time=0.5, start_values=start)
+    host = simulate_fmu(str(native_dir() / "upfc_plant.fmu"), stop_time=0.5, start_values=start)
+    for n in ("Pe2", "dw", "Vdc", "Vt"):
+        assert np.max(np.abs(zig[n] - host[n])) <= 1e-12 * max(1.0, float(np.max(np.abs(host[n])))), n
