@@ -25,11 +25,11 @@ from pathlib import Path
 from cosim.master.outputs import atomic_file, write_text
 
 from . import components as comp
+from .kinds import KINDS, MANIFEST
 from .ssp import DEFAULT_SCENARIO, SspScenario, system_structure, write_ssp
 
 #: Bump when the builder's output format changes (invalidates every fingerprint).
 BUILDER_VERSION = "3"
-MANIFEST = "build-manifest.json"
 DEFAULT_SETS = ("published", "pi")
 
 
@@ -134,21 +134,45 @@ def _load_manifest(out_dir: Path) -> dict:
 
 
 def build(out_dir: Path | str, sets=None, force: bool = False, scenario: SspScenario = DEFAULT_SCENARIO,
-          log=None) -> BuildResult:
-    """Build the FMUs, cross-check data and SSP files of ``sets`` into ``out_dir``; skip up-to-date outputs.
+          log=None, kind: str = "python", cross: bool = False) -> BuildResult:
+    """Build the FMUs of one ``kind`` (:data:`fmus.kinds.KINDS`), their cross-check data and one SSP file per set
+    into ``out_dir``; skip up-to-date outputs.
 
     ``sets`` defaults to every available set (``published``, ``pi``, and ``mu`` once designed). ``force``
-    rebuilds everything. ``log`` (callable taking a str) reports progress.
+    rebuilds everything. ``log`` (callable taking a str) reports progress. ``cross`` (native kind): binaries for
+    every platform, from the ``ziglang`` package's compiler. The manifest records the kind (:func:`fmus.kinds.kind_of`).
     """
-    from .crosscheck import reference_for, write_cross_check
+    from plant.errors import UserInputError
 
+    if kind not in KINDS:
+        raise UserInputError(f"FMU kind {kind!r}: expected one of {', '.join(KINDS)}")
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     sets = tuple(default_sets() if sets is None else sets)
     say = log or (lambda msg: None)
-    components = comp.components_for(sets)  # raises UserInputError for an unknown / unavailable set
     manifest = {} if force else _load_manifest(out_dir)
+    if manifest.get("kind", "python") != kind:
+        manifest = {}                       # another kind's build: its fingerprints say nothing about this one
+    manifest["kind"] = kind
     result = BuildResult(out_dir)
+    if kind == "native":
+        from .native.build import build_native_fmus
+
+        built: list[str] = []
+        result.fmus = build_native_fmus(out_dir, sets, cross=cross, force=force, log=say, built=built)
+        result.built += built
+        result.skipped += [n for n in result.fmus if n not in built]
+    else:
+        _build_python_fmus(out_dir, sets, manifest, result, say)
+    _write_ssp_files(out_dir, sets, scenario, manifest, result, say)
+    write_text(out_dir / MANIFEST, json.dumps(manifest, indent=1, sort_keys=True))
+    return result
+
+
+def _build_python_fmus(out_dir: Path, sets: tuple, manifest: dict, result: BuildResult, say) -> None:
+    from .crosscheck import reference_for, write_cross_check
+
+    components = comp.components_for(sets)  # raises UserInputError for an unknown / unavailable set
     for name, component in components.items():
         fp = component.fingerprint(BUILDER_VERSION)
         fmu = out_dir / f"{name}.fmu"
@@ -162,6 +186,10 @@ def build(out_dir: Path | str, sets=None, force: bool = False, scenario: SspScen
             manifest[name] = fp
             result.built.append(name)
         result.fmus[name] = fmu
+
+
+def _write_ssp_files(out_dir: Path, sets: tuple, scenario: SspScenario, manifest: dict, result: BuildResult,
+                     say) -> None:
     for set_name in sets:
         ssp = out_dir / f"{set_name}.ssp"
         # the SSP archive embeds the FMU files themselves: key it on their bytes (a rebuild has a new GUID)
@@ -177,8 +205,6 @@ def build(out_dir: Path | str, sets=None, force: bool = False, scenario: SspScen
             manifest[f"ssp:{set_name}"] = fp
             result.built.append(ssp.name)
         result.ssp[set_name] = ssp
-    write_text(out_dir / MANIFEST, json.dumps(manifest, indent=1, sort_keys=True))
-    return result
 
 
 def is_up_to_date(out_dir: Path | str, sets=None) -> bool:

@@ -122,6 +122,38 @@ def check_fmi(fmu: Path) -> tuple[bool, str]:
     return not problems, "; ".join(problems)
 
 
+def check_binaries(fmu: Path) -> tuple[bool, str]:
+    """Which platforms the FMU holds binaries for, the glibc each Linux binary needs (read from the ELF file) and
+    whether it carries ``sources/``; fails when this machine's platform has no binary."""
+    import tempfile
+
+    from fmpy import platform as host_platform
+
+    from fmus.native.binaries import glibc_versions
+
+    with zipfile.ZipFile(fmu) as zf:
+        names = zf.namelist()
+        platforms, parts = sorted({n.split("/")[1] for n in names if n.startswith("binaries/") and n.count("/") >= 2
+                                   and not n.endswith("/")}), []
+        for plat in platforms:
+            libs = [n for n in names if n.startswith(f"binaries/{plat}/") and n.endswith(".so")]
+            if libs:
+                with tempfile.TemporaryDirectory() as tmp:
+                    path = Path(zf.extract(libs[0], tmp))
+                    try:
+                        needed = glibc_versions(path)
+                    except ValueError:
+                        needed = None
+                parts.append(f"{plat} (glibc >= {'.'.join(map(str, needed[-1]))})" if needed else plat)
+            else:
+                parts.append(plat)
+    detail = ", ".join(parts) or "no binaries"
+    detail += "; sources/ included" if any(n.startswith("sources/") for n in names) else ""
+    if host_platform not in platforms:
+        return False, f"no binary for this platform ({host_platform}): {detail}"
+    return True, detail
+
+
 def run_cross_check(fmu: Path) -> tuple[np.ndarray, np.ndarray, dict]:
     """(result, reference, options) of a fresh FMPy run of ``fmu`` against its cross-check files."""
     from fmpy import simulate_fmu
@@ -358,9 +390,11 @@ def validate_dir(folder: Path | str, libcosim: bool = True, log=None) -> Report:
         problem = archive_problem(fmu, "modelDescription.xml")
         if problem:
             say(report.add(fmu.name, "fmi", False, problem))
+            say(report.add(fmu.name, "binaries", False, "not run: the FMU cannot be read", skipped=True))
             say(report.add(fmu.name, "cross-check", False, "not run: the FMU cannot be read", skipped=True))
             continue
         say(report.add(fmu.name, "fmi", *_guarded(check_fmi, fmu)))
+        say(report.add(fmu.name, "binaries", *_guarded(check_binaries, fmu)))
         if Path(f"{fmu.with_suffix('')}_ref.csv").is_file():
             say(report.add(fmu.name, "cross-check", *_guarded(check_cross_check, fmu)))
         else:

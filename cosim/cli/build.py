@@ -1,9 +1,11 @@
-"""`upfc-cosim build`: write one FMU per component and one SSP file per controller set.
+"""`upfc-cosim build`: write one FMU per component and one SSP file per controller set, for each kind.
 
-A thin shell over :func:`fmus.builder.build`; outputs that are up to date are kept.
+A thin shell over :func:`fmus.builder.build`; outputs that are up to date are kept. The layout
+(``OUT/native/``, ``OUT/python/``) is :mod:`fmus.kinds`'.
 """
 from __future__ import annotations
 
+import sys
 from pathlib import Path
 
 from cosim.study.runner import DEFAULT_FMU_DIR as DEFAULT_OUT
@@ -12,21 +14,40 @@ from cosim.study.runner import DEFAULT_FMU_DIR as DEFAULT_OUT
 def add_arguments(parser) -> None:
     parser.add_argument("--set", dest="sets", action="append", choices=("published", "pi", "mu"),
                         help="controller set to build (repeatable; default: every available set)")
-    parser.add_argument("--out", type=Path, default=DEFAULT_OUT, help=f"output folder (default {DEFAULT_OUT})")
+    parser.add_argument("--kind", action="append", choices=("native", "python"),
+                        help="FMU kind to build (repeatable; default both: native needs a C compiler)")
+    parser.add_argument("--cross", action="store_true",
+                        help="native binaries for every platform (linux64, aarch64-linux, win64, darwin64, "
+                             "aarch64-darwin) with the ziglang package's compiler: pip install \"upfc-cosim[cross]\"")
+    parser.add_argument("--out", type=Path, default=DEFAULT_OUT,
+                        help=f"output folder; each kind goes into OUT/<kind>/ (default {DEFAULT_OUT})")
     parser.add_argument("--force", action="store_true", help="rebuild even what is up to date")
     parser.add_argument("--quiet", action="store_true", help="print only the summary line")
 
 
 def run(args) -> int:
+    from cosim.master.errors import CosimError
     from cosim.master.outputs import check_output, created_folders
+    from fmus.kinds import KINDS, compiler_available
 
     check_output(args.out, "folder", "--out")
+    kinds = list(dict.fromkeys(args.kind or KINDS))
+    if args.cross and "native" not in kinds:
+        raise CosimError("--cross builds native binaries: it needs --kind native (or no --kind)")
+    if "native" in kinds and not args.cross and not compiler_available():
+        if args.kind:
+            raise CosimError("--kind native: no C compiler found ($CC, cc, gcc or clang on PATH)")
+        print("build: no C compiler found ($CC, cc, gcc or clang on PATH): building the python kind only",
+              file=sys.stderr)
+        kinds.remove("native")
     from fmus.builder import build
 
     log = None if args.quiet else (lambda msg: print(f"  {msg}", flush=True))
     with created_folders(args.out):       # a failed build leaves no empty folder behind
-        result = build(args.out, sets=args.sets, force=args.force, log=log)
-    print(f"{len(result.fmus)} FMUs and {len(result.ssp)} SSP files in {result.out_dir} "
-          f"({len(result.built)} written, {len(result.skipped)} up to date): "
-          + ", ".join(sorted(p.name for p in [*result.fmus.values(), *result.ssp.values()])))
+        for kind in kinds:
+            result = build(args.out / kind, sets=args.sets, force=args.force, log=log, kind=kind,
+                           cross=args.cross and kind == "native")
+            print(f"{kind}: {len(result.fmus)} FMUs and {len(result.ssp)} SSP files in {result.out_dir} "
+                  f"({len(result.built)} written, {len(result.skipped)} up to date): "
+                  + ", ".join(sorted(p.name for p in [*result.fmus.values(), *result.ssp.values()])))
     return 0

@@ -13,6 +13,7 @@ from cosim.study.report_runs import DEFAULT_SETS, QUICK_STOP, build_report, defa
     report_grid
 from cosim.study.runner import DEFAULT_FMU_DIR, DEFAULT_STEP, monolithic_run_case
 from cosim.study.setspec import parse_set_specs
+from cosim.cli.kind import add_kind_argument, resolve_fmu_dir
 
 
 def add_arguments(parser) -> None:
@@ -33,6 +34,7 @@ def add_arguments(parser) -> None:
     parser.add_argument("--no-loops", action="store_true", help="skip the loop-at-a-time table")
     parser.add_argument("--no-reference", action="store_true", help="skip the monolithic reference runs")
     parser.add_argument("--fmu-dir", default=str(DEFAULT_FMU_DIR), help=f"where the FMUs are built (default {DEFAULT_FMU_DIR})")
+    add_kind_argument(parser)
 
 
 REPORT_FILES = ("report.md", "*.png")
@@ -45,7 +47,7 @@ def run(args) -> int:
 
     out = check_output(args.out, "folder", "--out", owned=REPORT_FILES)
     if args.engine == "cosim":
-        check_output(args.fmu_dir, "folder", "--fmu-dir", cache=True)
+        check_output(resolve_fmu_dir(args), "folder", "--fmu-dir", cache=True)
     check_numbers(args, positive=("step", "stop"))
     specs = parse_set_specs(args.set, default=default_sets())
     grid = report_grid(args.quick, args.stop, args.model)
@@ -58,7 +60,7 @@ def run(args) -> int:
     else:
         from cosim.study import runner
 
-        run_case, run_reference, close = runner.case_engine(args.fmu_dir, step=args.step,
+        run_case, run_reference, close = runner.case_engine(args.fmu_dir, step=args.step, kind=args.kind,
                                                             interrupt=getattr(args, "interrupt", None))
         paper_rows = plant_paper_rows
     command = "upfc-cosim report " + " ".join(sys.argv[2:]) if sys.argv[1:2] == ["report"] else "upfc-cosim report"

@@ -20,6 +20,7 @@ from pathlib import Path
 from cosim.master.errors import CosimError
 from cosim.study.scenarios import LOADINGS, SCENARIO_NAMES, cases
 from cosim.study.setspec import SLOTS, parse_set_specs
+from cosim.cli.kind import add_kind_argument, resolve_fmu_dir
 
 from cosim.master.algorithms import ALGORITHMS  # noqa: E402
 from cosim.study.runner import DEFAULT_ALGORITHM, DEFAULT_FMU_DIR, DEFAULT_STEP  # noqa: E402
@@ -45,6 +46,7 @@ def add_arguments(parser) -> None:
                         help="co-simulate the FMUs (default) or solve the closed loop as one model")
     parser.add_argument("--out", default="runs/latest", help="output folder (default runs/latest)")
     parser.add_argument("--fmu-dir", default=str(DEFAULT_FMU_DIR), help=f"where the FMUs are built (default {DEFAULT_FMU_DIR})")
+    add_kind_argument(parser)
     parser.add_argument("--no-plot", action="store_true", help="skip the PNG")
     parser.add_argument("--ssp", metavar="FILE",
                         help="co-simulate this SSP file as it is (its own parameter bindings; stop time and step "
@@ -62,7 +64,7 @@ def check_outputs(args) -> Path:
 
     out = check_output(args.out, "folder", "--out", owned=RUN_FILES)
     if args.ssp is None and args.engine == "cosim":
-        check_output(args.fmu_dir, "folder", "--fmu-dir", cache=True)
+        check_output(resolve_fmu_dir(args), "folder", "--fmu-dir", cache=True)
     return out
 
 
@@ -206,7 +208,7 @@ def _run_cases(args, out: Path):
         from cosim.study.runner import CosimRunner, RunFailed
 
         runner = CosimRunner(args.fmu_dir, algorithm, args.step, steps, ssp_dir=out, say=say,
-                             interrupt=getattr(args, "interrupt", None))
+                             interrupt=getattr(args, "interrupt", None), kind=args.kind)
     say(f"{case.title}: {case.model} plant, {args.engine} engine"
         + (f", {algorithm} at {args.step * 1e3:g} ms" if args.engine == "cosim" else ""))
     parallel = {}
@@ -338,7 +340,7 @@ def _cosim_in_parallel(args, algorithm, steps, case, specs, out, say) -> dict:
     from cosim.study.runner import ensure_fmus
 
     for spec in specs:
-        ensure_fmus(Path(args.fmu_dir), spec, say)
+        ensure_fmus(Path(args.fmu_dir), spec, say, kind=args.kind)
     workers = min(len(specs), os.cpu_count() or 1)
     interrupt = getattr(args, "interrupt", None) or Interrupt(raises=False)
     # the platform's default start method (fork on Linux up to Python 3.13, spawn on Windows and macOS): the

@@ -10,6 +10,7 @@ from pathlib import Path
 
 from cosim.master.errors import CosimError
 from cosim.study.runner import DEFAULT_FMU_DIR
+from cosim.cli.kind import add_kind_argument
 
 DEFAULT_OUT = "runs/sweep/sweep.parquet"
 
@@ -43,6 +44,7 @@ def add_arguments(parser) -> None:
     what.add_argument("--algorithm", default=None, help="co-simulation algorithm (the master's default)")
     what.add_argument("--fmus", metavar="DIR", default=str(DEFAULT_FMU_DIR),
                       help=f"FMUs and SSP files for --engine cosim (built there if missing; default {DEFAULT_FMU_DIR})")
+    add_kind_argument(what)
     run = parser.add_argument_group("execution")
     mode = run.add_mutually_exclusive_group()
     mode.add_argument("--workers", type=int, default=None,
@@ -89,11 +91,12 @@ def _points(args):
     return unique(grid_points(n_p, n_q, region, vt))
 
 
-def _build_fmus(fmu_dir, sets) -> dict:
-    """Build the sets' FMUs and SSP files into ``fmu_dir`` if missing or stale; returns {set: ssp path}."""
+def _build_fmus(fmu_dir, sets, kind) -> dict:
+    """Build the sets' FMUs of ``kind`` and SSP files into ``fmu_dir`` if missing or stale; returns {set: ssp path}."""
     from fmus.builder import build
 
-    result = build(Path(fmu_dir), sets=tuple(sets), log=lambda msg: print(f"build: {msg}", file=sys.stderr))
+    result = build(Path(fmu_dir), sets=tuple(sets), kind=kind,
+                   log=lambda msg: print(f"build: {msg}", file=sys.stderr))
     return dict(result.ssp)
 
 
@@ -112,6 +115,9 @@ def run(args) -> int:
 
     check_output(args.out, "file", "--out")
     if args.engine == "cosim":
+        from fmus.kinds import resolve
+
+        args.fmus, args.kind = resolve(args.fmus, args.kind)
         check_output(args.fmus, "folder", "--fmus", cache=True)
     check_numbers(args, positive=("step", "stop", "Vt"), non_negative=("seed",))
     with created_folders(Path(args.out).parent):     # a sweep that fails before its first row leaves no folder
@@ -161,12 +167,13 @@ def _sweep(args) -> int:
     if not args.serial and pending:
         client, cluster = connect(args.scheduler, args.workers)     # an unreachable scheduler fails here, fast
     try:
-        ssp = _build_fmus(args.fmus, sets) if settings.engine == "cosim" and pending else None
+        ssp = _build_fmus(args.fmus, sets, args.kind) if settings.engine == "cosim" and pending else None
         bundle = prepare_bundle(settings, sets, ssp) if pending else None
         where = "serial" if args.serial else (args.scheduler or "local cluster")
+        kind = f"; {args.kind} FMUs" if settings.engine == "cosim" else ""
         print(f"sweep: {len(points)} points x {len(sets)} sets x {len(scenarios)} scenarios = {len(tasks)} runs, "
               f"{len(tasks) - pending} already done ({settings.engine}, {settings.model} plant, step {settings.step * 1e3:g} ms: "
-              f"{why}; {where}) -> {out}", file=sys.stderr)
+              f"{why}; {where}{kind}) -> {out}", file=sys.stderr)
         outcome = run_sweep(tasks, settings, out, serial=args.serial, client=client, bundle=bundle,
                             progress=not args.no_progress, interrupt=getattr(args, "interrupt", None))
         outcome.where = where

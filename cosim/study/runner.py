@@ -61,28 +61,31 @@ def _sources_newer_than(stamp: Path) -> bool:
     for package in (plant, controllers, fmus):
         root = Path(package.__file__).parent
         for path in root.rglob("*"):
-            if path.suffix in (".py", ".json") and "__pycache__" not in path.parts and path.stat().st_mtime > when:
+            if path.suffix in (".py", ".json", ".c", ".h") and "__pycache__" not in path.parts and path.stat().st_mtime > when:
                 return True
     return False
 
 
-def ensure_fmus(fmu_dir: Path, spec: SetSpec, say=None) -> bool:
+def ensure_fmus(fmu_dir: Path, spec: SetSpec, say=None, kind: str | None = None) -> bool:
     """Build the FMUs (and the per-set SSP files) the slot filling needs if they are missing or stale.
 
     Quick test first, make-style: every set's SSP file and the build manifest exist and no source is newer than
     the manifest; only otherwise the builder runs (it compares exact fingerprints and rebuilds what changed; its
-    fingerprints need python-control, a 2 s import the main job otherwise never pays). Returns True if it built.
+    fingerprints need python-control, a 2 s import the main job otherwise never pays). ``kind``
+    (:data:`fmus.kinds.KINDS`; default: the folder's own, else python) is what is built. Returns True if it built.
     """
-    from fmus.builder import MANIFEST
+    from fmus.kinds import MANIFEST, kind_of
+
+    kind = kind or kind_of(fmu_dir) or "python"
 
     sets = spec.sets_used or ("pi",)
     manifest = Path(fmu_dir) / MANIFEST
-    if manifest.is_file() and all((Path(fmu_dir) / f"{s}.ssp").is_file() for s in sets) \
+    if kind_of(fmu_dir) == kind and all((Path(fmu_dir) / f"{s}.ssp").is_file() for s in sets) \
             and not _sources_newer_than(manifest):
         return False
     from fmus.builder import build
 
-    build(fmu_dir, sets=sets, log=say)
+    build(fmu_dir, sets=sets, log=say, kind=kind)
     return True
 
 
@@ -141,17 +144,25 @@ class CosimRunner:
     ``steps`` gives controller slots their own communication step (s, a multiple of ``step``); ``built`` says the
     FMUs in ``fmu_dir`` are known to be up to date (a worker process after its parent built them); ``interrupt``
     (:class:`cosim.master.interrupts.Interrupt`) is the stop request every run checks at its step boundaries.
+    ``fmu_dir`` holds one kind's FMUs (:mod:`fmus.kinds`); ``kind`` is what is built into it when it is empty
+    (default: python). Without ``fmu_dir``: ``build/fmus/<kind>``, the kind native where it was built.
     """
 
-    def __init__(self, fmu_dir: Path | str = DEFAULT_FMU_DIR, algorithm: str = DEFAULT_ALGORITHM,
+    def __init__(self, fmu_dir: Path | str | None = None, algorithm: str = DEFAULT_ALGORITHM,
                  step: float = DEFAULT_STEP, steps: Mapping[str, float] | None = None,
-                 ssp_dir: Path | str | None = None, say=None, built: bool = False, interrupt=None):
+                 ssp_dir: Path | str | None = None, say=None, built: bool = False, interrupt=None,
+                 kind: str | None = None):
         from cosim.master.algorithms import make_algorithm
 
         make_algorithm(algorithm)                    # an unknown name fails now, in one line
         if not (isinstance(step, (int, float)) and math.isfinite(step) and step > 0):
             raise CosimError(f"--step must be a positive number of seconds, got {step!r}")
+        from fmus.kinds import kind_of, resolve
+
+        if fmu_dir is None:
+            fmu_dir, kind = resolve(DEFAULT_FMU_DIR, kind)
         self.fmu_dir = Path(fmu_dir)
+        self.kind = kind or kind_of(self.fmu_dir) or "python"   # what ensure_fmus builds into an empty fmu_dir
         self.algorithm, self.step, self.steps = algorithm, float(step), dict(steps or {})
         self.ssp_dir = Path(ssp_dir) if ssp_dir is not None else self.fmu_dir / "cases"
         self.say = say
@@ -179,7 +190,7 @@ class CosimRunner:
 
         missing = [s for s in spec.sets_used if s not in self._built]
         if missing and not self._all_built:
-            ensure_fmus(self.fmu_dir, spec, self.say)
+            ensure_fmus(self.fmu_dir, spec, self.say, self.kind)
             self._built.update(spec.sets_used)
         ssp = ssp_path or self.ssp_dir / f"{spec.slug}.ssp"
         if spec not in self._executions or ssp_path is not None:
@@ -273,7 +284,7 @@ def run_ssp(path: Path | str, algorithm: str = DEFAULT_ALGORITHM, step: float | 
                             steps=steps, ssp=path)
 
 
-def case_engine(fmu_dir: Path | str = DEFAULT_FMU_DIR, step: float = DEFAULT_STEP, **settings) -> tuple:
+def case_engine(fmu_dir: Path | str | None = None, step: float = DEFAULT_STEP, **settings) -> tuple:
     """``(run_case, run_reference, close)`` for the report: ``run_case(case, spec) -> (time, signals)``
     co-simulates through one :class:`CosimRunner` (``fmu_dir``, ``step`` in s, further ``settings`` of the
     runner), ``run_reference`` solves the same case monolithically at the same ``step``; ``close()`` frees the

@@ -117,12 +117,14 @@ def write_cross_check_data(component: NativeComponent, out_dir: Path) -> None:
 
 
 def build_native_fmus(out_dir: Path | str, sets=None, *, cross: bool = False, force: bool = False,
-                      compiler: cc.Compiler | None = None, cross_check: bool = True, log=None) -> dict[str, Path]:
+                      compiler: cc.Compiler | None = None, cross_check: bool = True, log=None,
+                      built: list | None = None) -> dict[str, Path]:
     """Build the native FMUs of ``sets`` (default: every available set) into ``out_dir``; returns name -> path.
 
     ``cross``: binaries for every platform of :data:`fmus.native.compiler.CROSS_TARGETS` from zig's compiler (the
     ``ziglang`` package) instead of the host's; ``compiler``: a host compiler to use instead of the one found;
-    ``cross_check``: write each FMU's cross-check data beside it.
+    ``cross_check``: write each FMU's cross-check data beside it; ``built``: a list the names of the FMUs that
+    had to be (re)built are appended to.
 
     Raises :class:`UserInputError` when no C compiler is found, an unknown set is named or ``out_dir`` cannot be
     written; :class:`fmus.native.compiler.CompileError` when compiling fails.
@@ -155,20 +157,23 @@ def build_native_fmus(out_dir: Path | str, sets=None, *, cross: bool = False, fo
     except (OSError, ValueError):
         manifest = {}
 
-    def one(component: NativeComponent) -> tuple[str, str]:
+    def one(component: NativeComponent) -> tuple[str, str, bool]:
         files, guid = _sources_and_guid(component, compilers, version)
         ref = out_dir / f"{component.name}_ref.csv"
         if manifest.get(component.name) == guid and (out_dir / f"{component.name}.fmu").is_file() \
                 and (ref.is_file() or not cross_check):
-            return component.name, guid
+            return component.name, guid, False
         say(f"building native {component.name}.fmu")
         guid = _write_fmu(component, files, guid, out_dir, compilers, version)
         if cross_check:
             write_cross_check_data(component, out_dir)
-        return component.name, guid
+        return component.name, guid, True
 
     with ThreadPoolExecutor(max_workers=2) as pool:
-        results = dict(pool.map(one, components.values()))
+        done = list(pool.map(one, components.values()))
+    results = {name: guid for name, guid, _ in done}
+    if built is not None:
+        built += [name for name, _, rebuilt in done if rebuilt]
     manifest.update(results)
     tmp_manifest = out_dir / (MANIFEST + ".partial")
     tmp_manifest.write_text(json.dumps(manifest, indent=1, sort_keys=True))
