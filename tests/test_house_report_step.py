@@ -32,9 +32,9 @@ def test_case_engine_runs_cosimulation_and_reference_at_its_step(built_fmus):
 def test_report_command_passes_its_step_and_fmu_dir(built_fmus, tmp_path, monkeypatch):
     real, seen = runner.case_engine, []
 
-    def recording(fmu_dir, step):
+    def recording(fmu_dir, step, **settings):
         seen.append((fmu_dir, step))
-        run_case, run_reference, close = real(fmu_dir, step=step)
+        run_case, run_reference, close = real(fmu_dir, step=step, **settings)
 
         def checked(case, spec):
             t, signals = run_case(case, spec)
