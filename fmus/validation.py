@@ -301,7 +301,7 @@ def check_libcosim(ssp: Path, compare: bool = True) -> tuple[bool, str, dict]:
     outputs = ("Pe2", "Vdc", "dw")
     ours = None
     if compare:
-        from cosim.master.execution import before_foreign_instantiation
+        from cosim.master.compat.pythonfmu07 import before_foreign_instantiation
         from cosim.study.runner import run_ssp
         from cosim.master.ssp import read_system
 
@@ -309,7 +309,7 @@ def check_libcosim(ssp: Path, compare: bool = True) -> tuple[bool, str, dict]:
             ours = run_ssp(ssp, "jacobi", step, facts["stop"])
         except Exception as exc:  # noqa: BLE001 - reported as this file's failure
             return False, f"the master's Jacobi run at {step:g} s: {_one_line(exc)}", data
-        before_foreign_instantiation(read_system(ssp))  # PythonFMU 0.7.0 in one process: see cosim.master.execution
+        before_foreign_instantiation(read_system(ssp))  # PythonFMU 0.7.0 in one process: see that module
     try:
         times, series = run_libcosim(ssp, seconds, step, outputs)
     except Exception as exc:

@@ -197,7 +197,7 @@ def test_command_runs_through_the_wired_runner(tmp_path, monkeypatch, capsys):
 
     plant = SyntheticPlant()
     engines = []
-    monkeypatch.setattr(runner, "case_engine", lambda fmu_dir, step: engines.append((fmu_dir, step)) or
+    monkeypatch.setattr(runner, "case_engine", lambda fmu_dir, step, **settings: engines.append((fmu_dir, step)) or
                         (plant, None, lambda: None))
     code = command.run(parse(["--quick", "--stop", "3", "--no-loops", "--no-reference",
                               "--set", "kpe2=pi,kvdc=pi,damping=off",
