@@ -122,36 +122,38 @@ def check_fmi(fmu: Path) -> tuple[bool, str]:
     return not problems, "; ".join(problems)
 
 
-def check_binaries(fmu: Path) -> tuple[bool, str]:
-    """Which platforms the FMU holds binaries for, the glibc each Linux binary needs (read from the ELF file) and
-    whether it carries ``sources/``; fails when this machine's platform has no binary."""
+def check_binaries(fmu: Path) -> tuple[bool, str, dict]:
+    """Which platforms the FMU holds binaries for, the newest glibc symbol version each Linux binary needs (read
+    from the ELF file: the oldest glibc it loads on) and whether it carries ``sources/``; fails when this machine's
+    platform has no binary. Data: ``{"platforms": [...], "glibc": {platform: "2.17"}, "sources": bool}``."""
     import tempfile
 
     from fmpy import platform as host_platform
 
     from fmus.native.binaries import glibc_versions
 
+    glibc: dict[str, str] = {}
     with zipfile.ZipFile(fmu) as zf:
         names = zf.namelist()
-        platforms, parts = sorted({n.split("/")[1] for n in names if n.startswith("binaries/") and n.count("/") >= 2
-                                   and not n.endswith("/")}), []
+        platforms = sorted({n.split("/")[1] for n in names
+                            if n.startswith("binaries/") and n.count("/") >= 2 and not n.endswith("/")})
         for plat in platforms:
             libs = [n for n in names if n.startswith(f"binaries/{plat}/") and n.endswith(".so")]
-            if libs:
-                with tempfile.TemporaryDirectory() as tmp:
-                    path = Path(zf.extract(libs[0], tmp))
-                    try:
-                        needed = glibc_versions(path)
-                    except ValueError:
-                        needed = None
-                parts.append(f"{plat} (glibc >= {'.'.join(map(str, needed[-1]))})" if needed else plat)
-            else:
-                parts.append(plat)
-    detail = ", ".join(parts) or "no binaries"
-    detail += "; sources/ included" if any(n.startswith("sources/") for n in names) else ""
+            if not libs:
+                continue
+            with tempfile.TemporaryDirectory() as tmp:
+                try:
+                    needed = glibc_versions(zf.extract(libs[0], tmp))
+                except ValueError:  # not a 64-bit little-endian ELF file: nothing to say
+                    needed = []
+            if needed:
+                glibc[plat] = ".".join(map(str, needed[-1]))
+    data = {"platforms": platforms, "glibc": glibc, "sources": any(n.startswith("sources/") for n in names)}
+    detail = ", ".join(f"{p} (glibc >= {glibc[p]})" if p in glibc else p for p in platforms) or "no binaries"
+    detail += "; sources/ included" if data["sources"] else ""
     if host_platform not in platforms:
-        return False, f"no binary for this platform ({host_platform}): {detail}"
-    return True, detail
+        return False, f"no binary for this platform ({host_platform}): {detail}", data
+    return True, detail, data
 
 
 def run_cross_check(fmu: Path) -> tuple[np.ndarray, np.ndarray, dict]:

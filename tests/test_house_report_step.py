@@ -3,6 +3,7 @@ under the default engine (a module-level default runner used to replace it with 
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
 
 import numpy as np
 
@@ -48,5 +49,5 @@ def test_report_command_passes_its_step_and_fmu_dir(built_fmus, tmp_path, monkey
     args = parser.parse_args(["--quick", "--stop", "1.2", "--no-loops", "--no-reference", "--set", "pi",
                               "--step", str(STEP), "--fmu-dir", str(built_fmus), "--out", str(tmp_path / "r")])
     assert command.run(args) == 0
-    assert seen[0] == (str(built_fmus), STEP)
+    assert (Path(seen[0][0]), seen[0][1]) == (built_fmus, STEP)
     assert seen[1:] and all(abs(h - STEP) < 1e-12 for h in seen[1:])  # every case ran at 2 ms

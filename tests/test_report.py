@@ -208,7 +208,9 @@ def test_command_runs_through_the_wired_runner(tmp_path, monkeypatch, capsys):
     assert set(plant.calls) == {(c, "pi,damping=off") for c in ("pe2-step@nominal", "pm-step@nominal",
                                                                  "fault-10ms@nominal")}
     assert "| Vtd at nominal loading (pu) | 0.396 |" in (tmp_path / "r" / "report.md").read_text()
-    assert engines == [("build/fmus", 1e-3)]
+    from fmus.kinds import resolve
+
+    assert engines == [(resolve("build/fmus")[0], 1e-3)]    # the default build folder's default kind
 
 
 def test_reduced_report_on_the_monolithic_engine(tmp_path, capsys):
