@@ -9,7 +9,7 @@
 
 Each FMU bundles in ``resources/`` its slave script and its runtime package (:mod:`fmus.runtime`: the FMI face and
 either a copy of ``plant/`` or the LTI kernel and its matrix exponential), so it runs on any host with Python and
-NumPy (the plant also needs SciPy; the controllers never import it), without upfc-cosim installed. Module names
+NumPy (no FMU imports SciPy: tests/test_fmu_portable.py), without upfc-cosim installed. Module names
 inside FMUs are content-addressed (:mod:`fmus.components`).
 """
 from __future__ import annotations
@@ -29,7 +29,7 @@ from .kinds import KINDS, MANIFEST
 from .ssp import DEFAULT_SCENARIO, SspScenario, system_structure, write_ssp
 
 #: Bump when the builder's output format changes (invalidates every fingerprint).
-BUILDER_VERSION = "3"
+BUILDER_VERSION = "4"
 DEFAULT_SETS = ("published", "pi")
 
 
@@ -113,8 +113,8 @@ def _add_documentation(fmu: Path) -> None:
 <html><head><meta charset="utf-8"><title>{html.escape(md.modelName)}</title></head><body>
 <h1>{html.escape(md.modelName)}</h1>
 <p>{html.escape(md.description or '')}</p>
-<p>FMI 2.0 co-simulation FMU built by upfc-cosim with pythonfmu. The host needs CPython with NumPy (the plant
-also SciPy); a non-Python host must preload a shared libpython (see docs/fmus.md of upfc-cosim).</p>
+<p>FMI 2.0 co-simulation FMU built by upfc-cosim with pythonfmu. The host needs CPython with NumPy; a non-Python
+host must preload a shared libpython (see docs/fmus.md of upfc-cosim).</p>
 <table border="1" cellspacing="0" cellpadding="3">
 <tr><th>variable</th><th>causality</th><th>type</th><th>unit</th><th>start</th><th>description</th></tr>
 {rows}

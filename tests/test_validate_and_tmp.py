@@ -80,7 +80,8 @@ def test_validate_fails_each_corrupted_file_and_still_checks_the_others(validate
         assert all(c["skipped"] for c in checks[1:]), name  # nothing needing its contents ran on it
     good = sorted(f.name for f in built_fmus.iterdir() if f.suffix in (".fmu", ".ssp"))
     assert good and all(files[n]["ok"] and all(c["ok"] for c in files[n]["checks"]) for n in good)
-    assert {c["what"] for n in good if n.endswith(".fmu") for c in files[n]["checks"]} == {"fmi", "cross-check"}
+    checked = {c["what"] for n in good if n.endswith(".fmu") for c in files[n]["checks"]}
+    assert checked == {"fmi", "binaries", "cross-check"}
     # every failed check is one FAIL line on stderr; stdout holds the JSON alone
     assert report["failed"] == len(CORRUPTED) == sum(line.startswith("FAIL") for line in proc.stderr.splitlines())
 
