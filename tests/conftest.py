@@ -34,6 +34,18 @@ def built_fmus(tmp_path_factory) -> Path:
 
 
 @pytest.fixture(scope="session")
+def native_fmus(tmp_path_factory) -> Path:
+    """The native kind's build folder (``fmus.builder.build(kind="native")``: C FMUs, cross-check data and every
+    available set's SSP file), built once per session. The study's own tests run on it, as ``upfc-cosim`` does by
+    default; the native kind equals the Python kind to 1e-9 pu in every closed loop (tests/test_native_closed_loop.py)."""
+    from fmus.builder import build
+
+    out = tmp_path_factory.mktemp("native_fmus")
+    build(out, sets=_built_sets(), kind="native")
+    return out
+
+
+@pytest.fixture(scope="session")
 def _extracted(built_fmus, tmp_path_factory):
     """FMU name -> (model description, unzip directory), extracted once per session."""
     from fmpy import extract, read_model_description

@@ -53,7 +53,7 @@ MULTIRATE_SETS = [s for s in ("pi", "mu") if s in SETS]
 
 
 @pytest.fixture(scope="module")
-def multirate_runs(built_fmus, tmp_path_factory):
+def multirate_runs(native_fmus, tmp_path_factory):
     """set -> {controller step (s): CaseRun} with the plant at 1 ms (Gauss-Seidel), plus the reference."""
     case = cases("pe2-step", "nominal")[0].with_stop_time(4.0)
     out = {}
@@ -61,7 +61,7 @@ def multirate_runs(built_fmus, tmp_path_factory):
         spec = SetSpec.uniform(set_name)
         runs = {}
         for hc in (1e-3, 5e-3, 10e-3):
-            runner = CosimRunner(built_fmus, DEFAULT_ALGORITHM, 1e-3, steps={s: hc for s in SLOTS},
+            runner = CosimRunner(native_fmus, DEFAULT_ALGORITHM, 1e-3, steps={s: hc for s in SLOTS},
                                  ssp_dir=tmp_path_factory.mktemp(f"mr-{set_name}"))
             try:
                 runs[hc] = runner.run(case, spec)
@@ -102,8 +102,8 @@ def test_controllers_at_5_and_10_ms_against_the_plant_at_1_ms(multirate_runs, se
 
 # ---- the default algorithm and step --------------------------------------------------------------------------
 @pytest.fixture(scope="module")
-def default_runner(built_fmus, tmp_path_factory):
-    runner = CosimRunner(built_fmus, DEFAULT_ALGORITHM, DEFAULT_STEP, ssp_dir=tmp_path_factory.mktemp("default"))
+def default_runner(native_fmus, tmp_path_factory):
+    runner = CosimRunner(native_fmus, DEFAULT_ALGORITHM, DEFAULT_STEP, ssp_dir=tmp_path_factory.mktemp("default"))
     yield runner
     runner.close()
 

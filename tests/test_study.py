@@ -21,8 +21,8 @@ ALL_CASES = cases()
 
 
 @pytest.fixture(scope="module")
-def runner(built_fmus, tmp_path_factory):
-    r = CosimRunner(built_fmus, ssp_dir=tmp_path_factory.mktemp("cases"))
+def runner(native_fmus, tmp_path_factory):
+    r = CosimRunner(native_fmus, ssp_dir=tmp_path_factory.mktemp("cases"))
     yield r
     r.close()
 
@@ -106,7 +106,7 @@ def test_a_controller_wired_to_a_foreign_measurement_is_refused(built_fmus, tmp_
         check_local_inputs(read_system(bad))
 
 
-def test_a_slot_filled_from_another_set_or_off_leaves_the_others_untouched(runner, built_fmus):
+def test_a_slot_filled_from_another_set_or_off_leaves_the_others_untouched(runner, native_fmus):
     """kpe2 from pi, kvdc from published, damping off: the SSP holds exactly those FMUs, and the run equals the
     monolithic reference with the same slot filling."""
     from cosim.study.runner import monolithic_run_case
@@ -118,7 +118,7 @@ def test_a_slot_filled_from_another_set_or_off_leaves_the_others_untouched(runne
     run = runner.run(case, spec)
     system = read_system(run.ssp)
     assert system.component_names == ("plant", "kpe2", "kvdc")
-    with zipfile.ZipFile(run.ssp) as z, zipfile.ZipFile(built_fmus / "pi.ssp") as z_pi:
+    with zipfile.ZipFile(run.ssp) as z, zipfile.ZipFile(native_fmus / "pi.ssp") as z_pi:
         # the plant and the pi Kpe2 FMU are byte-identical to those of the pi set's own file
         for fmu in ("resources/upfc_plant.fmu", "resources/upfc_pi_kpe2.fmu"):
             assert z.read(fmu) == z_pi.read(fmu)
@@ -152,11 +152,11 @@ def test_each_controller_may_run_at_its_own_step(built_fmus, tmp_path):
     assert np.all(y[i + 1:i + 10] == y[i + 1]) and y[i + 10] != y[i + 9]
 
 
-def test_run_command_writes_files_and_summary(built_fmus, tmp_path):
+def test_run_command_writes_files_and_summary(native_fmus, tmp_path):
     out = tmp_path / "run"
     r = subprocess.run([sys.executable, "-m", "cosim.cli", "run", "--set", "pi", "--set", "pi,damping=off",
                         "--scenario", "pm-step", "--stop", "3", "--model", "linear", "--out", str(out),
-                        "--fmu-dir", str(built_fmus)], capture_output=True, text=True)
+                        "--fmu-dir", str(native_fmus)], capture_output=True, text=True)
     assert r.returncode == 0, r.stderr
     assert "kvdc: reads only plant.dVdc" in r.stderr
     names = {p.name for p in out.iterdir()}
@@ -186,11 +186,11 @@ def test_run_command_bad_input_is_one_line(args, match, tmp_path):
     assert len(lines) == 1 and match in lines[0] and "Traceback" not in r.stderr
 
 
-def test_reduced_report_builds_on_the_cosimulation(built_fmus, tmp_path):
+def test_reduced_report_builds_on_the_cosimulation(native_fmus, tmp_path):
     """The CI's reduced grid through the FMUs, with the monolithic accuracy table and the loop-at-a-time table."""
     out = tmp_path / "report"
     r = subprocess.run([sys.executable, "-m", "cosim.cli", "report", "--quick", "--stop", "4", "--model", "linear",
-                        "--set", "pi", "--fmu-dir", str(built_fmus), "--out", str(out)],
+                        "--set", "pi", "--fmu-dir", str(native_fmus), "--out", str(out)],
                        capture_output=True, text=True)
     assert r.returncode == 0, r.stderr
     assert "report: [" in r.stderr                                   # progress while it works

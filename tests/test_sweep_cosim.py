@@ -38,10 +38,10 @@ def _bind_unconnected_inputs(ssp: Path, out: Path) -> Path:
 
 
 @pytest.fixture(scope="module")
-def ssp_files(built_fmus, tmp_path_factory):
+def ssp_files(native_fmus, tmp_path_factory):
     from cosim.master.ssp import read_system
 
-    files = {s: built_fmus / f"{s}.ssp" for s in SETS}
+    files = {s: native_fmus / f"{s}.ssp" for s in SETS}
     try:
         read_system(files["pi"])
         return files
@@ -199,7 +199,7 @@ def test_default_step_is_5ms_only_where_it_was_measured_to_stay_within_one_perce
 
 
 @pytest.mark.parametrize("set_name", ["pi", "mu"])
-def test_five_ms_keeps_every_index_within_one_percent_of_one_ms(built_fmus, set_name):
+def test_five_ms_keeps_every_index_within_one_percent_of_one_ms(native_fmus, set_name):
     """The claim behind the 5 ms default, on the whole 16 s Pe2 step at the heaviest corner of the region."""
     from controllers.definitions import available_sets
     from cosim.study.metrics import summarize
@@ -211,7 +211,7 @@ def test_five_ms_keeps_every_index_within_one_percent_of_one_ms(built_fmus, set_
     point, got = Point(1.15, 0.3), {}
     for step in (1e-3, 5e-3):
         settings = Settings(engine="cosim", step=step)
-        evaluator = get_evaluator(settings, prepare_bundle(settings, [set_name], {set_name: built_fmus /
+        evaluator = get_evaluator(settings, prepare_bundle(settings, [set_name], {set_name: native_fmus /
                                                                                   f"{set_name}.ssp"}))
         case = scenario_case("pe2-step", settings)
         t, signals = evaluator.run(set_name, parameters(case, point), {}, case.stop_time)

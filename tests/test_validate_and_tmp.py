@@ -47,9 +47,11 @@ CORRUPTED = ("garbage.fmu", "truncated.fmu", "no_model_description.fmu", "garbag
              "garbage_fmu_inside.ssp")
 
 
-@pytest.fixture(scope="module")
-def validated(built_fmus, tmp_path_factory):
-    """``upfc-cosim validate --json`` (libcosim included) over the built files plus corrupted ones."""
+@pytest.fixture(scope="module", params=["native", pytest.param("python", marks=pytest.mark.slow)])
+def validated(request, tmp_path_factory):
+    """``upfc-cosim validate --json`` (libcosim included) over one kind's built files plus corrupted ones:
+    ``(process, report, its $TMPDIR, the built folder)``. The Python kind's libcosim runs take ~50 s: -m slow."""
+    built_fmus = request.getfixturevalue("native_fmus" if request.param == "native" else "built_fmus")
     folder = tmp_path_factory.mktemp("validate")
     for f in built_fmus.iterdir():
         if f.suffix in (".fmu", ".ssp", ".csv", ".opt"):
@@ -66,11 +68,11 @@ def validated(built_fmus, tmp_path_factory):
             zf.writestr(name, rng.bytes(3000) if name.endswith("upfc_plant.fmu") else src.read(name))
     env, tmpdir = _env(tmp_path_factory.mktemp("validate-env"))
     proc = _cli(["validate", str(folder), "--json"], env)
-    return proc, json.loads(proc.stdout), tmpdir
+    return proc, json.loads(proc.stdout), tmpdir, built_fmus
 
 
-def test_validate_fails_each_corrupted_file_and_still_checks_the_others(validated, built_fmus):
-    proc, report, _ = validated
+def test_validate_fails_each_corrupted_file_and_still_checks_the_others(validated):
+    proc, report, _, built_fmus = validated
     assert proc.returncode == 1 and "Traceback" not in proc.stderr
     files = report["files"]
     for name in CORRUPTED:
@@ -86,8 +88,8 @@ def test_validate_fails_each_corrupted_file_and_still_checks_the_others(validate
     assert report["failed"] == len(CORRUPTED) == sum(line.startswith("FAIL") for line in proc.stderr.splitlines())
 
 
-def test_validate_runs_every_ssp_file_in_libcosim_to_its_stop_time(validated, built_fmus):
-    _, report, _ = validated
+def test_validate_runs_every_ssp_file_in_libcosim_to_its_stop_time(validated):
+    _, report, _, built_fmus = validated
     stop = get_case("pe2-step@nominal").stop_time
     ssps = sorted(f.name for f in built_fmus.glob("*.ssp"))
     assert "published.ssp" in ssps  # the set nearest Jacobi's step limit
