@@ -2,8 +2,8 @@
 
 Each subcommand lives in ``cosim/cli/<name>.py`` with ``add_arguments(parser)`` and ``run(args) -> int``;
 modules are imported only when their command runs, so ``upfc-cosim plant`` never loads FMPy or Dask.
-User mistakes (:class:`plant.errors.UserInputError`, :class:`cosim.master.errors.CosimError`) print one line on
-stderr and exit 2; nothing already computed is deleted. Ctrl-C and SIGTERM stop every command at its next step
+Usage errors (:class:`Parser`) and user mistakes (:class:`plant.errors.UserInputError`,
+:class:`cosim.master.errors.CosimError`) print one line on stderr and exit 2; nothing already computed is deleted. Ctrl-C and SIGTERM stop every command at its next step
 boundary (:mod:`cosim.master.interrupts`; commands get the process's :class:`~cosim.master.interrupts.Interrupt`
 as ``args.interrupt``) with one line, "interrupted at t = ... s" where a simulation time exists, and exit 130.
 """
@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import re
 import sys
 
 COMMANDS = {
@@ -25,13 +26,46 @@ COMMANDS = {
 }
 
 
+class Parser(argparse.ArgumentParser):
+    """argparse with the command line's conventions, for the program and (``add_subparsers`` makes its parsers of
+    the parent's class) every subcommand:
+
+    - a usage error is ONE line on stderr, ``upfc-cosim <command>: error: <what>``, exit 2 (argparse's own prints
+      the whole usage first); ``--help`` still prints the full help and exits 0;
+    - a negative number is a value, not an option: ``--step -1e-3``, ``--stop -inf`` (and a range such as
+      ``--P -0.2:1``) reach the command's own check (:func:`cosim.cli.options.check_numbers`) and its one-line
+      message. argparse takes only ``-5`` and ``-0.5`` for numbers (``-1e-3`` would be "expected one argument");
+      no option of these commands looks like a number.
+    """
+
+    _NUMBER = r"(?:\d+\.?\d*(?:e[-+]?\d+)?|\.\d+(?:e[-+]?\d+)?|inf|infinity|nan)"
+    NEGATIVE_NUMBER = re.compile(rf"^-{_NUMBER}(?:[:,][-+]?{_NUMBER})?$", re.IGNORECASE)
+
+    def __init__(self, *args, **kwargs):
+        super().__init__(*args, **kwargs)
+        self._negative_number_matcher = self.NEGATIVE_NUMBER   # what argparse asks "is this a number?"
+        self.commands: dict[str, Parser] = {}                    # the program's: name -> the command's parser
+
+    def error(self, message: str):
+        self.exit(2, f"{self.prog}: error: {' '.join(message.split())}\n")
+
+    def parse_args(self, args=None, namespace=None):
+        """As argparse's, but arguments the command does not know are the command's usage error, not the
+        program's (``upfc-cosim run: error: unrecognized arguments: ...``)."""
+        args, extra = self.parse_known_args(args, namespace)
+        if extra:
+            command = self.commands.get(getattr(args, "command", None), self)
+            command.error(f"unrecognized arguments: {' '.join(extra)}")
+        return args
+
+
 def _parser(only: str | None = None) -> argparse.ArgumentParser:
     """The parser; with ``only`` the options of that command alone are loaded (its module's imports cost up to
     2 s: python-control, scipy.signal), the other commands are listed without theirs."""
-    parser = argparse.ArgumentParser(prog="upfc-cosim", description=__doc__.splitlines()[0])
+    parser = Parser(prog="upfc-cosim", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     for name, help_text in COMMANDS.items():
-        p = sub.add_parser(name, help=help_text, description=help_text)
+        p = parser.commands[name] = sub.add_parser(name, help=help_text, description=help_text)
         p.set_defaults(_module=name)
         if only is None or name == only:
             _command_module(name).add_arguments(p)
@@ -56,12 +90,14 @@ def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
     first = next((a for a in argv if not a.startswith("-")), None)
     parser = _parser(first if first in COMMANDS else None)
-    args = parser.parse_args(argv)
-    if not getattr(args, "command", None):
-        if argv:
-            parser.print_help()
-            return 2
-        args = _parser("run").parse_args(["run"])
+    try:
+        args = parser.parse_args(argv)
+        if not getattr(args, "command", None):
+            if argv:
+                parser.error(f"expected a command ({', '.join(COMMANDS)}); see upfc-cosim --help")
+            args = _parser("run").parse_args(["run"])
+    except SystemExit as exc:  # --help (0) or a usage error (2, its one line already printed)
+        return exc.code if isinstance(exc.code, int) else 2
     from cosim.master.errors import CosimError, Interrupted
     from cosim.master.interrupts import Interrupt, describe, ignore_signals, install
 
