@@ -240,7 +240,7 @@ def test_the_cache_keeps_its_entry_bound_evicting_the_least_recently_used(tmp_pa
 def test_the_cache_keeps_its_byte_bound_and_clear_empties_it(tmp_path):
     cache = tmp_path / "xdg" / "upfc-cosim"
     size = 400_000
-    env, tmpdir = _env(tmp_path, UPFC_COSIM_CACHE_MAX_MB=str(2.5 * size / 1e6))  # room for two entries
+    env, tmpdir = _env(tmp_path, UPFC_COSIM_CACHE_MAX_MB=str(round(2.5 * size / 1e6)))  # 1 MB: room for two
     _add_entries(cache, 5, size, env)
     kept = _entries(cache)
     total = sum(f.stat().st_size for p in kept for f in p.rglob("*") if f.is_file())

@@ -15,6 +15,7 @@ def add_arguments(parser) -> None:
 def run(args) -> int:
     from cosim.master import cache
 
+    bound = cache.check_environment()
     where = cache.root()
     if args.action == "clear":
         removed, kept = cache.clear()
@@ -22,7 +23,6 @@ def run(args) -> int:
                                                              if kept else ""))
         return 0
     present = cache.entries()
-    bound = cache.Bound.from_environment()
     print(f"{where}: {len(present)} entries, {sum(e.bytes for e in present) / 1e6:.1f} MB "
           f"(bound {bound.max_entries} entries, {bound.max_bytes / 1e6:.0f} MB)")
     return 0

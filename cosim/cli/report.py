@@ -47,6 +47,10 @@ def run(args) -> int:
     if args.engine == "cosim":
         check_output(args.fmu_dir, "folder", "--fmu-dir", cache=True)
     check_numbers(args, positive=("step", "stop"))
+    if args.engine == "cosim":
+        from cosim.master.cache import check_environment
+
+        check_environment()
     specs = parse_set_specs(args.set, default=default_sets())
     grid = report_grid(args.quick, args.stop, args.model)
 

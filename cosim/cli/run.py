@@ -170,6 +170,10 @@ def run(args) -> int:
 
     out = check_outputs(args)
     check_numbers(args, positive=("step", "stop", "fault_ms"))
+    if args.engine == "cosim":
+        from cosim.master.cache import check_environment
+
+        check_environment()
     if args.ssp is not None:
         return run_file(args)
     from cosim.master.outputs import staged_folder

@@ -114,6 +114,10 @@ def run(args) -> int:
     if args.engine == "cosim":
         check_output(args.fmus, "folder", "--fmus", cache=True)
     check_numbers(args, positive=("step", "stop", "Vt"), non_negative=("seed",))
+    if args.engine == "cosim":
+        from cosim.master.cache import check_environment
+
+        check_environment()    # on this machine; a remote worker's cache is checked when it first extracts
     with created_folders(Path(args.out).parent):     # a sweep that fails before its first row leaves no folder
         return _sweep(args)
 

@@ -36,10 +36,12 @@ def _printer(as_json: bool, interrupt=None):
 
 
 def run(args) -> int:
+    from cosim.master.cache import check_environment
     from fmus.validation import validate_dir
 
     if not args.dir.is_dir():
         raise CosimError(f"{args.dir} is not a folder (run 'upfc-cosim build --out {args.dir}' first)")
+    check_environment()
     report = validate_dir(args.dir, libcosim=not args.no_libcosim, log=_printer(args.json, getattr(args, "interrupt", None)))
     summary = report.as_dict()
     line = f"validate: {summary['passed']} checks passed, {summary['failed']} checks failed" + \

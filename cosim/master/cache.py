@@ -5,7 +5,9 @@ a finished command leaves nothing there). Layout: ``<root>/<kind>/<stem>-<sha256
 (an unzipped FMU, loaded by the master) or ``ssp`` (an unpacked SSP archive: its SSD and FMUs).
 
 Bound: at most ``$UPFC_COSIM_CACHE_MAX_ENTRIES`` entries (default 48) and ``$UPFC_COSIM_CACHE_MAX_MB`` MB (default
-256) over both kinds; after each new entry the least recently used ones are evicted. An entry in use is never
+256), each a positive whole number, over both kinds; after each new entry the least recently used ones are evicted.
+Commands call :func:`check_environment` before any work, so a bad setting is one line, not a failure after the first
+extraction. An entry in use is never
 evicted, so the bound can be exceeded by what running processes hold. Clear it with ``upfc-cosim cache clear``.
 
 Concurrency, without locks: an entry is written into a private staging folder and renamed into place (atomic; a
@@ -32,16 +34,35 @@ USERS = ".users"
 GRACE_S = 60.0
 """An entry touched this recently is in use even before its user's marker is written (s)."""
 DEFAULT_MAX_ENTRIES = 48
-DEFAULT_MAX_MB = 256.0
+DEFAULT_MAX_MB = 256
 
 
 def root() -> Path:
     """The cache folder (see the module docstring)."""
+    return _root()[0]
+
+
+def _root() -> tuple[Path, str]:
+    """The cache folder and what chose it (named in errors)."""
     base = os.environ.get("UPFC_COSIM_CACHE")
     if base:
-        return Path(base)
+        return Path(base), "$UPFC_COSIM_CACHE"
     xdg = os.environ.get("XDG_CACHE_HOME")
-    return Path(xdg) / "upfc-cosim" if xdg else Path.home() / ".cache" / "upfc-cosim"
+    if xdg:
+        return Path(xdg) / "upfc-cosim", "the cache folder ($XDG_CACHE_HOME/upfc-cosim)"
+    return Path.home() / ".cache" / "upfc-cosim", "the cache folder (~/.cache/upfc-cosim)"
+
+
+def check_environment() -> "Bound":
+    """Check the cache's settings before any work: the bound variables are positive whole numbers and the folder
+    is one (or can be created) where files can be written. A one-line :class:`~cosim.master.errors.CosimError`
+    naming the variable and its value otherwise; returns the bound."""
+    from cosim.master.outputs import check_output
+
+    bound = Bound.from_environment()
+    folder, source = _root()
+    check_output(folder, "folder", source)
+    return bound
 
 
 @dataclass(frozen=True)
@@ -55,20 +76,20 @@ class Bound:
     def from_environment(cls) -> "Bound":
         from cosim.master.errors import CosimError
 
-        def number(name, default, kind):
+        def number(name, default):
             raw = os.environ.get(name)
             if raw is None or raw == "":
                 return default
             try:
-                value = kind(raw)
+                value = int(raw)
             except ValueError:
-                value = -1
-            if not value >= 0:
-                raise CosimError(f"${name}={raw!r}: expected a non-negative number")
+                value = 0
+            if value < 1:
+                raise CosimError(f"${name}={raw!r}: expected a positive whole number")
             return value
 
-        return cls(number("UPFC_COSIM_CACHE_MAX_ENTRIES", DEFAULT_MAX_ENTRIES, int),
-                   int(number("UPFC_COSIM_CACHE_MAX_MB", DEFAULT_MAX_MB, float) * 1e6))
+        return cls(number("UPFC_COSIM_CACHE_MAX_ENTRIES", DEFAULT_MAX_ENTRIES),
+                   number("UPFC_COSIM_CACHE_MAX_MB", DEFAULT_MAX_MB) * 1_000_000)
 
 
 def digest_of(archive: Path) -> str:

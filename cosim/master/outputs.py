@@ -39,8 +39,9 @@ def check_output(path, kind: str, option: str = "--out", owned: Sequence[str] | 
                  cache: bool = False) -> Path:
     """Check that ``path`` can receive a ``kind`` ("file" or "folder") output; return it as a Path.
 
-    Refused (one line: option, path, what was expected): an existing entry of the other kind, an ancestor that is
-    a file, a nearest existing folder that does not take a new file (probed by creating and removing one there).
+    Refused (one line: option, path, what was expected; the error's ``file`` is the path): an existing entry of
+    the other kind, an ancestor that is a file, a nearest existing folder that does not take a new file (probed by
+    creating and removing one there).
     ``owned`` (glob patterns) makes an existing folder acceptable only if every entry in it matches one of them:
     a folder that will be replaced as a whole must hold nothing but outputs of the same command. ``cache``: an
     existing folder is accepted unprobed (the FMU folder, written only when its FMUs are missing or stale, may be
@@ -51,14 +52,14 @@ def check_output(path, kind: str, option: str = "--out", owned: Sequence[str] | 
     what = "a folder" if kind == "folder" else "a file"
     if path.exists() or path.is_symlink():
         if kind == "folder" and not path.is_dir():
-            raise CosimError(f"{where}: is a file; expected {what} (new or earlier output)")
+            raise CosimError(f"{where}: is a file; expected {what} (new or earlier output)", file=path)
         if kind == "file" and path.is_dir():
-            raise CosimError(f"{where}: is a folder; expected {what} (new or earlier output)")
+            raise CosimError(f"{where}: is a folder; expected {what} (new or earlier output)", file=path)
         if kind == "folder" and owned is not None:
             foreign = sorted(e.name for e in path.iterdir() if not any(fnmatch.fnmatch(e.name, p) for p in owned))
             if foreign:
                 raise CosimError(f"{where}: holds {foreign[0]!r}, which this command does not write; expected a new "
-                                 f"or empty folder, or one it wrote before (it is replaced as a whole)")
+                                 f"or empty folder, or one it wrote before (it is replaced as a whole)", file=path)
     if cache and path.is_dir():
         return path
     # the folder the output (or its temporary sibling) is created in: its nearest existing ancestor
@@ -68,13 +69,13 @@ def check_output(path, kind: str, option: str = "--out", owned: Sequence[str] | 
         probe_dir = probe_dir.parent
     if not probe_dir.is_dir():
         raise CosimError(f"{where}: {probe_dir} is a file, not a folder; expected {what} "
-                         "somewhere writable")
+                         "somewhere writable", file=path)
     probe = probe_dir / f".upfc-cosim-probe-{os.getpid()}-{next(_counter)}"
     try:
         fd = os.open(probe, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o600)
     except OSError as exc:
         raise CosimError(f"{where}: cannot create files in {probe_dir} ({exc.strerror}); expected {what} "
-                         "somewhere writable") from None
+                         "somewhere writable", file=path) from None
     os.close(fd)
     os.unlink(probe)
     return path
