@@ -100,14 +100,18 @@ def plant_reference() -> tuple[np.ndarray, np.ndarray]:
 
 
 def write_cross_check(out_dir: Path, name: str, inputs: np.ndarray, reference: np.ndarray) -> list[Path]:
-    """Write ``<name>_in.csv``, ``<name>_ref.csv``, ``<name>_ref.opt`` into ``out_dir``."""
+    """Write ``<name>_in.csv``, ``<name>_ref.csv``, ``<name>_ref.opt`` into ``out_dir``, each under a temporary
+    name renamed into place when complete (a failed write leaves the old file as it was)."""
     from fmpy.util import write_csv
+
+    from cosim.master.outputs import atomic_file, write_text
 
     out_dir = Path(out_dir)
     paths = [out_dir / f"{name}_in.csv", out_dir / f"{name}_ref.csv", out_dir / f"{name}_ref.opt"]
-    write_csv(paths[0], inputs)
-    write_csv(paths[1], reference)
-    paths[2].write_text(f"StartTime,{START!r}\nStopTime,{STOP!r}\nStepSize,{STEP!r}\nRelTol,{REL_TOL!r}\n")
+    for path, data in zip(paths, (inputs, reference)):
+        with atomic_file(path) as tmp:
+            write_csv(tmp, data)
+    write_text(paths[2], f"StartTime,{START!r}\nStopTime,{STOP!r}\nStepSize,{STEP!r}\nRelTol,{REL_TOL!r}\n")
     return paths
 
 

@@ -6,13 +6,16 @@ step (t_n = clock(n), s) and ``finish(n, error)`` once at the end, also when the
 to the failure is kept.
 
 :class:`TimeSeriesRecorder` keeps chosen variables in memory, every ``decimation``-th step; :func:`write_csv`
-writes what it holds; :class:`CsvWriter` streams the same rows to a file while the run goes on.
+writes what it holds; :class:`CsvWriter` streams the same rows to a file while the run goes on. Both write under a
+temporary name beside the file and rename it into place when done (:func:`cosim.master.outputs.atomic_file`): the
+file's name holds its old content or the new complete one, never a half-written file.
 """
 from __future__ import annotations
 
 import array
 import math
 import time as _time
+from contextlib import ExitStack
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Sequence
@@ -20,6 +23,7 @@ from typing import Sequence
 import numpy as np
 
 from cosim.master.errors import CosimError
+from cosim.master.outputs import atomic_file
 
 
 class Observer:
@@ -150,10 +154,10 @@ class TimeSeriesRecorder(Observer):
 
 
 def write_csv(series: TimeSeries, path: str | Path) -> Path:
-    """Write ``time`` then every column (``instance.variable``) to ``path``; floats round-trip exactly."""
+    """Write ``time`` then every column (``instance.variable``) to ``path``; floats round-trip exactly. Atomic: on
+    any error ``path`` keeps its old content."""
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    with open(path, "w", newline="") as f:
+    with atomic_file(path) as tmp, open(tmp, "w", newline="") as f:
         f.write(",".join(("time",) + tuple(series.columns)) + "\n")
         for t, row in zip(series.time.tolist(), series.values.tolist()):
             f.write(_row(t, row))
@@ -182,8 +186,10 @@ def read_csv(path: str | Path) -> TimeSeries:
 
 
 class CsvWriter(Observer):
-    """Streams ``variables`` to a CSV file every ``decimation``-th step; the file is complete up to the last
-    recorded step even when the run fails."""
+    """Streams ``variables`` to a CSV file every ``decimation``-th step, under a temporary name beside ``path``
+    that is renamed onto it when the run ends: complete, or up to the last recorded step when the run fails. A
+    run stopped by Ctrl-C / SIGTERM (:class:`~cosim.master.errors.Interrupted`) discards it: ``path`` keeps what it
+    held before."""
 
     def __init__(self, path: str | Path, variables: Sequence[str], decimation: int = 1):
         if int(decimation) != decimation or decimation < 1:
@@ -192,15 +198,21 @@ class CsvWriter(Observer):
         self.variables = tuple(variables)
         self.decimation = int(decimation)
         self._file = None
+        self._output = ExitStack()
 
     def start(self, execution, clock) -> None:
         self._clock = clock
         slots = [execution.slot(v) for v in self.variables]
         self._getters = [(execution.bus if s.bus == "real" else execution.ibus, s.index) for s in slots]
-        self.path.parent.mkdir(parents=True, exist_ok=True)
-        self._file = open(self.path, "w", newline="")
-        self._file.write(",".join(("time",) + self.variables) + "\n")
-        self._write(0)
+        self._output = ExitStack()
+        try:
+            self._file = self._output.enter_context(open(self._output.enter_context(atomic_file(self.path)), "w",
+                                                         newline=""))
+            self._file.write(",".join(("time",) + self.variables) + "\n")
+            self._write(0)
+        except BaseException as exc:
+            self._end(exc)
+            raise
 
     def _write(self, n: int) -> None:
         self._file.write(_row(self._clock(n), [float(b[i]) for b, i in self._getters]))
@@ -212,7 +224,19 @@ class CsvWriter(Observer):
     def finish(self, n: int, error: Exception | None) -> None:
         if self._file is None:
             return
-        if error is None and n % self.decimation:
-            self._write(n)
-        self._file.close()
+        try:
+            if error is None and n % self.decimation:
+                self._write(n)
+        except BaseException as exc:
+            self._end(exc)
+            raise
+        # a failed run's rows up to the failure are kept; a stopped one (Ctrl-C, SIGTERM) leaves the old file
+        self._end(error if isinstance(error, KeyboardInterrupt) else None)
+
+    def _end(self, error: BaseException | None) -> None:
+        """Close the file: renamed into place, or with ``error`` removed (``path`` untouched)."""
         self._file = None
+        if error is None:
+            self._output.close()
+        else:
+            self._output.__exit__(type(error), error, error.__traceback__)
