@@ -29,10 +29,10 @@ WAIT = 90.0  # s: bound on reaching "mid-run" (FMU loading, a Dask cluster start
 class Command:
     """The installed command in a subprocess, stderr read line by line as it comes."""
 
-    def __init__(self, *args: str):
+    def __init__(self, *args: str, env: dict | None = None):
         # its own process group, as a terminal's foreground job: stop(group=True) is what Ctrl-C there does
         self.proc = subprocess.Popen([COMMAND, *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                                     start_new_session=True)
+                                     start_new_session=True, env=env)
         self.lines: list[str] = []
         self.out: list[str] = []
         self._reader = threading.Thread(target=self._read, args=(self.proc.stderr, self.lines), daemon=True)
@@ -111,7 +111,9 @@ def _assert_finished_rows_only(out: Path, total: int) -> int:
 def test_an_interrupted_sweep_keeps_finished_rows_only_and_a_rerun_completes_it(built_fmus, tmp_path, mode):
     out = tmp_path / "sweep.parquet"
     extra = ("--serial",) if mode == "serial" else ("--workers", "2")
-    cmd = Command(*_sweep_args(built_fmus, out, *extra))
+    tmpdir = tmp_path / "tmpdir"
+    tmpdir.mkdir()
+    cmd = Command(*_sweep_args(built_fmus, out, *extra), env=dict(os.environ, TMPDIR=str(tmpdir)))
     seen = cmd.wait_for(_progress_line(cmd))            # one row stored, the next point(s) running
     # serial: the signal to the command alone; Dask: to its process group, so the workers get it too
     code, after = cmd.stop(signal.SIGINT, seen, group=mode == "dask")
@@ -119,6 +121,7 @@ def test_an_interrupted_sweep_keeps_finished_rows_only_and_a_rerun_completes_it(
     _one_line_no_traceback(cmd, after)
     kept = _assert_finished_rows_only(out, 3)
     assert not out.with_name(out.name + ".journal").exists()   # closed cleanly: every kept row is in the file
+    assert os.listdir(tmpdir) == []                            # nothing staged there (the unzip cache has it)
 
     rerun = subprocess.run([COMMAND, *_sweep_args(built_fmus, out, "--serial", "--no-progress")],
                            capture_output=True, text=True, timeout=120)

@@ -94,8 +94,8 @@ def test_workers_get_the_fmus_shipped_and_reuse_their_instances(tmp_path, ssp_fi
     shutil.rmtree(source)                                  # the workers cannot read the client's files
     client, cluster = connect(workers=2)
     try:
-        worker_root = tmp_path / "worker-root"
-        client.run(_setenv, "UPFC_COSIM_SWEEP_DIR", str(worker_root))
+        worker_root = tmp_path / "worker-cache"        # the workers' unzip cache, where the bundle is unpacked
+        client.run(_setenv, "UPFC_COSIM_CACHE", str(worker_root))
         tasks = plan_tasks(grid_points(2, 2), list(SETS), ["pe2-step"])
         dask = run_sweep(tasks, COSIM, tmp_path / "d.parquet", client=client, bundle=b, progress=False)
         stats = [s for ss in client.run(cache_stats).values() for s in ss]
@@ -103,12 +103,15 @@ def test_workers_get_the_fmus_shipped_and_reuse_their_instances(tmp_path, ssp_fi
         client.close()
         cluster.close()
     assert dask.computed == 8 and dask.failed == 0
-    assert sorted(p.name for p in (worker_root / b.digest).iterdir()) == ["pi.ssp", "published.ssp"]
+    from cosim.master.cache import digest_of
+
+    unpacked = sorted(p.name for p in (worker_root / "ssp").iterdir() if not p.name.startswith("."))
+    assert unpacked == sorted(f"{name}-{digest_of(data)}" for name, data in b.files)   # one entry per set
     assert sum(s["runs"] for s in stats) == 8
     for s in stats:                                        # one load per set per worker, then resets only
         assert s["loads"] == len(s["instances"]) <= 2
         assert all(n == 1 for n in s["instances"].values())
-        assert all(p.startswith(str(worker_root)) for p in s["paths"].values())
+        assert all(p.startswith(str(worker_root / "ssp")) for p in s["paths"].values())
     clear_cache()
     serial = run_sweep(tasks, COSIM, tmp_path / "s.parquet", serial=True, bundle=b, progress=False)
     assert _indices(serial.rows) == _indices(read_results(tmp_path / "d.parquet")[1])   # bit for bit

@@ -21,6 +21,7 @@ import numpy as np
 import pytest
 
 from cosim.master.observers import read_csv
+from cosim.sweep.store import read_results
 from cosim.study.scenarios import get_case
 from fmus.validation import ENGINES_RTOL
 
@@ -194,6 +195,24 @@ def test_tmpdir_is_empty_after_an_interrupted_two_set_run(built_fmus, tmp_path):
     os.killpg(proc.pid, signal.SIGINT)
     proc.communicate(timeout=60)
     assert os.listdir(tmpdir) == []  # whatever the exit code
+
+
+@pytest.mark.parametrize("mode", ["serial", "dask"])
+def test_tmpdir_is_empty_after_a_finished_sweep(built_fmus, tmp_path, mode):
+    """The sweep's workers unpack the shipped SSP files into the unzip cache, and the local Dask cluster's scratch
+    folder is removed with it (the interrupted sweeps: tests/test_interrupts.py)."""
+    env, tmpdir = _env(tmp_path)
+    out = tmp_path / "sweep" / "s.csv"
+    proc = _cli(["sweep", "--grid", "2x1", "--set", "pi", "--stop", "2", "--no-maps", "--no-progress", "--fmus",
+                 str(built_fmus), "--out", str(out), *(["--serial"] if mode == "serial" else ["--workers", "2"])], env)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    _, rows = read_results(out)
+    assert len(rows) == 2 and all(r["status"] == "ok" for r in rows)
+    assert os.listdir(tmpdir) == []
+    # what the workers ran from: the set's SSP archive unpacked in the cache, the same entry as the file's own
+    from cosim.master.cache import digest_of
+
+    assert (tmp_path / "xdg" / "upfc-cosim" / "ssp" / f"pi-{digest_of(built_fmus / 'pi.ssp')}").is_dir()
 
 
 # ---- the unzip cache ------------------------------------------------------------------------------------------

@@ -92,8 +92,11 @@ class Bound:
                    number("UPFC_COSIM_CACHE_MAX_MB", DEFAULT_MAX_MB) * 1_000_000)
 
 
-def digest_of(archive: Path) -> str:
-    """The first 20 hex digits of the SHA-256 of ``archive``'s bytes (the entry's name)."""
+def digest_of(archive: Path | bytes) -> str:
+    """The first 20 hex digits of the SHA-256 of ``archive``'s bytes (a file, or the bytes themselves): the
+    entry's name."""
+    if isinstance(archive, bytes):
+        return hashlib.sha256(archive).hexdigest()[:20]
     h = hashlib.sha256()
     with open(archive, "rb") as f:
         for block in iter(lambda: f.read(1 << 20), b""):
@@ -104,24 +107,31 @@ def digest_of(archive: Path) -> str:
 def entry(kind: str, archive: Path, extract: Callable[[Path, Path], None]) -> Path:
     """The cache folder holding ``archive`` extracted by ``extract(archive, folder)``, marked as used by this
     process; extracted now if absent (then the cache is trimmed to its bound)."""
+    return entry_of(kind, archive.stem, digest_of(archive), lambda folder: extract(archive, folder))
+
+
+def entry_of(kind: str, stem: str, digest: str, extract: Callable[[Path], None]) -> Path:
+    """:func:`entry` for content that is not a file here (an archive received as bytes): ``stem`` and ``digest``
+    name the entry (:func:`digest_of` of the same bytes gives the same entry as the file would), ``extract(folder)``
+    writes the content into an empty folder."""
     if kind not in KINDS:
         raise ValueError(kind)
-    folder = root() / kind / f"{archive.stem}-{digest_of(archive)}"
+    folder = root() / kind / f"{stem}-{digest}"
     for _ in range(3):
         if (folder / USERS).is_dir() and _mark(folder):
             return folder
-        _extract_into(folder, archive, extract)
+        _extract_into(folder, extract)
         if _mark(folder):
             trim()
             return folder
     raise OSError(f"{folder}: the cache entry keeps disappearing (another process clearing the cache?)")
 
 
-def _extract_into(folder: Path, archive: Path, extract) -> None:
+def _extract_into(folder: Path, extract) -> None:
     folder.parent.mkdir(parents=True, exist_ok=True)
     staging = Path(tempfile.mkdtemp(prefix=f".{folder.name}-", dir=folder.parent))
     try:
-        extract(archive, staging)
+        extract(staging)
         (staging / USERS).mkdir()
         try:
             os.rename(staging, folder)

@@ -63,24 +63,46 @@ def _extract(archive: Path) -> Path:
     nothing per process, nothing in ``$TMPDIR``."""
     from cosim.master import cache
 
+    return _cached(archive, lambda: cache.entry("ssp", archive, _unpack))
+
+
+def unpack_bytes(data: bytes, name: str) -> Path:
+    """An SSP archive received as bytes (what a file ``<name>.ssp`` would hold) unpacked into the unzip cache, the
+    same entry a file of those bytes gets; returns the entry's folder, which :func:`read_system` reads. Like every
+    cache entry it is kept for later processes (bounded, ``upfc-cosim cache clear``), nothing goes to ``$TMPDIR``."""
+    import io
+
+    from cosim.master import cache
+
+    label = f"{name}.ssp"
+    return _cached(label, lambda: cache.entry_of("ssp", name, cache.digest_of(data),
+                                                 lambda folder: _unpack(io.BytesIO(data), folder, label)))
+
+
+def _cached(label, get) -> Path:
+    """``get()`` (a cache entry of the SSP archive ``label``), its failures as one-line CosimErrors."""
+    from cosim.master import cache
+
     try:
-        return cache.entry("ssp", archive, _unpack)
+        return get()
     except CosimError:
         raise
     except zipfile.BadZipFile as exc:
-        raise CosimError(f"{archive}: broken SSP archive: {exc}") from None
+        raise CosimError(f"{label}: broken SSP archive: {exc}", file=label) from None
     except OSError as exc:
-        raise CosimError(f"{archive}: cannot unpack the SSP archive into the cache {cache.root()}: "
-                         f"{exc.strerror or exc}") from None
+        raise CosimError(f"{label}: cannot unpack the SSP archive into the cache {cache.root()}: "
+                         f"{exc.strerror or exc}", file=label) from None
 
 
-def _unpack(archive: Path, folder: Path) -> None:
+def _unpack(archive, folder: Path, label=None) -> None:
+    """Extract the zip ``archive`` (a path or a binary file object; ``label`` names it in errors) into ``folder``."""
+    label = archive if label is None else label
     with zipfile.ZipFile(archive) as zf:
         inside = folder.resolve()
         for name in zf.namelist():
             target = (folder / name).resolve()
             if target != inside and inside not in target.parents:
-                raise CosimError(f"{archive}: archive member '{name}' escapes the archive")
+                raise CosimError(f"{label}: archive member '{name}' escapes the archive", file=label)
         zf.extractall(folder)
 
 

@@ -4,8 +4,9 @@ How the FMUs reach a worker: **shipped with the work**. The client reads each se
 its FMUs, self-contained: the FMUs bundle the physics they need) into an :class:`FmuBundle`, named by the SHA-256
 of its contents. The runner scatters the bundle to every worker once (``client.scatter(..., broadcast=True)``)
 and hands each task a reference to it, so the bytes cross the network once per worker, not once per point. A
-worker writes the archives into ``<tmp>/upfc-cosim-sweep/<digest>/`` (once per machine: the folder name is the
-content hash, written through a rename so concurrent workers agree) and reads them from there. A remote worker
+worker unpacks each archive into the bounded unzip cache (:func:`cosim.master.ssp.unpack_bytes`: once per machine
+and content, the entry a file of the same bytes gets, shared by concurrent workers; never in ``$TMPDIR``) and
+reads the set from there. A remote worker
 therefore needs upfc-cosim (the sweep code, the same version, checked before the sweep) and Python with NumPy
 and SciPy for the FMUs, but no build of its own and no shared file system: it runs exactly the client's FMUs.
 
@@ -28,8 +29,6 @@ FMI). This module imports neither the physics nor the controllers.
 from __future__ import annotations
 
 import hashlib
-import os
-import tempfile
 import threading
 from dataclasses import dataclass
 from pathlib import Path
@@ -40,8 +39,6 @@ from cosim.master.errors import CosimError
 OBSERVED = ("plant.dPe2", "plant.dVdc", "plant.dw")
 """Plant outputs recorded on every macro step (pu): what the indices of summary.json read."""
 
-
-_ROOT_ENV = "UPFC_COSIM_SWEEP_DIR"
 
 def default_algorithm() -> str:
     """The master's default co-simulation algorithm (:data:`cosim.master.DEFAULT_ALGORITHM`)."""
@@ -101,24 +98,12 @@ class FmuBundle:
     def sets(self) -> tuple[str, ...]:
         return tuple(name for name, _ in self.files)
 
-    def materialize(self, root: str | Path | None = None) -> dict[str, Path]:
-        """Write the archives into ``<root>/<digest>/<set>.ssp`` unless already there; returns set -> path."""
-        base = Path(root or os.environ.get(_ROOT_ENV) or Path(tempfile.gettempdir()) / "upfc-cosim-sweep")
-        folder = base / self.digest
-        paths = {name: folder / f"{name}.ssp" for name, _ in self.files}
-        if all(p.is_file() for p in paths.values()):
-            return paths
-        base.mkdir(parents=True, exist_ok=True)
-        staging = Path(tempfile.mkdtemp(prefix=f".{self.digest}-", dir=base))
-        for name, data in self.files:
-            (staging / f"{name}.ssp").write_bytes(data)
-        try:
-            os.rename(staging, folder)                 # atomic; another worker may have won the race
-        except OSError:
-            for p in staging.iterdir():
-                p.unlink()
-            staging.rmdir()
-        return paths
+    def materialize(self) -> dict[str, Path]:
+        """Unpack each set's archive into the unzip cache (marked as used by this process, so never evicted while
+        it runs; see :mod:`cosim.master.cache`); returns set -> the unpacked SSP folder."""
+        from cosim.master.ssp import unpack_bytes
+
+        return {name: unpack_bytes(data, name) for name, data in self.files}
 
 
 def prepare_bundle(settings, sets, ssp_files: Mapping[str, str | Path]) -> FmuBundle:

@@ -141,9 +141,10 @@ def _quiet_dask() -> None:
 
 def connect(scheduler: str | None = None, workers: int | None = None):
     """(client, cluster-or-None): a client of the named scheduler, or of a new LocalCluster of ``workers``
-    single-threaded processes. An unreachable scheduler is a one-line error after :data:`CONNECT_TIMEOUT` s."""
+    single-threaded processes (:func:`cosim.sweep.local_cluster.start`: nothing is left in ``$TMPDIR``). An
+    unreachable scheduler is a one-line error after :data:`CONNECT_TIMEOUT` s."""
     try:
-        from distributed import Client, LocalCluster
+        from distributed import Client
     except ImportError:
         raise CosimError("sweeps on Dask need dask[distributed]: pip install 'upfc-cosim[sweep]'"
                          " (or run with --serial)") from None
@@ -166,22 +167,9 @@ def connect(scheduler: str | None = None, workers: int | None = None):
     n = workers or default_workers()
     if n < 1:
         raise CosimError(f"--workers {n}: expected at least 1 (or --serial)")
-    from cosim.master.interrupts import ignoring_sigint
-    from cosim.sweep.worker_signals import InterruptOnSignal
+    from cosim.sweep import local_cluster
 
-    client = cluster = None
-    try:
-        with ignoring_sigint():   # the workers start ignoring Ctrl-C, until they record it (InterruptOnSignal)
-            cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None,
-                                   silence_logs=logging.ERROR)
-            client = Client(cluster, set_as_default=False)
-            client.register_plugin(InterruptOnSignal())
-    except BaseException:   # a SIGTERM while the cluster started: close what there is
-        for part in (client, cluster):
-            if part is not None:
-                part.close()
-        raise
-    return client, cluster
+    return local_cluster.start(n)
 
 
 def probe_workers(client) -> dict:
