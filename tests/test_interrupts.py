@@ -131,6 +131,55 @@ def test_an_interrupted_sweep_keeps_finished_rows_only_and_a_rerun_completes_it(
     assert len({r["point_id"] for r in rows}) == 3 and kept < 3
 
 
+def _descendants(pid: int) -> list[psutil.Process]:
+    try:
+        return psutil.Process(pid).children(recursive=True)
+    except psutil.NoSuchProcess:
+        return []
+
+
+def _starting_workers(pid: int) -> bool:
+    """Whether the command has begun starting its Dask cluster: a process of multiprocessing's (the fork server or
+    resource tracker the cluster's start-up launches first, or a spawned worker) is among its descendants."""
+    def cmdline(p):
+        try:
+            return " ".join(p.cmdline())
+        except (psutil.NoSuchProcess, psutil.AccessDenied):
+            return ""
+    return any("from multiprocessing." in cmdline(p) for p in _descendants(pid))
+
+
+@pytest.mark.parametrize("group", [True, False], ids=["process-group", "process"])
+def test_ctrl_c_while_the_dask_cluster_starts_stops_the_sweep(built_fmus, tmp_path, group):
+    """SIGINT as soon as the cluster's start-up has launched its first process, long before the workers are up:
+    exit 130 with one line, no traceback (the workers, which get a terminal's Ctrl-C too, ignore it while they
+    start), no results file (no run began), no process and nothing in $TMPDIR left behind."""
+    tmpdir = tmp_path / "tmpdir"
+    tmpdir.mkdir()
+    out = tmp_path / "sweep.parquet"
+    cmd = Command(*_sweep_args(built_fmus, out, "--workers", "2"), env=dict(os.environ, TMPDIR=str(tmpdir)))
+    seen = cmd.wait_for(lambda: _starting_workers(cmd.proc.pid))
+    code, after = cmd.stop(signal.SIGINT, seen, group=group)
+    assert code == 130
+    _one_line_no_traceback(cmd, after)
+    assert not any(line.startswith("sweep [") for line in cmd.lines)   # no point had finished
+    assert not out.exists()
+    assert psutil.wait_procs(_with_tmpdir(tmpdir), timeout=30)[1] == []   # workers and fork server are gone
+    assert os.listdir(tmpdir) == []
+
+
+def _with_tmpdir(tmpdir: Path) -> list[psutil.Process]:
+    """Every process whose environment has ``TMPDIR=tmpdir``: the command's, whoever started them."""
+    found = []
+    for p in psutil.process_iter():
+        try:
+            if p.environ().get("TMPDIR") == str(tmpdir):
+                found.append(p)
+        except (psutil.NoSuchProcess, psutil.AccessDenied, psutil.ZombieProcess):
+            pass
+    return found
+
+
 # --------------------------------------------------------------------------------------------------------------
 # run
 # --------------------------------------------------------------------------------------------------------------

@@ -163,7 +163,8 @@ def _sweep(args) -> int:
     pending = sum(1 for t in tasks if t.key not in done)
     client = cluster = None
     if not args.serial and pending:
-        client, cluster = connect(args.scheduler, args.workers)     # an unreachable scheduler fails here, fast
+        # an unreachable scheduler fails here, fast; a Ctrl-C while a local cluster starts stops the sweep after
+        client, cluster = connect(args.scheduler, args.workers, getattr(args, "interrupt", None))
     try:
         ssp = _build_fmus(args.fmus, sets) if settings.engine == "cosim" and pending else None
         bundle = prepare_bundle(settings, sets, ssp) if pending else None

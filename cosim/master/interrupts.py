@@ -121,7 +121,8 @@ def ignoring_sigint():
     """Inside, this process ignores SIGINT, and so do the processes it starts (an ignored signal stays ignored
     across exec, and Python then leaves it so): worker processes started here (a Dask LocalCluster) cannot get a
     KeyboardInterrupt in their start-up code from a terminal's Ctrl-C; :func:`install_in_worker` takes over.
-    The price: a Ctrl-C in these seconds is lost (SIGTERM is not)."""
+    The price: a Ctrl-C meanwhile is lost (SIGTERM is not), so keep it short: the sweep starts only a fork server
+    inside it (:mod:`cosim.sweep.local_cluster`), whose processes then inherit the ignored SIGINT."""
     if threading.current_thread() is not threading.main_thread():
         yield
         return

@@ -139,10 +139,11 @@ def _quiet_dask() -> None:
         logging.getLogger(name).setLevel(logging.ERROR)
 
 
-def connect(scheduler: str | None = None, workers: int | None = None):
+def connect(scheduler: str | None = None, workers: int | None = None, interrupt: Interrupt | None = None):
     """(client, cluster-or-None): a client of the named scheduler, or of a new LocalCluster of ``workers``
-    single-threaded processes (:func:`cosim.sweep.local_cluster.start`: nothing is left in ``$TMPDIR``). An
-    unreachable scheduler is a one-line error after :data:`CONNECT_TIMEOUT` s."""
+    single-threaded processes (:func:`cosim.sweep.local_cluster.start`: a stop request while it starts is
+    honoured once it is up, nothing is left in ``$TMPDIR``). An unreachable scheduler is a one-line error after
+    :data:`CONNECT_TIMEOUT` s."""
     try:
         from distributed import Client
     except ImportError:
@@ -169,7 +170,7 @@ def connect(scheduler: str | None = None, workers: int | None = None):
         raise CosimError(f"--workers {n}: expected at least 1 (or --serial)")
     from cosim.sweep import local_cluster
 
-    return local_cluster.start(n)
+    return local_cluster.start(n, interrupt)
 
 
 def probe_workers(client) -> dict:
@@ -196,7 +197,7 @@ def _run_dask(todo, settings, bundle, record, outcome, scheduler, workers, clien
     own_client = client is None
     cluster = None
     if own_client:
-        client, cluster = connect(scheduler, workers)
+        client, cluster = connect(scheduler, workers, interrupt)
     try:
         probe_workers(client)
         outcome.workers = len(client.scheduler_info().get("workers", {}))
