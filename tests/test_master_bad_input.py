@@ -1,9 +1,12 @@
 """Bad input to the master (issue 5, acceptance 4): one-line error naming the file, component, variable and time;
 exit code 2; what was computed before a mid-run failure is written.
 
-Driven through the CLI (``upfc-cosim run --ssp FILE``, in-process through ``cosim.cli.main`` for the refusals
-before any step, in a subprocess for the failures during a run). The small systems use the first-order lag test
-FMU (tests/fmus_for_tests/cosim_test_lag.py), which can fail in ``do_step`` or output NaN from a set time.
+Each case twice: through the library the command calls (:func:`cosim.study.runner.run_ssp`), whose
+:class:`~cosim.master.errors.CosimError` carries the facts as attributes (file, component, variable, FMI function,
+status, time), and through the CLI (``upfc-cosim run --ssp FILE``, in-process through ``cosim.cli.main`` for the
+refusals before any step, in a subprocess for the failures during a run): exit 2 and ONE stderr line naming the
+file. The small systems use the first-order lag test FMU (tests/fmus_for_tests/cosim_test_lag.py), which can fail
+in ``do_step`` or output NaN from a set time.
 """
 import os
 import subprocess
@@ -15,7 +18,9 @@ import numpy as np
 import pytest
 
 from cosim.study.accuracy import trajectory_error
+from cosim.study.runner import run_ssp
 from cosim.cli import main
+from cosim.master.errors import CosimError
 from cosim.master.observers import read_csv
 from fmus_for_tests.support import LOOP, LOOP_CONNECTIONS, build_lag_fmu, loop_reference, ssd_text, write_ssp
 
@@ -44,15 +49,26 @@ def loop_ssp(lag_fmu, tmp_path):
 
 def _cli(capsys, *argv):
     code = main(["run", *map(str, argv)])
-    err = capsys.readouterr().err.strip().splitlines()
-    return code, err[-1] if err else ""
+    return code, capsys.readouterr().err.strip().splitlines()
 
 
-def _assert_one_line_error(code, line, *words):
+def _assert_one_line_error(code, lines, offending):
+    """Exit 2 and one stderr line, the command's error, naming the offending file or value."""
     assert code == 2
-    assert line.startswith("upfc-cosim run: error: ")
-    for w in words:
-        assert w in line, (w, line)
+    assert len(lines) == 1 and lines[0].startswith("upfc-cosim run: error: "), lines
+    assert offending in lines[0], (offending, lines[0])
+
+
+def _refusal(ssp, **run) -> CosimError:
+    """The library's error for ``ssp`` (what ``run --ssp`` reports): its file is always the SSP file."""
+    with pytest.raises(CosimError) as info:
+        run_ssp(ssp, **run)
+    assert info.value.file == str(ssp)
+    return info.value
+
+
+def _facts(error: CosimError) -> tuple:
+    return error.component, error.variable, error.fmi_function, error.status, error.time
 
 
 def test_a_good_file_runs(capsys, loop_ssp, tmp_path):
@@ -78,49 +94,56 @@ def test_malformed_ssp_files(capsys, tmp_path):
         zf.writestr("readme.txt", "nothing")
     for path, what in ((not_zip, "not an SSP archive"), (broken, "malformed SystemStructure.ssd"),
                        (no_ssd, "no SystemStructure.ssd"), (tmp_path / "missing.ssp", "not found")):
-        code, line = _cli(capsys, "--ssp", path, "--out", tmp_path / "out")
-        _assert_one_line_error(code, line, str(path), what)
+        error = _refusal(path)
+        assert _facts(error) == (None, None, None, None, None) and what in str(error)   # which check refused it
+        code, lines = _cli(capsys, "--ssp", path, "--out", tmp_path / "out")
+        _assert_one_line_error(code, lines, str(path))
     assert not (tmp_path / "out" / "results.csv").exists()
 
 
 def test_connection_to_a_variable_that_does_not_exist(capsys, loop_ssp, tmp_path):
     ssp = loop_ssp("no-variable", connections=[("a", "y", "b", "nope"), ("b", "y", "a", "u")])
-    code, line = _cli(capsys, "--ssp", ssp, "--out", tmp_path / "out")
-    _assert_one_line_error(code, line, str(ssp), "a.y -> b.nope", "component 'b'", "no variable 'nope'")
+    assert _facts(_refusal(ssp)) == ("b", "nope", None, None, None)
+    code, lines = _cli(capsys, "--ssp", ssp, "--out", tmp_path / "out")
+    _assert_one_line_error(code, lines, str(ssp))
 
 
 def test_input_left_unconnected(capsys, loop_ssp, tmp_path):
     ssp = loop_ssp("unconnected", connections=[("b", "y", "a", "u")])
-    code, line = _cli(capsys, "--ssp", ssp, "--out", tmp_path / "out")
-    _assert_one_line_error(code, line, str(ssp), "input b.u", "neither connected nor given a value")
+    error = _refusal(ssp)
+    assert _facts(error) == ("b", "u", None, None, None) and "neither connected nor given a value" in str(error)
+    code, lines = _cli(capsys, "--ssp", ssp, "--out", tmp_path / "out")
+    _assert_one_line_error(code, lines, str(ssp))
 
 
-@pytest.mark.parametrize("change,words", [
-    (dict(connectors={"a": [("y", "output", "Integer")]}), ["component 'a'", "connector 'y'", "declared Integer",
-                                                            "Real"]),
-    (dict(parameters={"a": {"T": 1}}), ["component 'a'", "parameter 'T'", "bound as Integer", "Real"]),
-    (dict(connections=[("a", "u", "b", "u"), ("b", "y", "a", "u")]), ["a.u -> b.u", "a.u has causality input",
-                                                                     "must start at an output"]),
-    (dict(connections=[("a", "y", "b", "T"), ("b", "y", "a", "u")]), ["a.y -> b.T", "b.T has causality parameter",
-                                                                     "must end at an input"]),
-    (dict(connectors={"b": [("u", "output", "Real")]}), ["component 'b'", "connector 'u'", "declared output",
-                                                        "causality input"]),
+@pytest.mark.parametrize("change, where, check", [   # (component, variable) of the error, which check refused it
+    (dict(connectors={"a": [("y", "output", "Integer")]}), ("a", "y"), "declared Integer but the FMU's variable is Real"),
+    (dict(parameters={"a": {"T": 1}}), ("a", "T"), "bound as Integer but the FMU declares it Real"),
+    (dict(connections=[("a", "u", "b", "u"), ("b", "y", "a", "u")]), ("a", "u"), "must start at an output"),
+    (dict(connections=[("a", "y", "b", "T"), ("b", "y", "a", "u")]), ("b", "T"), "must end at an input"),
+    (dict(connectors={"b": [("u", "output", "Real")]}), ("b", "u"), "declared output but the FMU's variable has "
+                                                                    "causality input"),
 ], ids=["connector-type", "binding-type", "starts-at-input", "ends-at-parameter", "connector-kind"])
-def test_type_or_causality_mismatch(capsys, loop_ssp, tmp_path, change, words):
+def test_type_or_causality_mismatch(capsys, loop_ssp, tmp_path, change, where, check):
     ssp = loop_ssp("mismatch", **change)
-    code, line = _cli(capsys, "--ssp", ssp, "--out", tmp_path / "out")
-    _assert_one_line_error(code, line, str(ssp), *words)
+    error = _refusal(ssp)
+    assert _facts(error) == (*where, None, None, None) and check in str(error)
+    code, lines = _cli(capsys, "--ssp", ssp, "--out", tmp_path / "out")
+    _assert_one_line_error(code, lines, str(ssp))
 
 
 def test_stop_time_not_a_multiple_of_the_step(capsys, loop_ssp, tmp_path):
     ssp = loop_ssp("ok")
-    code, line = _cli(capsys, "--ssp", ssp, "--stop", "0.5005", "--out", tmp_path / "out")
-    _assert_one_line_error(code, line, str(ssp), "stop time 0.5005 s", "steps of 0.001 s")
+    error = _refusal(ssp, stop=0.5005)
+    assert _facts(error) == (None, None, None, None, None) and "not a whole number of steps" in str(error)
+    code, lines = _cli(capsys, "--ssp", ssp, "--stop", "0.5005", "--out", tmp_path / "out")
+    _assert_one_line_error(code, lines, str(ssp))
     assert not (tmp_path / "out" / "results.csv").exists()     # refused before the first sample: nothing written
-    # and on the study's own cases (the SSP file is written by the command)
-    code, line = _cli(capsys, "--set", "pi", "--stop", "2.0005", "--fmu-dir", tmp_path / "fmus", "--out",
+    # and on the study's own cases (the SSP file is written by the command): the offending option and value
+    code, lines = _cli(capsys, "--set", "pi", "--stop", "2.0005", "--fmu-dir", tmp_path / "fmus", "--out",
                       tmp_path / "case")
-    _assert_one_line_error(code, line, "--stop 2.0005 s", "steps of 0.001 s")
+    _assert_one_line_error(code, lines, "--stop 2.0005")
+    assert not (tmp_path / "case").exists() and not (tmp_path / "fmus").exists()   # before any work
 
 
 def test_impossible_plant_parameter(capsys, built_fmus, tmp_path):
@@ -131,8 +154,12 @@ def test_impossible_plant_parameter(capsys, built_fmus, tmp_path):
     params = {k: dict(v) for k, v in DEFAULT_SCENARIO.parameters.items()}
     params["plant"]["load"] = 7
     ssp = write_set_ssp(tmp_path / "load7.ssp", "pi", built_fmus, SspScenario(parameters=params, stop_time=1.0))
-    code, line = _cli(capsys, "--ssp", ssp, "--out", tmp_path / "out")
-    _assert_one_line_error(code, line, str(ssp), "component 'plant'", "variable '", "nan", "t = 0 s")
+    error = _refusal(ssp)
+    component, variable, function, status, t = _facts(error)
+    assert (component, function, status, t) == ("plant", None, None, 0.0) and variable   # an output, at t0
+    assert "nan" in str(error)   # what the FMU returned (no attribute holds the value)
+    code, lines = _cli(capsys, "--ssp", ssp, "--out", tmp_path / "out")
+    _assert_one_line_error(code, lines, str(ssp))
 
 
 # ---- failures during the run (subprocess: exit code, stderr, files) ------------------------------------------
@@ -142,24 +169,31 @@ def _subprocess(*argv, cwd):
                           capture_output=True, text=True, timeout=300)
 
 
-def _one_line(proc, *words):
+def _one_line(proc, offending, *named):
+    """Exit 2, no traceback, and the command's one error line, naming ``offending`` and the paths ``named``."""
     assert proc.returncode == 2, proc.stderr
     assert "Traceback" not in proc.stderr
-    line = proc.stderr.strip().splitlines()[-1]
-    _assert_one_line_error(2, line, *words)
-    return line
+    errors = [line for line in proc.stderr.splitlines() if line.startswith("upfc-cosim run: error: ")]
+    assert len(errors) == 1 and proc.stderr.strip().splitlines()[-1] == errors[0], proc.stderr[-2000:]
+    for w in (offending, *named):
+        assert w in errors[0], (w, errors[0])
+    return errors[0]
 
 
-@pytest.mark.parametrize("kind,inst,time,words", [
-    ("fail_time", "a", 0.5, ["component 'a'", "fmi2DoStep failed", "t = 0.5 s"]),
-    ("nan_time", "b", 0.3, ["component 'b'", "variable 'y'", "nan", "t = 0.3 s"]),
+@pytest.mark.parametrize("kind, inst, time, facts", [    # facts: variable, FMI function, status, time
+    ("fail_time", "a", 0.5, (None, "fmi2DoStep", "fatal", 0.5)),
+    ("nan_time", "b", 0.3, ("y", None, None, 0.3)),
 ])
-def test_fmu_that_fails_or_returns_nan_mid_run(loop_ssp, tmp_path, kind, inst, time, words):
+def test_fmu_that_fails_or_returns_nan_mid_run(loop_ssp, tmp_path, kind, inst, time, facts):
     ssp = loop_ssp(kind, parameters={inst: {kind: time}})
+    error = _refusal(ssp)
+    assert _facts(error) == (inst, *facts)
+    assert error.partial is not None and len(error.partial.time)     # what was recorded up to the failure
     out = tmp_path / "out"
     proc = _subprocess("--ssp", ssp, "--out", out, cwd=tmp_path)
-    _one_line(proc, str(ssp), *words, str(out / "results.csv"))
+    _one_line(proc, str(ssp), str(out / "results.csv"))   # where the results up to the failure are
     res = read_csv(out / "results.csv")
+    assert np.array_equal(res.time, error.partial.time)      # the command wrote what the library recorded
     # everything up to the failure, and right: the samples equal those of a run that does not fail
     last = time if kind == "fail_time" else time - 1e-3
     # integer-ns clock, times written by repr: t_k = k * 1e6 ns / 1e9 to one rounding of the quotient
@@ -177,7 +211,11 @@ def test_plant_that_diverges_mid_run(built_fmus, tmp_path):
     out = tmp_path / "out"
     proc = _subprocess("--scenario", "pm-step", "--load", "heavy", "--set", "published", "--algorithm", "jacobi",
                        "--stop", "6", "--fmu-dir", built_fmus, "--out", out, "--no-plot", cwd=tmp_path)
-    _one_line(proc, "published.ssp", "component 'plant'", "discard", "set published")
+    _one_line(proc, str(out / "published.ssp"), "set published")
+    # the facts, from the file the command wrote (it replays the run): the plant discarded a step mid-run
+    error = _refusal(out / "published.ssp", algorithm="jacobi", step=1e-3, stop=6.0)
+    component, variable, function, status, t = _facts(error)
+    assert (component, variable, function, status) == ("plant", None, "fmi2DoStep", "discard") and 3.0 < t < 6.0
     # the record, not the message's number: every 1 ms point up to the failure (integer-ns clock: t_k = k / 1000
     # to one rounding), ending after the 1 s step and before the 6 s stop
     res = read_csv(out / "results.csv")

@@ -102,8 +102,11 @@ def test_a_controller_wired_to_a_foreign_measurement_is_refused(built_fmus, tmp_
                 assert 'startConnector="dw" endElement="kvdc"' in text
                 data = text.encode()
             dst.writestr(item, data)
-    with pytest.raises(CosimError, match=r"crossed\.ssp: controller 'kvdc' reads plant\.dw"):
+    with pytest.raises(CosimError) as info:
         check_local_inputs(read_system(bad))
+    error = info.value
+    assert (error.file, error.component, error.variable) == (str(bad), "kvdc", "u")
+    assert "plant.dw" in str(error)     # the foreign measurement it reads (no attribute names a connection's start)
 
 
 def test_a_slot_filled_from_another_set_or_off_leaves_the_others_untouched(runner, built_fmus):
@@ -170,20 +173,21 @@ def test_run_command_writes_files_and_summary(built_fmus, tmp_path):
     assert header[0] == "time" and "plant.Pe2" in header and "kpe2.y" in header
 
 
-@pytest.mark.parametrize("args, match", [
+@pytest.mark.parametrize("args, offending", [   # the command line, and the value its one line must name
     (["--set", "lqr"], "lqr"),
     (["--scenario", "blackout"], "blackout"),
-    (["--step", "0.0007", "--stop", "2"], "not a whole number of steps"),
-    (["--scenario", "fault", "--stop", "1.005"], "longer than the run"),
-    (["--controller-step", "kvdc=0.0015"], "multiple of --step"),
+    (["--step", "0.0007", "--stop", "2"], "0.0007"),
+    (["--scenario", "fault", "--stop", "1.005"], "1.005"),
+    (["--controller-step", "kvdc=0.0015"], "kvdc=0.0015"),
     (["--algorithm", "newmark"], "newmark"),
 ])
-def test_run_command_bad_input_is_one_line(args, match, tmp_path):
+def test_run_command_bad_input_is_one_line(args, offending, tmp_path):
     r = subprocess.run([sys.executable, "-m", "cosim.cli", "run", "--out", str(tmp_path), *args],
                        capture_output=True, text=True)
     assert r.returncode == 2
     lines = r.stderr.strip().splitlines()
-    assert len(lines) == 1 and match in lines[0] and "Traceback" not in r.stderr
+    assert len(lines) == 1 and lines[0].startswith("upfc-cosim run: error: ") and offending in lines[0]
+    assert "Traceback" not in r.stderr and list(tmp_path.iterdir()) == []   # refused before any work
 
 
 def test_reduced_report_builds_on_the_cosimulation(built_fmus, tmp_path):

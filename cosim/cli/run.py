@@ -183,7 +183,12 @@ def run(args) -> int:
     if failure is not None:
         spec, exc, written = failure
         where = f"results up to the failure are in {out}" if written else f"no results for it in {out}"
-        raise CosimError(f"set {spec.label}: {exc} ({where})")
+        def moved(text):  # the set's SSP file was written in the staging folder, renamed to --out since
+            return None if text is None else str(text).replace(str(stage), str(out))
+
+        facts = {k: getattr(exc, k, None) for k in ("component", "variable", "fmi_function", "status", "time")}
+        raise CosimError(f"set {spec.label}: {moved(exc)} ({where})", file=moved(getattr(exc, "file", None)),
+                         **facts)
     _print_table(_case(args), per_set, walls, out)
     return 0
 

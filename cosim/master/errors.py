@@ -21,6 +21,14 @@ class CosimError(RuntimeError):
         self.component, self.variable, self.fmi_function = component, variable, fmi_function
         self.status, self.time, self.partial = status, time, partial
 
+    def fill(self, **facts) -> "CosimError":
+        """Set the facts (``file``, ``component``, ...) this error does not have yet; returns it. For a caller that
+        knows more than the code that raised (``read_system`` knows the file of every error in it)."""
+        for name, value in facts.items():
+            if getattr(self, name) is None and value is not None:
+                setattr(self, name, str(value) if name == "file" else value)
+        return self
+
 
 class Interrupted(KeyboardInterrupt):
     """Ctrl-C or SIGTERM stopped the work at a step boundary (see :mod:`cosim.master.interrupts`).

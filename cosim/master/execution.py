@@ -295,13 +295,13 @@ class Clock:
         self.step_ns = _nanoseconds(step, "step", where)
         self.stop_ns = _nanoseconds(stop, "stop time", where)
         if self.step_ns <= 0:
-            raise CosimError(f"{where}: the step must be positive, got {step!r} s")
+            raise CosimError(f"{where}: the step must be positive, got {step!r} s", file=where)
         if self.stop_ns <= self.start_ns:
-            raise CosimError(f"{where}: the stop time {stop:g} s must be after the start time {start:g} s")
+            raise CosimError(f"{where}: the stop time {stop:g} s must be after the start time {start:g} s", file=where)
         length = self.stop_ns - self.start_ns
         if length % self.step_ns:
             raise CosimError(f"{where}: the stop time {stop:g} s is not a whole number of steps of {step:g} s "
-                             f"after the start time {start:g} s ({length / self.step_ns:.6g} steps)")
+                             f"after the start time {start:g} s ({length / self.step_ns:.6g} steps)", file=where)
         self.steps = length // self.step_ns
         self.start, self.step, self.stop = self(0), self.step_ns / 1e9, stop
 
@@ -313,12 +313,12 @@ def _nanoseconds(value: float, what: str, where: str) -> int:
     try:
         value = float(value)
     except (TypeError, ValueError):
-        raise CosimError(f"{where}: the {what} must be a number, got {value!r}") from None
+        raise CosimError(f"{where}: the {what} must be a number, got {value!r}", file=where) from None
     if not math.isfinite(value):
-        raise CosimError(f"{where}: the {what} must be finite, got {value!r}")
+        raise CosimError(f"{where}: the {what} must be finite, got {value!r}", file=where)
     ns = round(value * 1e9)
     if abs(ns / 1e9 - value) > 1e-12 * max(1.0, abs(value)):
-        raise CosimError(f"{where}: the {what} {value!r} s is not a whole number of nanoseconds")
+        raise CosimError(f"{where}: the {what} {value!r} s is not a whole number of nanoseconds", file=where)
     return ns
 
 
@@ -388,7 +388,8 @@ class Execution:
                     wanted_outputs[comp].append(v.name)
             elif v.name not in wanted_outputs[comp]:
                 if v.type not in ("Real", "Integer", "Boolean", "Enumeration"):
-                    raise CosimError(f"{system.file}: cannot observe {q}: type {v.type} is not supported")
+                    raise CosimError(f"{system.file}: cannot observe {q}: type {v.type} is not supported",
+                                     file=system.file, component=comp, variable=v.name)
                 wanted_outputs[comp].append(v.name)
 
         self.slots: dict[str, Slot] = {}
@@ -474,9 +475,9 @@ class Execution:
         try:
             return self.slots[qualified]
         except KeyError:
-            self.system.resolve(qualified)  # raises for unknown names
+            comp, v = self.system.resolve(qualified)  # raises for unknown names
             raise CosimError(f"{self.system.file}: {qualified} is not on the bus; observe it when creating the "
-                             f"execution") from None
+                             f"execution", file=self.system.file, component=comp, variable=v.name) from None
 
     def value(self, qualified: str):
         """The current bus value of ``"instance.variable"``."""
@@ -550,20 +551,24 @@ class Execution:
         steps = dict(steps or {})
         unknown = set(steps) - set(self.simulators)
         if unknown:
-            raise CosimError(f"{where}: communication steps given for unknown components {sorted(unknown)}")
+            raise CosimError(f"{where}: communication steps given for unknown components {sorted(unknown)}",
+                             file=where, component=sorted(unknown)[0])
         for name in self.simulators:
             h = steps.get(name, self.system.component(name).step_size)
             if h is None:
                 rates[name] = 1
                 continue
-            h_ns = _nanoseconds(h, f"communication step of '{name}'", where)
+            try:
+                h_ns = _nanoseconds(h, f"communication step of '{name}'", where)
+            except CosimError as exc:
+                raise exc.fill(component=name)
             if h_ns <= 0 or h_ns % clock.step_ns:
                 raise CosimError(f"{where}: the communication step {h:g} s of '{name}' is not a whole multiple of "
-                                 f"the base step {clock.step:g} s")
+                                 f"the base step {clock.step:g} s", file=where, component=name)
             m = h_ns // clock.step_ns
             if clock.steps % m:
                 raise CosimError(f"{where}: the communication step {h:g} s of '{name}' does not divide the run "
-                                 f"from {clock.start:g} s to {clock.stop:g} s")
+                                 f"from {clock.start:g} s to {clock.stop:g} s", file=where, component=name)
             rates[name] = m
         return rates
 

@@ -38,8 +38,15 @@ def read_system(path: str | Path) -> System:
 
 
 def read_structure(path: str | Path) -> SystemStructure:
-    """Read an SSP system without checking it against its FMUs (see :func:`cosim.master.structure.validate`)."""
-    path = Path(path)
+    """Read an SSP system without checking it against its FMUs (see :func:`cosim.master.structure.validate`); an
+    error's ``file`` is ``path``."""
+    try:
+        return _read_structure(Path(path))
+    except CosimError as exc:
+        raise exc.fill(file=path)
+
+
+def _read_structure(path: Path) -> SystemStructure:
     if not path.exists():
         raise CosimError(f"{path}: SSP file not found")
     if path.is_dir():

@@ -112,35 +112,40 @@ class System:
         for c in self.structure.components:
             if c.name == name:
                 return c
-        raise CosimError(f"{self.file}: no component named '{name}' (components: {', '.join(self.component_names)})")
+        raise CosimError(f"{self.file}: no component named '{name}' (components: {', '.join(self.component_names)})",
+                         file=self.file, component=name)
 
     def variable(self, component: str, variable: str):
         """The :class:`FmuVariable` ``component.variable``; an unknown name raises a one-line CosimError."""
         interface = self.interfaces.get(component)
         if interface is None:
             raise CosimError(f"{self.file}: no component named '{component}' "
-                             f"(components: {', '.join(self.component_names)})")
+                             f"(components: {', '.join(self.component_names)})", file=self.file, component=component)
         v = interface.variables.get(variable)
         if v is None:
             raise CosimError(f"{self.file}: component '{component}' ({interface.path.name}) has no variable "
-                             f"'{variable}'")
+                             f"'{variable}'", file=self.file, component=component, variable=variable)
         return v
 
     def resolve(self, qualified: str):
         """Split ``"instance.variable"`` (the variable part may itself contain dots) and return (component, var)."""
         component, dot, variable = qualified.partition(".")
         if not dot or not variable:
-            raise CosimError(f"{self.file}: '{qualified}' is not of the form <instance>.<variable>")
+            raise CosimError(f"{self.file}: '{qualified}' is not of the form <instance>.<variable>", file=self.file)
         return component, self.variable(component, variable)
 
     def check_settable(self, component: str, variable: str, value, origin: str):
         """Check that ``value`` may be given to ``component.variable`` before initialisation; return it typed."""
         v = self.variable(component, variable)
         where = f"{origin}: {component}.{variable}"
+        facts = dict(file=self.file, component=component, variable=variable)
         if v.causality not in SETTABLE_CAUSALITIES or v.variability == "constant":
             raise CosimError(f"{where}: cannot be given a value (causality {v.causality}, variability "
-                             f"{v.variability}; only parameters and inputs can)")
-        return coerce_value(value, v.type, where)
+                             f"{v.variability}; only parameters and inputs can)", **facts)
+        try:
+            return coerce_value(value, v.type, where)
+        except CosimError as exc:
+            raise exc.fill(**facts)
 
 
 def coerce_value(value, type_name: str, where: str):
@@ -174,13 +179,20 @@ def validate(structure: SystemStructure, interfaces: Mapping[str, FmuInterface] 
     no input is driven twice; every parameter binding names a parameter or input of matching type; every input is
     connected or given a value. ``interfaces`` (by component name) may be passed to avoid re-reading FMUs.
     """
+    try:
+        return _validate(structure, interfaces)
+    except CosimError as exc:
+        raise exc.fill(file=structure.file)
+
+
+def _validate(structure: SystemStructure, interfaces) -> System:
     file = structure.file
     if not structure.components:
         raise CosimError(f"{file}: the system '{structure.name}' has no components")
     seen: set[str] = set()
     for c in structure.components:
         if c.name in seen:
-            raise CosimError(f"{file}: two components are named '{c.name}'")
+            raise CosimError(f"{file}: two components are named '{c.name}'", component=c.name)
         seen.add(c.name)
 
     read: dict[str, FmuInterface] = {}
@@ -191,17 +203,18 @@ def validate(structure: SystemStructure, interfaces: Mapping[str, FmuInterface] 
             continue
         if c.fmu_path not in by_path:
             if not c.fmu_path.exists():
-                raise CosimError(f"{file}: component '{c.name}': FMU '{c.source}' not found ({c.fmu_path})")
+                raise CosimError(f"{file}: component '{c.name}': FMU '{c.source}' not found ({c.fmu_path})",
+                                 component=c.name)
             try:
                 by_path[c.fmu_path] = read_interface(c.fmu_path)
             except CosimError as exc:
-                raise CosimError(f"{file}: component '{c.name}': {exc}") from None
+                raise CosimError(f"{file}: component '{c.name}': {exc}", component=c.name) from None
         read[c.name] = by_path[c.fmu_path]
     for c in structure.components:
         if read[c.name].can_be_instantiated_only_once and sum(
                 read[o.name].path == read[c.name].path for o in structure.components) > 1:
             raise CosimError(f"{file}: component '{c.name}': {c.fmu_path.name} can be instantiated only once per "
-                             f"process but the system uses it more than once")
+                             f"process but the system uses it more than once", component=c.name)
 
     system = System(structure, MappingProxyType(read))
     for c in structure.components:
@@ -215,18 +228,20 @@ def validate(structure: SystemStructure, interfaces: Mapping[str, FmuInterface] 
                 raise CosimError(f"{where}: connections to the system's own connectors are not supported")
             if element not in read:
                 raise CosimError(f"{where}: no component named '{element}' (components: "
-                                 f"{', '.join(system.component_names)})")
+                                 f"{', '.join(system.component_names)})", component=element)
             if connector not in read[element].variables:
                 raise CosimError(f"{where}: component '{element}' ({read[element].path.name}) has no variable "
-                                 f"'{connector}'")
+                                 f"'{connector}'", component=element, variable=connector)
         src = read[conn.start_element].variables[conn.start_connector]
         dst = read[conn.end_element].variables[conn.end_connector]
         if src.causality != "output":
             raise CosimError(f"{where}: {conn.start_element}.{conn.start_connector} has causality {src.causality}, "
-                             f"a connection must start at an output")
+                             f"a connection must start at an output", component=conn.start_element,
+                             variable=conn.start_connector)
         if dst.causality != "input":
             raise CosimError(f"{where}: {conn.end_element}.{conn.end_connector} has causality {dst.causality}, "
-                             f"a connection must end at an input")
+                             f"a connection must end at an input", component=conn.end_element,
+                             variable=conn.end_connector)
         if src.type != dst.type:
             raise CosimError(f"{where}: type mismatch, {conn.start_element}.{conn.start_connector} is {src.type} "
                              f"but {conn.end_element}.{conn.end_connector} is {dst.type}")
@@ -236,7 +251,8 @@ def validate(structure: SystemStructure, interfaces: Mapping[str, FmuInterface] 
             raise CosimError(f"{where}: a linear transformation needs Real variables, not {src.type}")
         key = (conn.end_element, conn.end_connector)
         if key in driven:
-            raise CosimError(f"{where}: input {key[0]}.{key[1]} is already driven by {driven[key]}")
+            raise CosimError(f"{where}: input {key[0]}.{key[1]} is already driven by {driven[key]}",
+                             component=key[0], variable=key[1])
         driven[key] = conn
 
     start_values: dict[str, dict] = {c.name: {} for c in structure.components}
@@ -246,16 +262,17 @@ def validate(structure: SystemStructure, interfaces: Mapping[str, FmuInterface] 
             v = read[c.name].variables.get(p.variable)
             if v is None:
                 raise CosimError(f"{where}: parameter binding names '{p.variable}', which "
-                                 f"{read[c.name].path.name} does not have")
+                                 f"{read[c.name].path.name} does not have", component=c.name, variable=p.variable)
             if v.type != p.type and not (v.type == "Enumeration" and p.type == "Integer"):
                 raise CosimError(f"{where}: parameter '{p.variable}' is bound as {p.type} but the FMU declares "
-                                 f"it {v.type}")
+                                 f"it {v.type}", component=c.name, variable=p.variable)
             start_values[c.name][p.variable] = system.check_settable(c.name, p.variable, p.value, p.origin)
 
     for c in structure.components:
         for v in read[c.name].variables.values():
             if v.causality == "input" and (c.name, v.name) not in driven and v.name not in start_values[c.name]:
-                raise CosimError(f"{file}: input {c.name}.{v.name} is neither connected nor given a value")
+                raise CosimError(f"{file}: input {c.name}.{v.name} is neither connected nor given a value",
+                                 component=c.name, variable=v.name)
 
     return System(structure, MappingProxyType(read),
                   MappingProxyType({k: MappingProxyType(v) for k, v in start_values.items()}))
@@ -269,11 +286,13 @@ def _check_connectors(system: System, component: Component) -> None:
     interface = system.interfaces[component.name]
     for conn in component.connectors:
         where = f"{system.file}: component '{component.name}': connector '{conn.name}'"
+        facts = dict(component=component.name, variable=conn.name)
         v = interface.variables.get(conn.name)
         if v is None:
-            raise CosimError(f"{where}: {interface.path.name} has no variable '{conn.name}'")
+            raise CosimError(f"{where}: {interface.path.name} has no variable '{conn.name}'", **facts)
         if conn.kind != _KIND_FOR_CAUSALITY.get(v.causality, v.causality) and not (
                 conn.kind == "inout" and v.causality in ("input", "output")):
-            raise CosimError(f"{where}: declared {conn.kind} but the FMU's variable has causality {v.causality}")
+            raise CosimError(f"{where}: declared {conn.kind} but the FMU's variable has causality {v.causality}",
+                             **facts)
         if conn.type is not None and conn.type != v.type:
-            raise CosimError(f"{where}: declared {conn.type} but the FMU's variable is {v.type}")
+            raise CosimError(f"{where}: declared {conn.type} but the FMU's variable is {v.type}", **facts)

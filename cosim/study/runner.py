@@ -102,7 +102,8 @@ def write_case_ssp(path: Path, case: Case, spec: SetSpec, fmu_dir: Path, step: f
 def check_local_inputs(system) -> dict[str, str]:
     """Check that each controller reads only its own local measurement; returns slot -> a one-line description.
 
-    Raises :class:`CosimError` naming the file, the controller and the offending connection otherwise.
+    Raises :class:`CosimError` naming the file, the controller and the offending connection otherwise (``file``,
+    ``component``: the controller, ``variable``: its input the connection ends at).
     """
     lines = {}
     for slot in SLOTS:
@@ -115,10 +116,11 @@ def check_local_inputs(system) -> dict[str, str]:
             if (c.start_element, c.start_connector) != want or c.end_connector != "u":
                 raise CosimError(f"{system.file}: controller '{slot}' reads {c.start_element}.{c.start_connector} "
                                  f"into {slot}.{c.end_connector}; expected only its local measurement "
-                                 f"{want[0]}.{want[1]} -> {slot}.u")
+                                 f"{want[0]}.{want[1]} -> {slot}.u", file=system.file, component=slot,
+                                 variable=c.end_connector)
         if len(feeds) != 1:
             raise CosimError(f"{system.file}: controller '{slot}' has {len(feeds)} connected inputs; expected "
-                             f"exactly one, {want[0]}.{want[1]} -> {slot}.u")
+                             f"exactly one, {want[0]}.{want[1]} -> {slot}.u", file=system.file, component=slot)
         lines[slot] = f"reads only {want[0]}.{want[1]} (its reference: its own parameters ref_step_*)"
     return lines
 
