@@ -21,6 +21,7 @@ import numpy as np
 import pytest
 
 from cosim.master.observers import read_csv
+from cosim.sweep.store import read_results
 from cosim.study.scenarios import get_case
 from fmus.validation import ENGINES_RTOL
 
@@ -199,6 +200,24 @@ def test_tmpdir_is_empty_after_an_interrupted_two_set_run(built_fmus, tmp_path):
     assert os.listdir(tmpdir) == []  # whatever the exit code
 
 
+@pytest.mark.parametrize("mode", ["serial", "dask"])
+def test_tmpdir_is_empty_after_a_finished_sweep(built_fmus, tmp_path, mode):
+    """The sweep's workers unpack the shipped SSP files into the unzip cache, and the local Dask cluster's scratch
+    folder is removed with it (the interrupted sweeps: tests/test_interrupts.py)."""
+    env, tmpdir = _env(tmp_path)
+    out = tmp_path / "sweep" / "s.csv"
+    proc = _cli(["sweep", "--grid", "2x1", "--set", "pi", "--stop", "2", "--no-maps", "--no-progress", "--fmus",
+                 str(built_fmus), "--out", str(out), *(["--serial"] if mode == "serial" else ["--workers", "2"])], env)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    _, rows = read_results(out)
+    assert len(rows) == 2 and all(r["status"] == "ok" for r in rows)
+    assert os.listdir(tmpdir) == []
+    # what the workers ran from: the set's SSP archive unpacked in the cache, the same entry as the file's own
+    from cosim.master.cache import digest_of
+
+    assert (tmp_path / "xdg" / "upfc-cosim" / "ssp" / f"pi-{digest_of(built_fmus / 'pi.ssp')}").is_dir()
+
+
 # ---- the unzip cache ------------------------------------------------------------------------------------------
 def _add_entries(cache: Path, n: int, size: int, env: dict, first: int = 0) -> None:
     """n archives of distinct content, each unpacked into the cache by its own (short-lived) process, then aged
@@ -243,7 +262,7 @@ def test_the_cache_keeps_its_entry_bound_evicting_the_least_recently_used(tmp_pa
 def test_the_cache_keeps_its_byte_bound_and_clear_empties_it(tmp_path):
     cache = tmp_path / "xdg" / "upfc-cosim"
     size = 400_000
-    env, tmpdir = _env(tmp_path, UPFC_COSIM_CACHE_MAX_MB=str(2.5 * size / 1e6))  # room for two entries
+    env, tmpdir = _env(tmp_path, UPFC_COSIM_CACHE_MAX_MB=str(round(2.5 * size / 1e6)))  # 1 MB: room for two
     _add_entries(cache, 5, size, env)
     kept = _entries(cache)
     total = sum(f.stat().st_size for p in kept for f in p.rglob("*") if f.is_file())

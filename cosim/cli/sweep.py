@@ -120,6 +120,10 @@ def run(args) -> int:
         args.fmus, args.kind = resolve(args.fmus, args.kind)
         check_output(args.fmus, "folder", "--fmus", cache=True)
     check_numbers(args, positive=("step", "stop", "Vt"), non_negative=("seed",))
+    if args.engine == "cosim":
+        from cosim.master.cache import check_environment
+
+        check_environment()    # on this machine; a remote worker's cache is checked when it first extracts
     with created_folders(Path(args.out).parent):     # a sweep that fails before its first row leaves no folder
         return _sweep(args)
 
@@ -165,7 +169,8 @@ def _sweep(args) -> int:
     pending = sum(1 for t in tasks if t.key not in done)
     client = cluster = None
     if not args.serial and pending:
-        client, cluster = connect(args.scheduler, args.workers)     # an unreachable scheduler fails here, fast
+        # an unreachable scheduler fails here, fast; a Ctrl-C while a local cluster starts stops the sweep after
+        client, cluster = connect(args.scheduler, args.workers, getattr(args, "interrupt", None))
     try:
         ssp = _build_fmus(args.fmus, sets, args.kind) if settings.engine == "cosim" and pending else None
         bundle = prepare_bundle(settings, sets, ssp) if pending else None

@@ -39,9 +39,11 @@ def _printer(as_json: bool, interrupt=None):
 
 
 def run(args) -> int:
+    from cosim.master.cache import check_environment
     from fmus.validation import validate_dir
 
     folders = _folders(args.dir, args.kind)
+    check_environment()
     say = _printer(args.json, getattr(args, "interrupt", None))
     reports = [validate_dir(folder, libcosim=not args.no_libcosim, log=say) for folder in folders]
     summary = _summary(reports)

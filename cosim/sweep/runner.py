@@ -139,11 +139,13 @@ def _quiet_dask() -> None:
         logging.getLogger(name).setLevel(logging.ERROR)
 
 
-def connect(scheduler: str | None = None, workers: int | None = None):
+def connect(scheduler: str | None = None, workers: int | None = None, interrupt: Interrupt | None = None):
     """(client, cluster-or-None): a client of the named scheduler, or of a new LocalCluster of ``workers``
-    single-threaded processes. An unreachable scheduler is a one-line error after :data:`CONNECT_TIMEOUT` s."""
+    single-threaded processes (:func:`cosim.sweep.local_cluster.start`: a stop request while it starts is
+    honoured once it is up, nothing is left in ``$TMPDIR``). An unreachable scheduler is a one-line error after
+    :data:`CONNECT_TIMEOUT` s."""
     try:
-        from distributed import Client, LocalCluster
+        from distributed import Client
     except ImportError:
         raise CosimError("sweeps on Dask need dask[distributed]: pip install 'upfc-cosim[sweep]'"
                          " (or run with --serial)") from None
@@ -166,22 +168,9 @@ def connect(scheduler: str | None = None, workers: int | None = None):
     n = workers or default_workers()
     if n < 1:
         raise CosimError(f"--workers {n}: expected at least 1 (or --serial)")
-    from cosim.master.interrupts import ignoring_sigint
-    from cosim.sweep.worker_signals import InterruptOnSignal
+    from cosim.sweep import local_cluster
 
-    client = cluster = None
-    try:
-        with ignoring_sigint():   # the workers start ignoring Ctrl-C, until they record it (InterruptOnSignal)
-            cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None,
-                                   silence_logs=logging.ERROR)
-            client = Client(cluster, set_as_default=False)
-            client.register_plugin(InterruptOnSignal())
-    except BaseException:   # a SIGTERM while the cluster started: close what there is
-        for part in (client, cluster):
-            if part is not None:
-                part.close()
-        raise
-    return client, cluster
+    return local_cluster.start(n, interrupt)
 
 
 def probe_workers(client) -> dict:
@@ -208,7 +197,7 @@ def _run_dask(todo, settings, bundle, record, outcome, scheduler, workers, clien
     own_client = client is None
     cluster = None
     if own_client:
-        client, cluster = connect(scheduler, workers)
+        client, cluster = connect(scheduler, workers, interrupt)
     try:
         probe_workers(client)
         outcome.workers = len(client.scheduler_info().get("workers", {}))
