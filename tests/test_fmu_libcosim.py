@@ -66,15 +66,28 @@ def test_libcosim_equals_fmpy_jacobi(built_fmus, open_fmu, set_name):
 
 def test_libcosim_threads_keep_their_python_thread_state(built_fmus):
     """libcosim steps the FMUs from worker threads Python did not start; each slave keeps one thread state per such
-    thread (instead of pythonfmu creating and destroying one per FMI call), registered on its first doStep."""
-    import sys
-    import threading
+    thread (instead of pythonfmu creating and destroying one per FMI call), registered on its first doStep.
 
-    run_libcosim(built_fmus / "pi.ssp", 0.05, STEP, OUTPUTS)
-    kept = set()
-    for name, module in list(sys.modules.items()):
-        if name.startswith("upfc_rt_") and name.endswith(".fmu_base"):
-            kept |= getattr(module, "_KEPT_THREAD_STATES", set())
-    foreign = [i for i in kept if isinstance(threading._active.get(i), threading._DummyThread)]
-    assert foreign, f"no libcosim worker thread kept its state (kept: {sorted(kept)})"
-    assert threading.get_ident() not in foreign   # this (Python) thread is not one of them
+    Checked in a fresh interpreter: in a long-lived one (a pytest-xdist worker) an earlier thread's identifier,
+    reused by a new libcosim thread, is already in the slaves' set, and what this test reads would depend on the
+    tests that ran before it."""
+    import json
+    import subprocess
+    import sys
+
+    code = f"""
+import json, sys, threading
+from fmus.validation import run_libcosim
+run_libcosim({str(built_fmus / "pi.ssp")!r}, 0.05, {STEP!r}, {OUTPUTS!r})
+kept = set()
+for name, module in list(sys.modules.items()):
+    if name.startswith("upfc_rt_") and name.endswith(".fmu_base"):
+        kept |= getattr(module, "_KEPT_THREAD_STATES", set())
+foreign = [i for i in kept if isinstance(threading._active.get(i), threading._DummyThread)]
+print(json.dumps({{"kept": sorted(kept), "foreign": foreign, "main": threading.get_ident()}}))
+"""
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr
+    seen = json.loads(done.stdout.strip().splitlines()[-1])
+    assert seen["foreign"], f"no libcosim worker thread kept its state (kept: {seen['kept']})"
+    assert seen["main"] not in seen["foreign"]   # the (Python) main thread is not one of them
