@@ -159,17 +159,13 @@ def write_csv(series: TimeSeries, path: str | Path) -> Path:
     path = Path(path)
     with atomic_file(path) as tmp, open(tmp, "w", newline="") as f:
         f.write(",".join(("time",) + tuple(series.columns)) + "\n")
-        for t, row in zip(series.time.tolist(), series.values.tolist()):
-            f.write(_row(t, row))
+        f.writelines(_row(t, row) for t, row in zip(series.time.tolist(), series.values.tolist()))
     return path
 
 
 def _row(t: float, row) -> str:
-    return repr(t) + "," + ",".join(map(_fmt, row)) + "\n"
-
-
-def _fmt(v: float) -> str:
-    return repr(v) if math.isfinite(v) else ("nan" if v != v else ("inf" if v > 0 else "-inf"))
+    """One CSV line: Python's shortest round-trip ``repr`` of each float ('nan', 'inf', '-inf' included)."""
+    return f"{t!r},{','.join(map(repr, row))}\n"
 
 
 def read_csv(path: str | Path) -> TimeSeries:
