@@ -77,8 +77,17 @@ def test_a_negative_number_is_a_value_and_reaches_the_commands_check(command, op
     assert list(tmp_path.iterdir()) == []                                 # refused before any work
 
 
-def test_a_negative_range_is_a_value(tmp_path):
-    assert _parser("sweep").parse_args(["sweep", "--P", "-0.2:1"]).P == "-0.2:1"
+@pytest.mark.parametrize("option, text, attribute", [("--P", "-0.2:1", "P"), ("--Q", "-9:-9", "Q"),
+                                                     ("--grid", "-1x2", "grid")])
+def test_a_negative_range_or_grid_is_a_value_and_reaches_the_commands_check(option, text, attribute, tmp_path,
+                                                                           capsys):
+    assert getattr(_parser("sweep").parse_args(["sweep", option, text]), attribute) == text
+    if option == "--grid":     # the grid's own check answers, in one line, before any work
+        out = tmp_path / "s.csv"
+        assert main(["sweep", option, text, "--serial", "--out", str(out), "--fmus", str(tmp_path / "f")]) == 2
+        (line,) = _lines(capsys.readouterr().err)
+        assert line.startswith(f"upfc-cosim sweep: error: {option} ") and text in line
+        assert list(tmp_path.iterdir()) == []
 
 
 def test_the_installed_command(tmp_path):

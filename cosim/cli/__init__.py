@@ -33,13 +33,13 @@ class Parser(argparse.ArgumentParser):
     - a usage error is ONE line on stderr, ``upfc-cosim <command>: error: <what>``, exit 2 (argparse's own prints
       the whole usage first); ``--help`` still prints the full help and exits 0;
     - a negative number is a value, not an option: ``--step -1e-3``, ``--stop -inf`` (and a range such as
-      ``--P -0.2:1``) reach the command's own check (:func:`cosim.cli.options.check_numbers`) and its one-line
-      message. argparse takes only ``-5`` and ``-0.5`` for numbers (``-1e-3`` would be "expected one argument");
+      ``--P -0.2:1``, a grid such as ``--grid -1x2``) reach the command's own check
+      (:func:`cosim.cli.options.check_numbers`, the sweep's range and grid parsers) and its one-line message. argparse takes only ``-5`` and ``-0.5`` for numbers (``-1e-3`` would be "expected one argument");
       no option of these commands looks like a number.
     """
 
     _NUMBER = r"(?:\d+\.?\d*(?:e[-+]?\d+)?|\.\d+(?:e[-+]?\d+)?|inf|infinity|nan)"
-    NEGATIVE_NUMBER = re.compile(rf"^-{_NUMBER}(?:[:,][-+]?{_NUMBER})?$", re.IGNORECASE)
+    NEGATIVE_NUMBER = re.compile(rf"^-{_NUMBER}(?:[:,xX*][-+]?{_NUMBER})?$", re.IGNORECASE)
 
     def __init__(self, *args, **kwargs):
         super().__init__(*args, **kwargs)
