@@ -317,6 +317,66 @@ def test_cli_bad_input(tmp_path, capsys, argv, message):
     assert not out.exists()
 
 
+HEAVY = ("scipy", "control", "controllers", "distributed", "fmpy", "matplotlib")
+"""What the sweep command imports for its work (seconds of imports): a usage mistake is refused before them."""
+
+
+def _too_many_workers() -> str:
+    from cosim.sweep.runner import WORKERS_PER_CORE, default_workers
+
+    return str(WORKERS_PER_CORE * default_workers() + 1)
+
+
+@pytest.mark.parametrize("argv, option", [
+    (["--out", "x.txt"], "--out"),                                          # F2: a name's suffix
+    (["--workers", _too_many_workers()], "--workers"),                     # F20: no 1000 worker processes
+    (["--grid", "1000000x1000000"], "--grid"),                              # F18: no 1e12 points planned
+    (["--samples", "1000000"], "--samples"),
+    (["--grid", "300x300", "--set", "pi", "--set", "published"], "--grid"),  # 180 000 runs
+], ids=["suffix", "workers", "grid", "samples", "runs"])
+def test_cli_refuses_an_absurd_request_before_any_heavy_import(tmp_path, argv, option):
+    """One line, exit 2, nothing written, and none of the work's modules imported (the refusal takes a fraction
+    of a second, not the seconds those imports and the planning take)."""
+    import json
+    import subprocess
+    import sys
+
+    code = ("import json, sys; from cosim.cli import main; rc = main(sys.argv[1:]); "
+            "print(json.dumps([rc, sorted({m.split('.')[0] for m in sys.modules})]))")
+    out = ["--out", str(tmp_path / "s.csv")] if option != "--out" else []
+    proc = subprocess.run([sys.executable, "-c", code, "sweep", "--engine", "monolithic", "--no-progress", *out,
+                           *[str(tmp_path / a) if a == "x.txt" else a for a in argv]],
+                          capture_output=True, text=True, timeout=60)
+    rc, modules = json.loads(proc.stdout.splitlines()[-1])
+    (line,) = proc.stderr.strip().splitlines()
+    assert rc == 2 and line.startswith(f"upfc-cosim sweep: error: {option} "), proc.stderr
+    assert not set(HEAVY) & set(modules), set(HEAVY) & set(modules)
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_the_library_refuses_absurd_plans_and_worker_counts_too():
+    from cosim.sweep.grid import MAX_RUNS
+    from cosim.sweep.runner import WORKERS_PER_CORE, check_workers, connect, default_workers
+
+    def refused(call, *args, **kwargs) -> str:
+        with pytest.raises(CosimError) as info:
+            call(*args, **kwargs)
+        assert len(str(info.value).splitlines()) == 1
+        return str(info.value)
+
+    assert "1,000,000,000,000 points" in refused(grid_points, 1_000_000, 1_000_000)
+    assert f"{MAX_RUNS + 1:,} points" in refused(sample_points, MAX_RUNS + 1, 0)
+    assert len(grid_points(1000, 1000, Region((1.0, 1.0), (0.2, 0.2)))) == 1   # a degenerate region is one point
+    assert "120,000 runs" in refused(plan_tasks, grid_points(200, 100), ["pi", "published"],
+                                     ["pe2-step", "pm-step", "fault"])
+    too_many = WORKERS_PER_CORE * default_workers() + 1
+    for bad in (0, -2, too_many):
+        assert refused(check_workers, bad).startswith(f"--workers {bad}: ")
+        assert refused(connect, workers=bad).startswith(f"--workers {bad}: ")   # before Dask starts anything
+    check_workers(None)
+    check_workers(WORKERS_PER_CORE * default_workers())
+
+
 def test_cli_foreign_output_refused(tmp_path, capsys):
     from cosim.cli import main
 

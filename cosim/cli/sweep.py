@@ -13,11 +13,16 @@ from cosim.study.runner import DEFAULT_FMU_DIR
 from cosim.cli.kind import add_kind_argument
 
 DEFAULT_OUT = "runs/sweep/sweep.parquet"
+DEFAULT_GRID = "10x10"
 
 
 def add_arguments(parser) -> None:
+    from cosim.sweep.grid import MAX_RUNS
+    from cosim.sweep.runner import WORKERS_PER_CORE
+
     where = parser.add_argument_group("points")
-    where.add_argument("--grid", metavar="NPxNQ", help="grid over the region, P points x Q points (default 10x10)")
+    where.add_argument("--grid", metavar="NPxNQ", help=f"grid over the region, P points x Q points (default {DEFAULT_GRID}); at most {MAX_RUNS} "
+                            "runs (points x sets x scenarios) in one sweep")
     where.add_argument("--samples", type=int, metavar="N",
                        help="N uniform random points over the region; with --grid and --spread: N parameter draws "
                             "at every grid node")
@@ -48,7 +53,8 @@ def add_arguments(parser) -> None:
     run = parser.add_argument_group("execution")
     mode = run.add_mutually_exclusive_group()
     mode.add_argument("--workers", type=int, default=None,
-                      help="worker processes of the local Dask cluster (default: one per core)")
+                      help=f"worker processes of the local Dask cluster (default: one per core; at most "
+                           f"{WORKERS_PER_CORE} per core)")
     mode.add_argument("--scheduler", metavar="ADDRESS", help="use a running Dask cluster, e.g. tcp://host:8786")
     mode.add_argument("--serial", action="store_true", help="no Dask: every point in this process, in order")
     run.add_argument("--point-timeout", type=float, default=None, metavar="S",
@@ -87,8 +93,26 @@ def _points(args):
         return unique(sample_points(args.samples, args.seed, region, vt, spreads))
     if spreads:
         raise CosimError("--spread on a grid needs --samples N (parameter draws per grid node)")
-    n_p, n_q = parse_grid(args.grid or "10x10")
+    n_p, n_q = parse_grid(args.grid or DEFAULT_GRID)
     return unique(grid_points(n_p, n_q, region, vt))
+
+
+def _check_plan_size(args) -> None:
+    """The runs the options ask for, counted from the options alone (no point made, nothing imported but the
+    grid's module), refused above :data:`cosim.sweep.grid.MAX_RUNS`: a grid of 1e12 points never starts planning."""
+    from cosim.sweep.grid import Region, check_plan_size, grid_size, parse_grid, parse_range
+
+    region = Region(parse_range(args.P, "P"), parse_range(args.Q, "Q"))
+    sets = len(dict.fromkeys(args.set)) if args.set else 2         # the default is two sets
+    scenarios = len(_scenarios(args.scenario))
+    if args.samples is not None and args.grid is None:
+        points, what = args.samples, f"--samples {args.samples}"
+    else:
+        n_p, n_q = parse_grid(args.grid or DEFAULT_GRID)
+        draws = args.samples if args.samples is not None and args.samples > 0 else 1
+        points = grid_size(n_p, n_q, region, draws)
+        what = f"--grid {args.grid or DEFAULT_GRID}" + (f" --samples {args.samples}" if draws > 1 else "")
+    check_plan_size(points, sets, scenarios, what)
 
 
 def _build_fmus(fmu_dir, sets, kind) -> dict:
@@ -112,14 +136,19 @@ def _default_sets():
 def run(args) -> int:
     from cosim.cli.options import check_numbers
     from cosim.master.outputs import check_output, created_folders
+    from cosim.sweep.runner import check_workers
+    from cosim.sweep.store import check_name
 
+    check_name(args.out)            # the suffix: a check of the name alone, before anything is read or run
     check_output(args.out, "file", "--out")
+    check_numbers(args, positive=("step", "stop", "Vt"), non_negative=("seed",))
+    check_workers(args.workers)
+    _check_plan_size(args)          # before any point is made or planned
     if args.engine == "cosim":
         from fmus.kinds import resolve
 
         args.fmus, args.kind = resolve(args.fmus, args.kind)
         check_output(args.fmus, "folder", "--fmus", cache=True)
-    check_numbers(args, positive=("step", "stop", "Vt"), non_negative=("seed",))
     if args.engine == "cosim":
         from cosim.master.cache import check_environment
 
@@ -161,8 +190,6 @@ def _sweep(args) -> int:
     for label in scenarios:
         scenario_case(label, settings)
     out = Path(args.out)
-    if args.workers is not None and args.workers < 1:
-        raise CosimError(f"--workers {args.workers}: expected at least 1 (or --serial)")
     done = check_output(out, settings.as_dict())
     check_engine_available(settings)
     tasks = plan_tasks(points, sets, scenarios)

@@ -44,6 +44,11 @@ SPREAD_PARAMETERS = {
 MAX_SPREAD = 0.9
 """Largest relative spread: a parameter must stay positive."""
 
+MAX_RUNS = 100_000
+"""Most runs (points x sets x scenarios) one sweep plans. Planning alone takes about 4 s per 100 000 runs on this
+2-core machine (a grid of 1e12 points was a silent hang), and a run costs 0.3-2 s of CPU: 100 000 runs are hours
+to days of work for one results file. Split a larger study over several ``--out`` files (``--P``/``--Q`` ranges)."""
+
 
 @dataclass(frozen=True)
 class Region:
@@ -112,6 +117,23 @@ def parse_grid(text: str) -> tuple[int, int]:
     return n_p, n_q
 
 
+def grid_size(n_p: int, n_q: int, region: Region = Region(), draws: int = 1) -> int:
+    """How many points :func:`grid_points` gives for these arguments (a degenerate range is one value), without
+    making them."""
+    return (1 if region.P[0] == region.P[1] else n_p) * (1 if region.Q[0] == region.Q[1] else n_q) * draws
+
+
+def check_plan_size(points: int, sets: int = 1, scenarios: int = 1, what: str = "the plan") -> None:
+    """Raise a one-line :class:`CosimError` (``what`` names the option) if ``points`` x ``sets`` x ``scenarios`` runs
+    exceed :data:`MAX_RUNS`; checked before anything is planned."""
+    runs = points * sets * scenarios
+    if runs > MAX_RUNS:
+        plan = f"{points:,} points" if sets == scenarios == 1 else \
+            f"{points:,} points x {sets} sets x {scenarios} scenarios = {runs:,} runs"
+        raise CosimError(f"{what}: {plan}; expected at most {MAX_RUNS:,} runs in one sweep (planning alone takes "
+                         f"seconds per 100,000): split the region with --P/--Q over several --out files")
+
+
 def parse_spreads(items: Iterable[str] | None) -> dict[str, float]:
     """``["M=0.1", "x_tl=5%"]`` -> {"M": 0.1, "x_tl": 0.05}: relative half-widths of uniform spreads."""
     out: dict[str, float] = {}
@@ -149,6 +171,7 @@ def grid_points(n_p: int, n_q: int, region: Region = Region(), vt: float = VT,
         raise CosimError("a grid needs at least one point along P and along Q")
     if draws < 1:
         raise CosimError(f"{draws} parameter draws per grid node: expected at least 1")
+    check_plan_size(grid_size(n_p, n_q, region, draws), what=f"a {n_p}x{n_q} grid")
     ps = _axis(region.P, n_p)
     qs = _axis(region.Q, n_q)
     rng = np.random.default_rng(seed)
@@ -174,6 +197,7 @@ def sample_points(n: int, seed: int, region: Region = Region(), vt: float = VT,
     """``n`` points drawn uniformly over ``region``, each with its own spread draw; reproducible from ``seed``."""
     if n < 1:
         raise CosimError(f"--samples {n}: expected at least one sample")
+    check_plan_size(n, what=f"--samples {n}")
     spreads = dict(spreads or {})
     rng = np.random.default_rng(seed)
     points = []

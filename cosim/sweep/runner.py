@@ -29,7 +29,7 @@ from typing import Callable, Iterable, Sequence
 
 from cosim.master.errors import CosimError, Interrupted
 from cosim.master.interrupts import Interrupt, forward
-from cosim.sweep.grid import Point
+from cosim.sweep.grid import Point, check_plan_size
 from cosim.sweep.progress import Progress
 from cosim.sweep.store import ResultStore
 from cosim.sweep.tasks import STATUS_FAILED, STATUS_LOST, Settings, Task, default_batch, evaluate, evaluate_batch, \
@@ -56,7 +56,9 @@ class SweepOutcome:
 
 
 def plan_tasks(points: Sequence[Point], sets: Sequence[str], scenarios: Sequence[str]) -> list[Task]:
-    """Every (point, set, scenario), points outermost so early rows cover whole points; duplicates dropped."""
+    """Every (point, set, scenario), points outermost so early rows cover whole points; duplicates dropped. More
+    than :data:`~cosim.sweep.grid.MAX_RUNS` runs are a one-line error, before any is planned."""
+    check_plan_size(len(points), len(sets), len(scenarios))
     tasks, seen = [], set()
     for point in points:
         for scenario in scenarios:
@@ -74,6 +76,26 @@ def default_workers() -> int:
         return max(1, len(os.sched_getaffinity(0)))
     except AttributeError:
         return max(1, os.cpu_count() or 1)
+
+
+WORKERS_PER_CORE = 4
+"""Most local worker processes per core (:func:`default_workers`). A worker is a process of its own (about 75 MB
+with the native FMUs loaded, more with the Python kind) and the points are CPU-bound, so workers beyond the cores
+only share them; 1000 workers on 2 cores brought the machine to a load of 80 and Dask to hundreds of tracebacks."""
+
+
+def check_workers(workers: int | None) -> None:
+    """Raise a one-line :class:`CosimError` unless ``workers`` is None (one per core) or 1 to
+    :data:`WORKERS_PER_CORE` x the cores (``--workers``)."""
+    if workers is None:
+        return
+    cores = default_workers()
+    if workers < 1:
+        raise CosimError(f"--workers {workers}: expected at least 1 (or --serial)")
+    if workers > WORKERS_PER_CORE * cores:
+        raise CosimError(f"--workers {workers}: expected at most {WORKERS_PER_CORE * cores} ({WORKERS_PER_CORE} per "
+                         f"core, {cores} cores here): a worker is a process of its own and the points are CPU-bound, "
+                         f"so more only share the cores")
 
 
 def run_sweep(tasks: Iterable[Task], settings: Settings, out: str | Path, *, serial: bool = False,
@@ -165,9 +187,8 @@ def connect(scheduler: str | None = None, workers: int | None = None, interrupt:
             raise CosimError(f"the Dask scheduler at {scheduler} has no workers (waited {CONNECT_TIMEOUT:g} s)") \
                 from None
         return client, None
+    check_workers(workers)
     n = workers or default_workers()
-    if n < 1:
-        raise CosimError(f"--workers {n}: expected at least 1 (or --serial)")
     from cosim.sweep import local_cluster
 
     return local_cluster.start(n, interrupt)

@@ -89,14 +89,22 @@ def read_results(path: str | Path) -> tuple[dict, list[dict]]:
     return meta, list(_latest(rows).values())
 
 
+def check_name(path: str | Path) -> str:
+    """The format (``parquet`` or ``csv``) ``--out`` names by its suffix; a wrong suffix or a folder is a
+    one-line error. Reads nothing but the name and whether it is a folder: the command's first check."""
+    path = Path(path)
+    fmt = _format_of(path)
+    if path.is_dir():
+        raise CosimError(f"--out {path} is a directory; expected a .parquet or .csv file name")
+    return fmt
+
+
 def check_output(path: str | Path, settings: Mapping) -> set:
     """Raise the one-line error :class:`ResultStore` would raise for ``path`` (foreign file, other settings,
     wrong suffix) without opening it for writing, so ``--out`` is checked before a cluster starts; returns the
     keys a run would skip (empty for a new file)."""
     path = Path(path)
-    fmt = _format_of(path)
-    if path.is_dir():
-        raise CosimError(f"--out {path} is a directory; expected a .parquet or .csv file name")
+    fmt = check_name(path)
     rows = []
     if fmt == "parquet" and (path.exists() or _journal(path).exists()):
         rows = _read_parquet(path, dict(settings))[1]
