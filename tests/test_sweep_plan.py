@@ -206,6 +206,67 @@ def test_failed_rows_are_kept_and_not_retried_lost_rows_are(tmp_path):
     assert rows[good.point.id]["status"] == "ok" and rows[bad.point.id]["status"] == "failed"
 
 
+def test_an_internal_error_is_an_error_row_that_a_rerun_retries(tmp_path, monkeypatch):
+    """A bug of the sweep's own code (here: the indices raising ZeroDivisionError, once) is not the point's verdict:
+    the row says 'error' with the exception's type and origin, the sweep goes on, and a rerun computes it."""
+    import cosim.sweep.tasks as tasks
+
+    out = tmp_path / "s.csv"
+    first, second = _tasks(2, 1)
+    real, calls = tasks.summarize, []
+
+    def summarize_with_a_bug(*args, **kwargs):
+        calls.append(1)
+        if len(calls) == 1:
+            raise ZeroDivisionError("float division by zero")
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(tasks, "summarize", summarize_with_a_bug)
+    res = run_sweep([first, second], SHORT, out, serial=True, progress=False)
+    assert (res.computed, res.failed, res.errors, res.lost) == (2, 0, 1, 0)
+    rows = {r["point_id"]: r for r in read_results(out)[1]}
+    assert rows[first.point.id]["status"] == "error" and rows[second.point.id]["status"] == "ok"
+    assert rows[first.point.id]["error"].startswith("ZeroDivisionError: ")
+    assert "test_sweep_plan.py:" in rows[first.point.id]["error"]          # where the bug is
+    assert all(rows[first.point.id][k] is None for k in SUMMARY_KEYS)
+    monkeypatch.setattr(tasks, "summarize", real)
+    rerun = run_sweep([first, second], SHORT, out, serial=True, progress=False)
+    assert (rerun.computed, rerun.skipped, rerun.errors) == (1, 1, 0)
+    assert {r["status"] for r in read_results(out)[1]} == {"ok"}
+
+
+def test_a_worker_that_cannot_set_up_its_engine_gives_error_rows_not_failed_ones():
+    row = evaluate(Task(Point(0.9, 0.2), "pi", "pe2-step"), Settings(engine="cosim", step=5e-3), bundle=None)
+    assert row["status"] == "error" and row["error"]      # "no FMUs were given to this worker": not the point's fault
+
+
+@pytest.mark.parametrize("settings", [Settings(engine="monolithic", model="linear", step=1e-2, stop=1e300),
+                                      Settings(engine="monolithic", model="linear", step=1e-9)],
+                         ids=["stop-1e300", "step-1e-9"])
+def test_a_run_of_absurdly_many_steps_is_refused_before_the_file_is_opened(tmp_path, settings):
+    from cosim.sweep.steps import MAX_STEPS
+
+    out = tmp_path / "s.csv"
+    with pytest.raises(CosimError) as err:
+        run_sweep(_tasks(1, 1), settings, out, serial=True, progress=False)
+    assert len(str(err.value).splitlines()) == 1 and f"{MAX_STEPS:,}" in str(err.value)
+    assert list(tmp_path.iterdir()) == []
+    with pytest.raises(CosimError):
+        scenario_case("pe2-step", settings)       # what the command checks for every scenario before any work
+
+
+@pytest.mark.parametrize("engine", ["cosim", "monolithic"])
+def test_cli_stop_1e300_is_refused_in_one_line_before_any_work(tmp_path, capsys, engine):
+    from cosim.cli import main
+
+    out = tmp_path / "sweep" / "s.csv"
+    rc = main(["sweep", "--engine", engine, "--set", "pi", "--serial", "--grid", "1x1", "--stop", "1e300",
+               "--fmus", str(tmp_path / "fmus"), "--out", str(out), "--no-progress"])
+    (line,) = capsys.readouterr().err.strip().splitlines()
+    assert rc == 2 and line.startswith("upfc-cosim sweep: error: --stop 1e+300 ")
+    assert list(tmp_path.iterdir()) == []         # no FMU built, no results file, no folder
+
+
 def _write_foreign_parquet(path):
     import pyarrow as pa
     import pyarrow.parquet as pq

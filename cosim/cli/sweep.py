@@ -219,8 +219,9 @@ def _sweep(args) -> int:
     worst_path = write_worst_case(table, stem.with_name(f"{stem.name}-worst-case.csv"))
     maps = [] if args.no_maps else robustness_maps(outcome.rows, stem, sets, scenarios)
     print(format_worst_case(table))
+    errors = f"{outcome.errors} internal errors, " if outcome.errors else ""
     print(f"\n{outcome.computed} runs computed, {outcome.skipped} already in {out}, {outcome.failed} failed, "
-          f"{outcome.lost} lost, in {outcome.elapsed_s:.1f} s ({outcome.where}, {outcome.workers} workers)")
+          f"{errors}{outcome.lost} lost, in {outcome.elapsed_s:.1f} s ({outcome.where}, {outcome.workers} workers)")
     for f in outcome.failures[:5]:
         print(f"  {f['status']}: P={f['P']:.4g} Q={f['Q']:.4g} {f['set']} {f['scenario']}: {f['error']}")
     if len(outcome.failures) > 5:
@@ -228,7 +229,10 @@ def _sweep(args) -> int:
     print(f"results: {out}\nworst case: {worst_path}")
     for m in maps:
         print(f"map: {m}")
+    if outcome.errors:
+        print(f"{outcome.errors} runs stopped on an internal error of upfc-cosim (status 'error': a bug or a worker "
+              f"that could not set up, not the point's verdict; please report it with its 'error' text): a rerun "
+              f"retries them", file=sys.stderr)
     if outcome.lost:
         print(f"{outcome.lost} runs lost with their workers: rerun the same command to retry them", file=sys.stderr)
-        return 1
-    return 0
+    return 1 if outcome.lost or outcome.errors else 0

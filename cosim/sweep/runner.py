@@ -11,7 +11,10 @@ computes the rest:
 
 Every row is written the moment it arrives. A worker that dies takes only its current task with it; Dask reruns
 that task elsewhere (a LocalCluster restarts the dead worker). A task that kills its worker again and again
-(Dask's ``allowed-failures``) becomes a ``lost`` row, which a rerun retries.
+(Dask's ``allowed-failures``) becomes a ``lost`` row, which a rerun retries; so does an ``error`` row, an internal
+error of upfc-cosim rather than the point's verdict (:data:`~cosim.sweep.tasks.STATUS_ERROR`). Settings that no
+point could run (an unknown scenario, more than :data:`~cosim.sweep.steps.MAX_STEPS` steps per run) are a
+one-line :class:`~cosim.master.errors.CosimError` before the results file is opened.
 
 Ctrl-C / SIGTERM (``interrupt``, a :class:`cosim.master.interrupts.Interrupt`): the serial loop stops the point at its
 next step; on Dask the client cancels what is left and tells its local workers (signal forwarded) to stop
@@ -32,8 +35,8 @@ from cosim.master.interrupts import Interrupt, forward
 from cosim.sweep.grid import Point, check_plan_size
 from cosim.sweep.progress import Progress
 from cosim.sweep.store import ResultStore
-from cosim.sweep.tasks import STATUS_FAILED, STATUS_LOST, Settings, Task, default_batch, evaluate, evaluate_batch, \
-    lost_row
+from cosim.sweep.tasks import STATUS_ERROR, STATUS_FAILED, STATUS_LOST, Settings, Task, default_batch, evaluate, \
+    evaluate_batch, lost_row, scenario_case
 
 CONNECT_TIMEOUT = 5.0
 """Seconds to reach a named scheduler and to see its first worker before giving up with an error."""
@@ -41,7 +44,8 @@ CONNECT_TIMEOUT = 5.0
 
 @dataclass
 class SweepOutcome:
-    """What a run did: rows computed now, rows skipped as already finished, failures, lost tasks, seconds."""
+    """What a run did: rows computed now, rows skipped as already finished, failures, lost tasks, internal
+    errors, seconds."""
 
     path: Path
     rows: list[dict]
@@ -49,6 +53,7 @@ class SweepOutcome:
     skipped: int = 0
     failed: int = 0
     lost: int = 0
+    errors: int = 0
     elapsed_s: float = 0.0
     workers: int = 0
     where: str = "serial"
@@ -108,6 +113,8 @@ def run_sweep(tasks: Iterable[Task], settings: Settings, out: str | Path, *, ser
     monolithic engine's short rows); a worker lost mid-batch costs the batch's unfinished rows a recomputation.
     """
     tasks = list(tasks)
+    for label in dict.fromkeys(t.scenario for t in tasks):
+        scenario_case(label, settings)      # settings no point could run: one error now, not a row per point
     interrupt = interrupt if interrupt is not None else Interrupt(raises=False)   # never requested
     start = time.perf_counter()
     with interrupt.deferred(), ResultStore(out, settings.as_dict(), flush_every=flush_every) as store:
@@ -124,6 +131,9 @@ def run_sweep(tasks: Iterable[Task], settings: Settings, out: str | Path, *, ser
                 outcome.failures.append(row)
             elif row["status"] == STATUS_LOST:
                 outcome.lost += 1
+                outcome.failures.append(row)
+            elif row["status"] == STATUS_ERROR:
+                outcome.errors += 1
                 outcome.failures.append(row)
             bar.update(failed=row["status"] != "ok")
             if on_row is not None:

@@ -29,7 +29,25 @@ SCREENING_STEP = 5e-3
 MONOLITHIC_SAMPLE = 1e-2
 """Default sample interval (s) of the monolithic engine (its solver's own steps are adaptive)."""
 
+MAX_STEPS = 1_000_000
+"""Most macro steps (or monolithic samples) in one run of a sweep: 1000 s at 1 ms, 60 times the study's 16 s. A
+run records the whole bus at every step (about 110 bytes a step with the study's SSP files: 110 MB per running
+point at the bound) and a point of that many steps takes about 20 s with the native FMUs, minutes with the Python
+kind; ``--stop 1e300`` was 2e302 steps and became an internal error on every point."""
+
 _NEEDS_REFERENCE_SETS = ("published",)
+
+
+def check_run_length(stop: float, step: float) -> None:
+    """Raise a one-line :class:`~cosim.master.errors.CosimError` naming ``--stop`` and ``--step`` if a run of
+    ``stop`` s at ``step`` s is more than :data:`MAX_STEPS` steps."""
+    from cosim.master.errors import CosimError
+
+    steps = stop / step
+    if not steps <= MAX_STEPS:
+        raise CosimError(f"--stop {stop:g} with --step {step:g}: {steps:.3g} steps per run; expected at most "
+                         f"{MAX_STEPS:,} ({MAX_STEPS * REFERENCE_STEP:g} s at {REFERENCE_STEP * 1e3:g} ms): every "
+                         f"step of a run is recorded in memory")
 
 
 def default_step(engine: str, sets: Sequence[str], scenarios: Sequence[str]) -> tuple[float, str]:

@@ -40,7 +40,7 @@ INPUT_COLUMNS = ("point_id", "P", "Q", "Vt", *(f"scale_{n}" for n in SPREAD_PARA
 RESULT_COLUMNS = (*SUMMARY_KEYS, "status", "error", "elapsed_s", "worker")
 COLUMNS = INPUT_COLUMNS + RESULT_COLUMNS
 """Every column, in file order: inputs (pu; scale_* are multipliers of the nominal value), the indices of
-summary.json, the outcome (ok / failed / lost), the error text, the seconds the point took, and who ran it."""
+summary.json, the outcome (ok / failed / lost / error), the error text, the seconds the point took, and who ran it."""
 
 STRING_COLUMNS = ("point_id", "set", "scenario", "status", "error", "worker")
 BOOL_COLUMNS = ("stable",)
@@ -255,7 +255,7 @@ class ResultStore:
     """The results file of one sweep run, opened for resuming and appending; use as a context manager.
 
     ``rows`` maps (point_id, set, scenario) to the latest row; ``done`` holds the keys a rerun skips (status ok or
-    failed; a lost row is retried). Only one process may write a file at a time (an advisory lock says so).
+    failed; a lost or error row is retried). Only one process may write a file at a time (an advisory lock says so).
     """
 
     def __init__(self, path: str | Path, settings: Mapping, flush_every: float = 5.0):

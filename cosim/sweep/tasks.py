@@ -22,11 +22,14 @@ from cosim.study.metrics import SUMMARY_KEYS, summarize
 from cosim.study.scenarios import MODELS, SCENARIO_NAMES, Case, get_scenario
 from cosim.study.setspec import parse_set_spec
 from cosim.sweep.grid import SPREAD_PARAMETERS, Point
+from cosim.sweep.steps import check_run_length
 
 ENGINES = ("cosim", "monolithic")
 
-STATUS_OK, STATUS_FAILED, STATUS_LOST = "ok", "failed", "lost"
-"""Row outcomes: computed; the point itself failed (kept, not retried); the worker was lost (retried on rerun)."""
+STATUS_OK, STATUS_FAILED, STATUS_LOST, STATUS_ERROR = "ok", "failed", "lost", "error"
+"""Row outcomes: computed; the point itself failed (kept, not retried); the worker was lost (retried on rerun);
+an internal error, a bug of upfc-cosim or a worker that cannot set up its engine, not a verdict on the point
+(kept with the error text so it can be reported, retried on rerun)."""
 
 
 def check_point_timeout(seconds) -> None:
@@ -89,6 +92,7 @@ def scenario_case(label: str, settings: Settings) -> Case:
     case = case.with_model(settings.model)
     if settings.stop is not None:
         case = case.with_stop_time(settings.stop)
+    check_run_length(case.stop_time, settings.step)
     return case
 
 
@@ -146,11 +150,12 @@ def evaluate(task: Task, settings: Settings, bundle=None, interrupt=None) -> dic
 
     row = input_columns(task)
     start = time.perf_counter()
+    evaluator = None
     try:
+        evaluator = get_evaluator(settings, bundle)     # the worker's engine: its failure is not the point's
         case = scenario_case(task.scenario, settings)
         if settings.engine == "cosim":     # the monolithic engine solves the operating point itself
             check_steady_state(task.point)
-        evaluator = get_evaluator(settings, bundle)
         time_s, signals = evaluator.run(task.set, parameters(case, task.point), dict(task.point.scales),
                                         case.stop_time, interrupt=interrupt)
         row.update(summarize(time_s, signals, case))
@@ -159,7 +164,8 @@ def evaluate(task: Task, settings: Settings, bundle=None, interrupt=None) -> dic
         if interrupt is not None:
             interrupt.check()   # ... unless the failure is what a stop request did to it
         row.update(empty_indices())
-        row.update(status=STATUS_FAILED, error=failure_text(exc))
+        verdict = evaluator is not None and is_project_error(exc)    # else a bug, or the worker's set-up
+        row.update(status=STATUS_FAILED if verdict else STATUS_ERROR, error=failure_text(exc))
     row["elapsed_s"] = time.perf_counter() - start
     row["worker"] = worker_name()
     return row
@@ -198,10 +204,17 @@ def default_batch(settings: Settings) -> int:
     return 8 if settings.engine == "monolithic" and settings.model == "linear" else 1
 
 
+def is_project_error(exc: BaseException) -> bool:
+    """Whether ``exc`` is one of the project's own one-line verdicts (:class:`CosimError`: the master, an FMU, a
+    diverging run; ``plant.errors.UserInputError``: no steady state), not a bug. By name, so that this module
+    does not import the plant."""
+    return isinstance(exc, CosimError) or any(c.__name__ == "UserInputError" for c in type(exc).__mro__)
+
+
 def failure_text(exc: BaseException) -> str:
     """One line: the exception type (unless a project error) and message, plus where it came from if not ours."""
     msg = " ".join(str(exc).split()) or type(exc).__name__
-    if isinstance(exc, CosimError) or type(exc).__name__ == "UserInputError":
+    if is_project_error(exc):
         return msg
     where = traceback.extract_tb(exc.__traceback__)[-1] if exc.__traceback__ else None
     origin = f" ({os.path.basename(where.filename)}:{where.lineno})" if where else ""
