@@ -3,8 +3,8 @@ SSP schema, its FMUs' declared units and in a second FMI engine (libcosim).
 
 ``validate_dir(path)`` returns a :class:`Report`; ``report.ok`` is False if any check failed. Each check is a
 :class:`Check` (subject, what, ok, detail, skipped); :meth:`Report.as_dict` groups them per file (``validate
---json``). A file that cannot be read (not a zip, truncated, no modelDescription.xml / SystemStructure.ssd) fails
-its first check with the reason and skips the checks that need its contents; the other files are still checked.
+--json``). A file that cannot be read (not a zip, truncated, no modelDescription.xml / SystemStructure.ssd) or
+must not be unpacked (a member that would land outside it: zip slip) fails its first check with the reason and skips the checks that need its contents; the other files are still checked.
 Checks:
 
 * ``fmi``: ``fmpy.validation.validate_fmu`` (schema, variable names, model structure, start values, units);
@@ -84,10 +84,15 @@ class Report:
 
 
 def archive_problem(path: Path, member: str) -> str | None:
-    """Why ``path`` is not a readable archive holding ``member`` (garbage, truncated, member missing or corrupt),
-    or None."""
+    """Why ``path`` is not a safe, readable archive holding ``member`` (garbage, truncated, a member that would be
+    extracted outside it, ``member`` missing or corrupt), or None."""
+    from cosim.master.ssp import escaping_member
+
     try:
         with zipfile.ZipFile(path) as zf:
+            unsafe = escaping_member(zf.namelist())
+            if unsafe is not None:
+                return f"unsafe archive: member '{unsafe}' would be extracted outside it (zip slip)"
             if member not in zf.namelist():
                 return f"not a valid archive: it holds no {member}"
             bad = zf.testzip()

@@ -1,6 +1,6 @@
 """Issue 13, defect 4: the SSP reader never accepts a file unchecked: the schema must load, referenced .ssv
-parameter files are checked against the SSP 1.0 ParameterValues schema, and the zip-slip check compares
-resolved paths (a sibling folder whose name starts with the extraction folder's is outside it)."""
+parameter files are checked against the SSP 1.0 ParameterValues schema, and the zip-slip check counts path
+components (a sibling folder whose name starts with the extraction folder's is outside it)."""
 from __future__ import annotations
 
 import zipfile
@@ -58,11 +58,26 @@ def test_a_schema_that_cannot_load_is_an_error_not_a_skip(tmp_path):
         ssp._schema("SystemStructureDescription.xsd", folder=tmp_path)   # an empty folder: no schema there
 
 
-def test_zip_slip_compares_resolved_paths(tmp_path):
-    root = tmp_path / "x"
-    root.mkdir()
-    assert ssp._escapes(root, "../x2/evil.txt")        # 'x2' starts with 'x' as a string, yet is outside
-    assert ssp._escapes(root, "../evil.txt")
-    assert ssp._escapes(root, "a/../../evil.txt")
-    assert not ssp._escapes(root, "a/../b/ok.txt")
-    assert not ssp._escapes(root, "resources/model.fmu")
+@pytest.mark.parametrize("member", ["../x2/evil.txt",      # 'x2' starts with 'x' as a string, yet is outside
+                                    "../evil.txt", "a/../../evil.txt", "/etc/evil.txt", "..\\evil.txt",
+                                    "C:/evil.txt", "a/./../../x/evil.txt"])
+def test_zip_slip_counts_path_components(member):
+    assert ssp.escaping_member(["SystemStructure.ssd", member, "later.txt"]) == member
+
+
+@pytest.mark.parametrize("member", ["a/../b/ok.txt", "resources/model.fmu", "./a/ok.txt", "a//b/ok.txt",
+                                    "..a/ok.txt", "a/b/../../ok.txt"])
+def test_members_inside_the_archive_are_not_zip_slip(member):
+    assert ssp.escaping_member(["SystemStructure.ssd", member]) is None
+
+
+def test_an_archive_with_a_member_outside_is_refused_and_nothing_is_written(tmp_path):
+    archive = tmp_path / "a" / "zipslip.ssp"
+    archive.parent.mkdir()
+    with zipfile.ZipFile(archive, "w") as zf:
+        zf.writestr("SystemStructure.ssd", SSD)
+        zf.writestr("../../evil.txt", "outside")
+    with pytest.raises(CosimError) as err:
+        ssp.read_system(archive)
+    assert "../../evil.txt" in str(err.value) and str(err.value.file) == str(archive)
+    assert not (tmp_path / "evil.txt").exists() and not (tmp_path.parent / "evil.txt").exists()

@@ -45,7 +45,9 @@ def _cli(args, env, timeout=300) -> subprocess.CompletedProcess:
 
 # ---- validate on corrupted files ------------------------------------------------------------------------------
 CORRUPTED = ("garbage.fmu", "truncated.fmu", "no_model_description.fmu", "garbage.ssp", "truncated.ssp",
-             "garbage_fmu_inside.ssp")
+             "garbage_fmu_inside.ssp", "zipslip.ssp", "zipslip.fmu")
+ZIP_SLIP = "../../evil.txt"
+"""The member of zipslip.ssp and zipslip.fmu (otherwise good copies) that would be extracted outside them."""
 
 
 @pytest.fixture(scope="module", params=["native", pytest.param("python", marks=pytest.mark.slow)])
@@ -67,6 +69,10 @@ def validated(request, tmp_path_factory):
     with zipfile.ZipFile(built_fmus / "pi.ssp") as src, zipfile.ZipFile(folder / "garbage_fmu_inside.ssp", "w") as zf:
         for name in src.namelist():
             zf.writestr(name, rng.bytes(3000) if name.endswith("upfc_plant.fmu") else src.read(name))
+    for good, slip in (("pi.ssp", "zipslip.ssp"), ("upfc_pi_kpe2.fmu", "zipslip.fmu")):
+        shutil.copy(built_fmus / good, folder / slip)
+        with zipfile.ZipFile(folder / slip, "a") as zf:
+            zf.writestr(ZIP_SLIP, "outside")
     env, tmpdir = _env(tmp_path_factory.mktemp("validate-env"))
     proc = _cli(["validate", str(folder), "--json"], env)
     return proc, json.loads(proc.stdout), tmpdir, built_fmus
@@ -81,6 +87,7 @@ def test_validate_fails_each_corrupted_file_and_still_checks_the_others(validate
         assert files[name]["ok"] is False
         assert not checks[0]["ok"] and not checks[0]["skipped"], (name, checks[0])
         assert all(c["skipped"] for c in checks[1:]), name  # nothing needing its contents ran on it
+        assert (ZIP_SLIP in checks[0]["detail"]) == name.startswith("zipslip"), (name, checks[0])  # names the member
     good = sorted(f.name for f in built_fmus.iterdir() if f.suffix in (".fmu", ".ssp"))
     assert good and all(files[n]["ok"] and all(c["ok"] for c in files[n]["checks"]) for n in good)
     checked = {c["what"] for n in good if n.endswith(".fmu") for c in files[n]["checks"]}

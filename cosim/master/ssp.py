@@ -13,7 +13,8 @@ The result is an unvalidated :class:`~cosim.master.structure.SystemStructure`; :
 from __future__ import annotations
 
 import zipfile
-from pathlib import Path
+from pathlib import Path, PureWindowsPath
+from typing import Iterable
 from urllib.parse import unquote, urlparse
 
 from cosim.master.errors import CosimError
@@ -105,18 +106,27 @@ def _unpack(archive, folder: Path, label=None) -> None:
     """Extract the zip ``archive`` (a path or a binary file object; ``label`` names it in errors) into ``folder``."""
     label = archive if label is None else label
     with zipfile.ZipFile(archive) as zf:
-        inside = folder.resolve()
-        for name in zf.namelist():
-            target = (folder / name).resolve()
-            if target != inside and inside not in target.parents:
-                raise CosimError(f"{label}: archive member '{name}' escapes the archive", file=label)
+        name = escaping_member(zf.namelist())
+        if name is not None:
+            raise CosimError(f"{label}: archive member '{name}' escapes the archive", file=label)
         zf.extractall(folder)
 
 
-def _escapes(root: Path, member: str) -> bool:
-    """Whether archive ``member`` would land outside ``root`` when extracted there (zip slip): compared as
-    resolved paths, so a sibling folder whose name merely starts with ``root``'s is outside too."""
-    return not (root / member).resolve().is_relative_to(root.resolve())
+def escaping_member(names: Iterable[str]) -> str | None:
+    """The first archive member of ``names`` that would land outside the folder the archive is extracted into
+    (zip slip), or None: an absolute name (``/x``, ``C:x``), or one whose ``..`` climb above its start (``a/../../x``;
+    ``\\`` counts as a separator, as on Windows). Counted component by component, whatever the folder is called,
+    so ``../x2/evil`` is outside a folder ``x`` although ``x2`` starts with ``x``. The master's unpacking and
+    ``upfc-cosim validate`` (``fmus.validation.archive_problem``) both ask this."""
+    for name in names:
+        if name.startswith(("/", "\\")) or PureWindowsPath(name).drive:
+            return name
+        depth = 0
+        for part in name.replace("\\", "/").split("/"):
+            depth += -1 if part == ".." else 0 if part in ("", ".") else 1
+            if depth < 0:
+                return name
+    return None
 
 
 def _schema(name: str = "SystemStructureDescription.xsd", folder: Path | None = None):
