@@ -120,3 +120,23 @@ def test_cli_unreachable_scheduler_fails_in_one_line_within_10_s(tmp_path, capsy
     assert rc == 2 and time.monotonic() - start < 10.0
     assert err[-1].startswith(f"upfc-cosim sweep: error: cannot reach the Dask scheduler at tcp://127.0.0.1:{port}")
     assert not (tmp_path / "s.parquet").exists()
+
+
+def _heartbeat_log_passes() -> dict:
+    """On a worker: which of two records its 'distributed.worker' logger lets through."""
+    import logging
+
+    from cosim.sweep.worker_signals import HEARTBEAT_FAILED
+
+    log = logging.getLogger("distributed.worker")
+    records = {name: logging.LogRecord("distributed.worker", logging.ERROR, __file__, 1, msg, None, None)
+               for name, msg in (("heartbeat", f"{HEARTBEAT_FAILED}."), ("other", "Compute Failed"))}
+    return {name: bool(log.filter(record)) for name, record in records.items()}
+
+
+def test_the_sweeps_workers_print_no_heartbeat_traceback_while_the_cluster_closes(client):
+    """A heartbeat in flight while the cluster closes found the scheduler's connection gone and printed a 30-line
+    traceback after a finished sweep (docs/sweep.md's example, about one run in ten on 2 busy cores): the sweep's
+    own workers drop that one message, and only that one."""
+    for passes in client.run(_heartbeat_log_passes).values():
+        assert passes == {"heartbeat": False, "other": True}
