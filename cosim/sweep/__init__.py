@@ -1,11 +1,13 @@
 """Robustness sweeps: many runs over the uncertainty region (and plant-parameter spreads), on Dask.
 
-Library use (the CLI ``upfc-cosim sweep`` is a thin shell over this)::
+Library use (the CLI ``upfc-cosim sweep`` is a thin shell over this; docs/sweep.md, "Library use")::
 
     from cosim.sweep import Settings, grid_points, plan_tasks, run_sweep
-    points = grid_points(10, 10)                              # the paper's region, 0.7..1.15 x 0.1..0.3 pu
-    tasks = plan_tasks(points, ["pi", "published"], ["pe2-step"])
-    outcome = run_sweep(tasks, Settings(engine="monolithic", model="linear"), "sweep.parquet")
+
+    if __name__ == "__main__":      # in a script: the local Dask cluster's workers import it again
+        points = grid_points(10, 10)                          # the paper's region, 0.7..1.15 x 0.1..0.3 pu
+        tasks = plan_tasks(points, ["pi", "published"], ["pe2-step"])
+        outcome = run_sweep(tasks, Settings(engine="monolithic", model="linear", step=1e-2), "sweep.parquet")
 
 Modules: :mod:`~cosim.sweep.grid` (points), :mod:`~cosim.sweep.tasks` (one row, on a worker),
 :mod:`~cosim.sweep.engines` (point evaluators, cached per worker), :mod:`~cosim.sweep.store` (the resumable
