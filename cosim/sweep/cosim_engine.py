@@ -7,8 +7,9 @@ and hands each task a reference to it, so the bytes cross the network once per w
 worker unpacks each archive into the bounded unzip cache (:func:`cosim.master.ssp.unpack_bytes`: once per machine
 and content, the entry a file of the same bytes gets, shared by concurrent workers; never in ``$TMPDIR``) and
 reads the set from there. A remote worker
-therefore needs upfc-cosim (the sweep code, the same version, checked before the sweep) and Python with NumPy
-and SciPy for the FMUs, but no build of its own and no shared file system: it runs exactly the client's FMUs.
+therefore needs upfc-cosim (the sweep code, the same version, checked before the sweep), and for the FMUs nothing
+more (the native kind is C; the Python kind needs NumPy only), but no build of its own and no shared file system:
+it runs exactly the client's FMUs.
 
 Threads: the instances of a process serve one point at a time (a lock), so a worker with several threads is
 safe but no faster; start workers with one thread each (``dask worker --nthreads 1 --nworkers N``).

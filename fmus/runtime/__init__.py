@@ -5,8 +5,9 @@ In an FMU, ``resources/`` holds the slave script ``<fmu>_<hash>.py`` (a few line
 ``fmu_base`` (the common FMI face), ``native_host`` (what a slave does about its host process),
 ``controller_slave`` or ``plant_slave``, and either ``lti_kernel`` and ``expm`` (copies of
 ``controllers/lti_kernel.py`` and ``controllers/expm.py``: NumPy only) or ``physics`` (a copy of ``plant/``: NumPy
-and SciPy). Content-addressed names matter: pythonfmu resolves a slave class through ``sys.modules``, so two FMUs
-of one name but different content loaded into one process would otherwise share the first one's code. In this
+only, the operating point by ``plant/newton.py``). Content-addressed names matter: pythonfmu resolves a slave
+class through ``sys.modules``, so two FMUs of one name but different content loaded into one process would
+otherwise share the first one's code. In this
 repository the modules are sources to copy, not meant to be imported from here (``lti_kernel``, ``expm`` and
 ``physics`` exist only in the bundled copy; ``native_host`` needs only the standard library and can be).
 """

@@ -1,7 +1,7 @@
 """What a slave does about the process it is loaded into: the host's Python, and pythonfmu 0.7's native library.
 
 Bundled into every FMU's runtime package. Needs only the standard library: it runs before the slave's own
-dependencies (NumPy, SciPy) are checked, so that an FMU whose dependencies are missing still fails cleanly.
+dependencies (NumPy) are checked, so that an FMU whose dependencies are missing still fails cleanly.
 
 Hosts come in two kinds. A *Python host* (FMPy, libcosimpy, any Python program) started the interpreter itself;
 pythonfmu's native library then finds Python initialised and leaves it alone. In a *C host* (fmuCheck, a C or C++

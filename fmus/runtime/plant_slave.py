@@ -19,7 +19,7 @@ import math
 from pythonfmu import DefaultExperiment
 
 from .fmu_base import EVENT_TOLERANCE, UpfcSlave
-from .physics.params import LOADINGS, PlantParams  # standard library only: NumPy and SciPy load in configure
+from .physics.params import LOADINGS, PlantParams  # standard library only: NumPy loads in configure
 from .physics.stepper import PlantStepper, Scenario
 
 #: Values of the ``load`` parameter; 3 selects the custom loading (P, Q, Vt0).
@@ -68,7 +68,6 @@ class PlantSlave(UpfcSlave):
     """SMIB + UPFC plant (Taher et al. 2008 as reconstructed in upfc-cosim's spec/model.md)."""
 
     default_experiment = DefaultExperiment(start_time=0.0, stop_time=10.0, step_size=1e-3)
-    #: The operating point is solved with scipy.optimize.root (plant/operating_point.py).
     REQUIRES = ("numpy",)  # NumPy only: the operating point is solved by plant/newton.py, not SciPy
 
     def __init__(self, **kwargs):
