@@ -16,21 +16,21 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from cosim.master.algorithms import ALGORITHMS as MASTER_ALGORITHMS  # noqa: E402
 from cosim.study.accuracy import SETTLE_STEPS, observed_order, trajectory_error  # noqa: E402
-from cosim.study.runner import monolithic_run_case  # noqa: E402
-from cosim.study.runner import CosimRunner  # noqa: E402
+from cosim.study.runner import DEFAULT_FMU_DIR, CosimRunner, monolithic_run_case  # noqa: E402
 from cosim.study.scenarios import cases  # noqa: E402
 from cosim.study.setspec import SetSpec  # noqa: E402
 
 STEPS_MS = (10, 5, 2, 1, 0.5)
-ALGORITHMS = ("jacobi", "gauss-seidel", "iterative")
+ALGORITHMS = tuple(MASTER_ALGORITHMS)
 
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--stop", type=float, default=6.0, help="stop time in s (default 6: 5 s after the step)")
     ap.add_argument("--set", default="pi")
-    ap.add_argument("--fmu-dir", default="build/fmus")
+    ap.add_argument("--fmu-dir", default=str(DEFAULT_FMU_DIR))
     args = ap.parse_args(argv)
     spec = SetSpec.uniform(args.set)
     started = time.perf_counter()

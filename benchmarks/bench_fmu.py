@@ -15,6 +15,7 @@ from pathlib import Path
 from fmpy import extract, read_model_description
 from fmpy.fmi2 import FMU2Slave
 
+from cosim.study.runner import DEFAULT_FMU_DIR
 from fmus.builder import build
 
 H = 1e-3
@@ -119,7 +120,7 @@ def trivial_fmu(folder: Path) -> Path:
 
 
 def main() -> None:
-    out = Path(sys.argv[1]) if len(sys.argv) > 1 else Path("build/fmus")
+    out = Path(sys.argv[1]) if len(sys.argv) > 1 else DEFAULT_FMU_DIR
     build(out, sets=("published", "pi"))
     with tempfile.TemporaryDirectory() as tmp:
         floor = fmu_step_us(trivial_fmu(Path(tmp)), ["u"], ["y"], raw=True)

@@ -33,6 +33,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from cosim.master.algorithms import make_algorithm  # noqa: E402
 from cosim.master.execution import Execution  # noqa: E402
+from cosim.master.master import DEFAULT_STEP  # noqa: E402
 from cosim.master.observers import Observer, TimeSeriesRecorder  # noqa: E402
 from cosim.master.ssp import read_system  # noqa: E402
 
@@ -196,7 +197,7 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--ssp", type=Path, help="SSP file of the study system (default: build the pi set)")
     ap.add_argument("--stop", type=float, default=1.0, help="simulated time per round (s)")
-    ap.add_argument("--step", type=float, default=1e-3, help="macro step (s)")
+    ap.add_argument("--step", type=float, default=DEFAULT_STEP, help="macro step (s)")
     ap.add_argument("--rounds", type=int, default=15)
     ap.add_argument("--no-libcosim", action="store_true")
     args = ap.parse_args(argv)

@@ -18,6 +18,7 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from benchmarks.machine import stolen_cpu_s  # noqa: E402
+from cosim.study.runner import DEFAULT_FMU_DIR  # noqa: E402
 
 H = 1e-3
 N = 20000
@@ -164,7 +165,7 @@ def engines_us(native_dir: Path, set_name: str, stop: float = 15.0) -> dict[str,
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("build_dir", nargs="?", default="build/fmus/native")
+    ap.add_argument("build_dir", nargs="?", default=str(DEFAULT_FMU_DIR / "native"))
     ap.add_argument("--python", dest="python_dir", default=None, help="folder with the Python kind's FMUs")
     args = ap.parse_args()
     from controllers.definitions import available_sets

@@ -20,12 +20,13 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from cosim.study.metrics import summarize  # noqa: E402
 from cosim.sweep import Settings, grid_points  # noqa: E402
 from cosim.sweep.engines import get_evaluator, prepare_bundle  # noqa: E402
+from cosim.sweep.steps import REFERENCE_STEP  # noqa: E402
 from cosim.sweep.tasks import parameters, scenario_case  # noqa: E402
 
 SETS = ("mu", "pi", "published")
 SCENARIOS = ("pe2-step", "pm-step", "fault")
 INDICES = ("IAE_Pe2", "ITAE_Pe2", "overshoot_Pe2_pct", "max_abs_dw", "max_abs_dVdc", "ITAE_dw")
-REFERENCE = 1e-3
+REFERENCE = REFERENCE_STEP
 
 
 def ssp_files(ssp_dir: str | None) -> dict:

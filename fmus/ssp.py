@@ -19,6 +19,8 @@ from pathlib import Path
 from xml.etree.ElementTree import Element, SubElement, tostring
 from xml.dom.minidom import parseString
 
+from cosim.master.master import DEFAULT_STEP
+
 from .components import set_fmu_names
 from .wiring import CONNECTIONS, EVENT_TIME, STOP_TIME  # noqa: F401 - the closed loop's connections (fmus/wiring.py), re-exported
 
@@ -64,7 +66,7 @@ def set_label(set_name: str | dict) -> str:
 #: (non-finite plant state at t = 9.08 s) and settles at 0.5 ms (the dPe2 envelope falls from 1.4e-5 to 1.6e-6
 #: pu over 2..16 s, as at 0.25 ms); pi and mu run at 1 ms.
 ENGINE_STEP = {"published": 5e-4}
-DEFAULT_ENGINE_STEP = 1e-3
+DEFAULT_ENGINE_STEP = DEFAULT_STEP  # the others: the study's step, the master's default
 
 
 @dataclass(frozen=True)

@@ -27,6 +27,8 @@ from pathlib import Path
 
 import numpy as np
 
+from cosim.master.master import DEFAULT_STEP
+
 TIGHT_RTOL, TIGHT_ATOL = 1e-9, 1e-12
 ENGINES_RTOL = 1e-9
 """libcosim against the master's Jacobi on the same file: both evaluate the same FMU code in the same order with
@@ -278,7 +280,7 @@ class LibcosimStopped(RuntimeError):
 def run_libcosim(ssp: Path, seconds: float | None = None, step: float | None = None,
                  outputs=("Pe2", "Vdc", "dw")):
     """Run ``ssp`` in libcosim for ``seconds`` (default: to the file's stop time) at ``step`` s (default: the
-    file's ``osp:FixedStepAlgorithm`` step, else 1 ms); returns (times s, {output: values}) of the plant after each
+    file's ``osp:FixedStepAlgorithm`` step, else the master's default step); returns (times s, {output: values}) of the plant after each
     macro step."""
     from libcosimpy.CosimEnums import CosimVariableType
     from libcosimpy.CosimExecution import CosimExecution
@@ -288,7 +290,7 @@ def run_libcosim(ssp: Path, seconds: float | None = None, step: float | None = N
     if seconds is None or step is None:
         facts = ssd_facts(ssp)
         seconds = facts["stop"] - facts["start"] if seconds is None else seconds
-        step = (facts["step"] or 1e-3) if step is None else step
+        step = (facts["step"] or DEFAULT_STEP) if step is None else step
     log_output_level(CosimLogLevel.ERROR)
     step_ns = int(round(step * 1e9))  # libcosim takes integer nanoseconds: a float 1e-3 would truncate to 0
     n_steps = int(round(seconds / step))
@@ -334,7 +336,7 @@ def check_libcosim(ssp: Path, compare: bool = True) -> tuple[bool, str, dict]:
     facts = ssd_facts(ssp)
     if facts["stop"] is None:
         return False, "the file gives no DefaultExperiment stopTime", {}
-    step = facts["step"] or 1e-3
+    step = facts["step"] or DEFAULT_STEP
     seconds = facts["stop"] - facts["start"]
     data = {"stop": facts["stop"], "step": step, "reached": None, "max_rel_diff": None}
     outputs = ("Pe2", "Vdc", "dw")

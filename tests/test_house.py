@@ -127,8 +127,52 @@ def _string_constants(value: str) -> list[str]:
     return found
 
 
+STEP_NOT_YET_ONE = {"cosim/cli/run.py"}
+"""Its --controller-step check still writes the default step out (``else 1e-3``): fixed with run.py's other
+findings, in another branch; remove it from here then."""
+
+
+def _step_defaults() -> list[str]:
+    """``file:line`` of every place in the package and the benchmarks that writes the 1 ms default step out as a
+    literal: a module constant named ``*STEP*``, ``x or 1e-3``, ``x if c else 1e-3``, ``default=1e-3``, a
+    ``*step*`` argument defaulting to it (fmus/runtime runs inside the FMUs without upfc-cosim: not counted)."""
+    def is_1ms(node):
+        return isinstance(node, ast.Constant) and isinstance(node.value, float) and node.value == 1e-3
+
+    found = []
+    for path in [*MODULES.values(), *sorted((ROOT / "benchmarks").glob("*.py"))]:
+        where = str(path.relative_to(ROOT))
+        for n in ast.walk(ast.parse(path.read_text())):
+            hits = []
+            if isinstance(n, ast.Assign):
+                hits = [is_1ms(n.value) and any("STEP" in getattr(t, "id", "").upper() for t in n.targets)]
+            elif isinstance(n, ast.BoolOp):
+                hits = [isinstance(n.op, ast.Or) and is_1ms(n.values[-1])]
+            elif isinstance(n, ast.IfExp):
+                hits = [is_1ms(n.orelse) or is_1ms(n.body)]
+            elif isinstance(n, ast.keyword):
+                hits = [n.arg == "default" and is_1ms(n.value)]
+            elif isinstance(n, (ast.FunctionDef, ast.AsyncFunctionDef)):
+                pairs = list(zip(n.args.args[len(n.args.args) - len(n.args.defaults):], n.args.defaults))
+                pairs += [(a, d) for a, d in zip(n.args.kwonlyargs, n.args.kw_defaults) if d is not None]
+                hits = [a.arg.lower().endswith("step") and is_1ms(d) for a, d in pairs]
+            if any(hits):
+                found.append(f"{where}:{n.lineno}")
+    return found
+
+
 def test_defaults_are_defined_once():
     """Issue 13, defect 6: the default algorithm, step and FMU folder live in one place each."""
+    assert {f.split(":")[0] for f in _step_defaults()} - STEP_NOT_YET_ONE == {"cosim/master/master.py"}, \
+        _step_defaults()
+    from cosim.master.algorithms import ALGORITHMS as NAMES
+
+    lists = [f"{path.relative_to(ROOT)}:{n.lineno}"
+             for path in [*MODULES.values(), *sorted((ROOT / "benchmarks").glob("*.py"))]
+             for n in ast.walk(ast.parse(path.read_text())) if isinstance(n, (ast.Tuple, ast.List, ast.Set, ast.Dict))
+             and set(NAMES) <= {k.value for k in (n.keys if isinstance(n, ast.Dict) else n.elts)
+                                if isinstance(k, ast.Constant)}]
+    assert [f.split(":")[0] for f in lists] == ["cosim/master/algorithms.py"], lists   # the algorithm list
     from cosim.cli import report, run
     from cosim.master import master
     from cosim.master.algorithms import ALGORITHMS

@@ -20,8 +20,10 @@ from __future__ import annotations
 
 from typing import Sequence
 
-REFERENCE_STEP = 1e-3
-"""Communication step (s) of the study's runs, the reference the coarser steps are measured against."""
+from cosim.master.master import DEFAULT_STEP as REFERENCE_STEP  # noqa: F401 - the name this module's text uses
+
+# REFERENCE_STEP: the communication step (s) of the study's runs, the master's default, the reference the
+# coarser steps are measured against.
 
 SCREENING_STEP = 5e-3
 """Default communication step (s) of a co-simulation sweep where it is measured to stay within 1 %."""

@@ -9,6 +9,8 @@ from __future__ import annotations
 from xml.dom.minidom import parseString
 from xml.etree.ElementTree import Element, SubElement, tostring
 
+from cosim.master.master import DEFAULT_STEP
+
 from .variables import ModelInfo
 
 UNIT_BASE = {"pu": {}, "rad": {"rad": "1"}, "deg": {"rad": "1", "factor": "0.017453292519943295"},
@@ -19,7 +21,7 @@ LOG_CATEGORIES = (
     ("logStatusError", "errors, each with its reason (on unless switched off)"),
     ("logAll", "every category above"),
 )
-STEP_SIZE = 1e-3
+STEP_SIZE = DEFAULT_STEP  # DefaultExperiment stepSize: the study's step, the master's default
 
 
 def _start(v) -> str:

@@ -67,6 +67,8 @@ _ALL_INPUTS = tuple(name for name, _, _ in INPUTS)
 class PlantSlave(UpfcSlave):
     """SMIB + UPFC plant (Taher et al. 2008 as reconstructed in upfc-cosim's spec/model.md)."""
 
+    # step_size: the study's step (cosim.master.master.DEFAULT_STEP), written out because this module runs inside
+    # the FMU, where upfc-cosim need not be installed
     default_experiment = DefaultExperiment(start_time=0.0, stop_time=10.0, step_size=1e-3)
     REQUIRES = ("numpy",)  # NumPy only: the operating point is solved by plant/newton.py, not SciPy
 
