@@ -139,11 +139,12 @@ def test_itae_dw_and_peak(t):
     assert math.isnan(metrics.peak_abs(np.array([0.0, np.nan])))
 
 
-def test_recovery_time_of_exponential(t):
+def test_recovery_of_an_exponential_is_its_settling_into_an_absolute_band(t):
+    """The fault runs' recovery criterion (|dw| < 1e-4 pu after clearing) is settling_time to 0 with that band."""
     s = np.clip(t - T0, 0.0, None)
     dw = 1e-3 * np.exp(-s / 2.0)
-    assert metrics.recovery_time(t, dw, T0, 1e-4) == pytest.approx(2.0 * math.log(10), abs=CROSSING)
-    assert metrics.recovery_time(t, dw, T0, 1e-9) is None  # still above 1e-9 at the end of the record
+    assert metrics.settling_time(t, dw, T0, 0.0, 1e-4) == pytest.approx(2.0 * math.log(10), abs=CROSSING)
+    assert metrics.settling_time(t, dw, T0, 0.0, 1e-9) is None  # still above 1e-9 at the end of the record
 
 
 def test_settling_inside_band_from_start_is_zero(t):

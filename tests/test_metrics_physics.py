@@ -86,5 +86,5 @@ def test_fault_cases_recover(label, spec):
     t, signals = monolithic_run_case(case, parse_set_spec(spec))
     summary = metrics.summarize(t, signals, case)
     assert summary["stable"] is True
-    recovery = metrics.recovery_time(t, signals["plant.dw"], case.clearing_time, 1e-4)
+    recovery = metrics.settling_time(t, signals["plant.dw"], case.clearing_time, 0.0, 1e-4)  # |dw| < 1e-4 pu
     assert recovery is not None and recovery < 10.0

@@ -12,7 +12,7 @@ import pytest
 from cosim.master.errors import CosimError
 from cosim.study.metrics import SUMMARY_KEYS
 from cosim.sweep import Point, Settings, grid_points, plan_tasks, read_results, run_sweep
-from cosim.sweep.engines import cache_stats, clear_cache, prepare_bundle
+from cosim.sweep.engines import clear_cache, get_evaluator, prepare_bundle
 
 SETS = ("pi", "published")
 COSIM = Settings(engine="cosim", model="nonlinear", step=1e-3, stop=3.0, algorithm="gauss-seidel")
@@ -84,6 +84,11 @@ def test_cosim_rows_match_the_monolithic_reference(tmp_path, bundle):
         next(r for r in co.rows if r["set"] == "pi" and r["P"] == 0.8)["max_abs_dw"], rel=1e-3)
 
 
+def _evaluator_stats(settings, bundle) -> dict:
+    """On a worker: what its evaluator for these settings and FMUs did (loads, runs, instances per set)."""
+    return get_evaluator(settings, bundle).stats()
+
+
 def test_workers_get_the_fmus_shipped_and_reuse_their_instances(tmp_path, ssp_files):
     from cosim.sweep.runner import connect
 
@@ -98,7 +103,7 @@ def test_workers_get_the_fmus_shipped_and_reuse_their_instances(tmp_path, ssp_fi
         client.run(_setenv, "UPFC_COSIM_CACHE", str(worker_root))
         tasks = plan_tasks(grid_points(2, 2), list(SETS), ["pe2-step"])
         dask = run_sweep(tasks, COSIM, tmp_path / "d.parquet", client=client, bundle=b, progress=False)
-        stats = [s for ss in client.run(cache_stats).values() for s in ss]
+        stats = list(client.run(_evaluator_stats, COSIM, b).values())
     finally:
         client.close()
         cluster.close()

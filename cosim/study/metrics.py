@@ -137,11 +137,6 @@ def peak_abs(y) -> float:
     return float(np.max(np.abs(v))) if np.all(np.isfinite(v)) else math.nan
 
 
-def recovery_time(time, dw, t_clear: float, threshold: float = 1e-4) -> float | None:
-    """Seconds after ``t_clear`` from which ``|dw| < threshold`` (pu) holds to the end; ``None`` if never."""
-    return settling_time(time, dw, t_clear, 0.0, threshold)
-
-
 @dataclass(frozen=True)
 class Stability:
     """Verdict of :func:`stability`.

@@ -344,13 +344,19 @@ def _ordered(sig: dict) -> dict:
 
 def closed_loop_eigenvalues(slots: Mapping, parameters: Mapping | None = None,
                             plant_params: PlantParams | None = None) -> np.ndarray:
-    """Eigenvalues of the linear closed loop (1/s): the stability verdict of a set at a loading."""
+    """Eigenvalues of the linear closed loop (1/s): the stability verdict of a set at a loading.
+
+    No command calls it (the study judges its runs from their records, :func:`cosim.study.metrics.stability`); it
+    stays as the reference model's linear verdict, the independent oracle the tests hold the sets, the signs of
+    the published controllers and the mu design against (tests/test_monolithic.py, test_metrics_physics.py,
+    test_design_mu.py), from the same closed-loop matrices the reference simulates."""
     p, op, _ = plant_setup(parameters or {}, plant_params)
     Acl, *_ = closed_loop_matrices(p, op, _controllers(slots, parameters or {}))
     return np.linalg.eigvals(Acl)
 
 
 def is_stable(eigenvalues: np.ndarray, margin: float = 0.0) -> bool:
+    """Every eigenvalue's real part below ``-margin`` (1/s): :func:`closed_loop_eigenvalues`' verdict."""
     return bool(np.all(np.real(eigenvalues) < -margin))
 
 

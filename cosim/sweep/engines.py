@@ -16,13 +16,14 @@ at the co-simulation's step boundaries (the monolithic solve has none: a stop re
 """
 from __future__ import annotations
 
+import threading
 from typing import Mapping
 
-import threading
-
-
 _CACHE: dict = {}
+"""(settings, bundle digest) -> evaluator: the process's state a Dask worker keeps between tasks (a task function
+has no other place that survives it), so that the FMUs are loaded once per worker, not once per point."""
 _CACHE_LOCK = threading.Lock()
+"""Two threads of one worker must not create two evaluators (two loads of the FMUs) for the same settings."""
 
 
 def get_evaluator(settings, bundle=None):
@@ -43,13 +44,10 @@ def _create(key, settings, bundle):
     return evaluator
 
 
-def cache_stats() -> list[dict]:
-    """What each cached evaluator of this process did (``stats()`` of those that have it), for tests."""
-    return [ev.stats() for ev in _CACHE.values() if hasattr(ev, "stats")]
-
-
 def clear_cache() -> None:
-    """Forget every evaluator of this process (their FMU instances are freed)."""
+    """Forget every evaluator of this process (their FMU instances are freed). A long-lived process that ran a
+    serial sweep (a notebook) calls it to free the FMU instances the sweep kept loaded for its next points; the
+    next sweep loads them again."""
     for ev in _CACHE.values():
         close = getattr(ev, "close", None)
         if close:
