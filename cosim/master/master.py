@@ -1,10 +1,12 @@
 """The co-simulation master: one call from an SSP file to recorded trajectories.
 
     from cosim.master import Master
-    with Master("build/fmus/pi.ssp") as master:          # FMUs loaded and instantiated once
-        result = master.run(stop=16.0, step=1e-3)         # default algorithm, SSP parameters
-        again = master.run(stop=16.0, step=1e-3, parameters={"plant.load": 1})   # reset, not reloaded
-    result.series["plant.Pe2"]                              # numpy array, one value per recorded step
+    with Master("loop.ssp", record=["a.y", "b.y"]) as master:   # FMUs loaded and instantiated once
+        result = master.run(stop=2.0, step=0.01)                # default algorithm, the SSP's parameters
+        again = master.run(stop=2.0, step=0.01, parameters={"b.K": -4.0})   # reset, not reloaded
+    result.series["a.y"]                                        # numpy array, one value per recorded step
+
+(docs/master.md, "Using the master on your own FMUs", says how to make ``loop.ssp``: two first-order lags.)
 
 :func:`cosimulate` does the same for one run. Everything here goes through FMI (:mod:`cosim.master.execution`); the
 master knows nothing of the plant or the controllers beyond the SSP file.

@@ -2,7 +2,8 @@
 
 Nothing here runs a simulation: :func:`write_report` takes :class:`ReportInputs` (the runs' arrays and summaries,
 the loop-at-a-time runs, the paper-vs-ours rows, timings) and writes Markdown tables and figures. The
-orchestration that produces the inputs is ``cosim/cli/report.py``.
+orchestration that produces the inputs is :func:`cosim.study.report_runs.build_report` (the command,
+``upfc-cosim report``, is a thin shell over it in cosim/cli/report.py).
 
 Sections: paper vs ours (printed values and findings), the figures (Figs. 13-17 layout), performance indices,
 peaks against the paper's figure axes, loop at a time, accuracy against the monolithic reference, timing, and the
