@@ -150,21 +150,36 @@ def loop_reference(times: np.ndarray, a=LOOP["a"], b=LOOP["b"]) -> dict[str, np.
     return {"a.y": ya, "b.y": yb}
 
 
-# ---- pytest fixtures (import them into a test module to use them) -----------------------------------------------
-import pytest  # noqa: E402
-
 LAG_CONNECTORS = {i: [("u", "input", "Real"), ("y", "output", "Real")] for i in ("a", "b")}
 
 
-@pytest.fixture(scope="module")
+def write_loop_ssp(path: Path, lag: Path) -> Path:
+    """``path``: an .ssp archive of the two-lag loop :data:`LOOP` over the lag FMU ``lag`` (declared connectors,
+    so libcosim reads it too), 2 s at 10 ms: the ``loop.ssp`` of docs/master.md's example."""
+    ssd = ssd_text({"a": "lag.fmu", "b": "lag.fmu"}, LOOP_CONNECTIONS, parameters=LOOP, connectors=LAG_CONNECTORS,
+                   stop=2.0, step=0.01)
+    return write_ssp(path, ssd, {"lag.fmu": lag})
+
+
+# ---- pytest fixtures (import them into a test module to use them); without pytest (python -m
+# fmus_for_tests.loop, docs/master.md) the module is the helpers above and the fixtures plain functions --------------
+try:
+    import pytest  # noqa: E402
+except ImportError:
+    pytest = None
+
+
+def _module_fixture(function):
+    return function if pytest is None else pytest.fixture(scope="module")(function)
+
+
+@_module_fixture
 def lag_fmu(tmp_path_factory) -> Path:
     """CosimTestLag.fmu, built once per test module."""
     return build_lag_fmu(tmp_path_factory.mktemp("lag"))
 
 
-@pytest.fixture(scope="module")
+@_module_fixture
 def loop_ssp(lag_fmu, tmp_path_factory) -> Path:
-    """An .ssp archive of the two-lag loop :data:`LOOP` (declared connectors, so libcosim reads it too)."""
-    ssd = ssd_text({"a": "lag.fmu", "b": "lag.fmu"}, LOOP_CONNECTIONS, parameters=LOOP, connectors=LAG_CONNECTORS,
-                   stop=2.0, step=0.01)
-    return write_ssp(tmp_path_factory.mktemp("loop") / "loop.ssp", ssd, {"lag.fmu": lag_fmu})
+    """An .ssp archive of the two-lag loop :data:`LOOP` (:func:`write_loop_ssp`)."""
+    return write_loop_ssp(tmp_path_factory.mktemp("loop") / "loop.ssp", lag_fmu)
