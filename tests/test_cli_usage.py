@@ -100,3 +100,14 @@ def test_the_installed_command(tmp_path):
     assert len(_lines(negative.stderr)) == 1 and "Traceback" not in negative.stderr
     helped = subprocess.run([UPFC_COSIM, "run", "--help"], capture_output=True, text=True)
     assert helped.returncode == 0 and "--step" in helped.stdout and helped.stderr == ""
+
+
+@pytest.mark.parametrize("option, value", [("--scenario", "pm-step"), ("--set", "pi"),
+                                           ("--fmu-dir", "/nonexistent/fmus"), ("--kind", "python")])
+def test_run_ssp_refuses_every_option_it_would_ignore(option, value, tmp_path, capsys):
+    """``run --ssp FILE`` runs the file's own FMUs and scenario: an option that chooses others would be silently
+    ignored, so it is one line and exit 2, before anything is read or written (F27: --fmu-dir was ignored)."""
+    assert main(["run", "--ssp", str(tmp_path / "loop.ssp"), option, value, "--out", str(tmp_path / "run")]) == 2
+    (line,) = _lines(capsys.readouterr().err)
+    assert line.startswith("upfc-cosim run: error: --ssp ") and option in line
+    assert list(tmp_path.iterdir()) == []

@@ -135,7 +135,9 @@ def run_file(args) -> int:
     from cosim.study.runner import RunFailed, run_ssp
 
     ignored = [opt for opt, value in (("--scenario", args.scenario), ("--load", args.load), ("--set", args.set),
-                                      ("--fault-ms", args.fault_ms), ("--model", args.model)) if value is not None]
+                                      ("--fault-ms", args.fault_ms), ("--model", args.model), ("--kind", args.kind),
+                                      ("--fmu-dir", None if args.fmu_dir == str(DEFAULT_FMU_DIR) else args.fmu_dir))
+               if value is not None]
     if ignored:
         raise CosimError(f"--ssp {args.ssp} runs the file as it is: {ignored[0]} does not apply (edit the file's "
                          "parameter bindings, or run a scenario without --ssp)")
