@@ -111,3 +111,22 @@ def test_run_ssp_refuses_every_option_it_would_ignore(option, value, tmp_path, c
     (line,) = _lines(capsys.readouterr().err)
     assert line.startswith("upfc-cosim run: error: --ssp ") and option in line
     assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize("command", ["report", "sweep"])
+def test_help_shows_every_default(command, capsys):
+    """F27: ``report --help`` did not say where the report goes (runs/report). Every option that has a default
+    value names it in its help (a choice may say "(default)" beside its own description instead)."""
+    import argparse
+
+    parser = _parser(command).commands[command]
+    hidden = []
+    for action in parser._actions:
+        if action.default in (None, False, argparse.SUPPRESS) or not action.option_strings:
+            continue
+        text = parser._get_formatter()._expand_help(action)
+        shown = (str(action.default) in text or f"{action.default:g}" in text if isinstance(action.default, float)
+                 else str(action.default) in text) or (action.choices is not None and "(default)" in text)
+        if not shown:
+            hidden.append(action.option_strings[0])
+    assert hidden == []

@@ -41,7 +41,8 @@ def add_arguments(parser) -> None:
                       help="pe2-step (default), pm-step, fault (10 ms) or fault-<N>ms; repeatable or comma-separated")
     what.add_argument("--engine", choices=("cosim", "monolithic"), default="cosim",
                       help="co-simulate the FMUs (default) or solve the monolithic reference (quick screens)")
-    what.add_argument("--model", choices=("nonlinear", "linear"), default="nonlinear", help="plant model")
+    what.add_argument("--model", choices=("nonlinear", "linear"), default="nonlinear",
+                      help="plant model (default %(default)s)")
     what.add_argument("--step", type=float, default=None,
                       help="communication step in s (cosim; default 5e-3, or 1e-3 with the published set or a "
                            "fault scenario: see docs/sweep.md) or sample interval (monolithic, default 1e-2)")
