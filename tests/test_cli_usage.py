@@ -130,3 +130,11 @@ def test_help_shows_every_default(command, capsys):
         if not shown:
             hidden.append(action.option_strings[0])
     assert hidden == []
+
+
+def test_the_fmu_folder_option_has_one_name_on_every_command():
+    """F27: the sweep called it --fmus, run and report --fmu-dir. Every command that takes one takes --fmu-dir
+    (the sweep keeps --fmus as an alias, for scripts that use it), into the same attribute."""
+    for command in ("run", "report", "sweep"):
+        assert _parser(command).parse_args([command, "--fmu-dir", "x"]).fmu_dir == "x"
+    assert _parser("sweep").parse_args(["sweep", "--fmus", "y"]).fmu_dir == "y"

@@ -10,7 +10,7 @@ from pathlib import Path
 
 from cosim.master.errors import CosimError
 from cosim.study.runner import DEFAULT_FMU_DIR
-from cosim.cli.kind import add_kind_argument
+from cosim.cli.kind import add_kind_argument, resolve_fmu_dir
 
 DEFAULT_OUT = "runs/sweep/sweep.parquet"
 DEFAULT_GRID = "10x10"
@@ -48,7 +48,7 @@ def add_arguments(parser) -> None:
                            "fault scenario: see docs/sweep.md) or sample interval (monolithic, default 1e-2)")
     what.add_argument("--stop", type=float, default=None, help="stop time (s, default the scenario's 16 s)")
     what.add_argument("--algorithm", default=None, help="co-simulation algorithm (the master's default)")
-    what.add_argument("--fmus", metavar="DIR", default=str(DEFAULT_FMU_DIR),
+    what.add_argument("--fmu-dir", "--fmus", dest="fmu_dir", metavar="DIR", default=str(DEFAULT_FMU_DIR),
                       help=f"FMUs and SSP files for --engine cosim (built there if missing; default {DEFAULT_FMU_DIR})")
     add_kind_argument(what)
     run = parser.add_argument_group("execution")
@@ -146,10 +146,7 @@ def run(args) -> int:
     check_workers(args.workers)
     _check_plan_size(args)          # before any point is made or planned
     if args.engine == "cosim":
-        from fmus.kinds import resolve
-
-        args.fmus, args.kind = resolve(args.fmus, args.kind)
-        check_output(args.fmus, "folder", "--fmus", cache=True)
+        check_output(resolve_fmu_dir(args), "folder", "--fmu-dir", cache=True)
     if args.engine == "cosim":
         from cosim.master.cache import check_environment
 
@@ -200,7 +197,7 @@ def _sweep(args) -> int:
         # an unreachable scheduler fails here, fast; a Ctrl-C while a local cluster starts stops the sweep after
         client, cluster = connect(args.scheduler, args.workers, getattr(args, "interrupt", None))
     try:
-        ssp = _build_fmus(args.fmus, sets, args.kind) if settings.engine == "cosim" and pending else None
+        ssp = _build_fmus(args.fmu_dir, sets, args.kind) if settings.engine == "cosim" and pending else None
         bundle = prepare_bundle(settings, sets, ssp) if pending else None
         where = "serial" if args.serial else (args.scheduler or "local cluster")
         kind = f"; {args.kind} FMUs" if settings.engine == "cosim" else ""
