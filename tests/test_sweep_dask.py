@@ -140,3 +140,25 @@ def test_the_sweeps_workers_print_no_heartbeat_traceback_while_the_cluster_close
     own workers drop that one message, and only that one."""
     for passes in client.run(_heartbeat_log_passes).values():
         assert passes == {"heartbeat": False, "other": True}
+
+
+def test_the_local_cluster_warns_nothing_when_port_8787_is_taken():
+    """F20's noise: with another cluster on the machine (port 8787 taken), Dask's scheduler warned in four lines
+    that it hosts its HTTP server elsewhere; the sweep's cluster asks for a free local port from the start."""
+    import warnings
+
+    holder = socket.socket()
+    try:
+        holder.bind(("", 8787))
+        holder.listen()
+    except OSError:
+        pass                            # already taken by another process: the situation itself
+    try:
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            c, cluster = connect(workers=1)
+            c.close()
+            cluster.close()
+    finally:
+        holder.close()
+    assert [str(w.message) for w in caught if "8787" in str(w.message)] == []

@@ -13,6 +13,9 @@ recorded, and once the cluster is up (a cluster cut short mid-start could not be
 :class:`~cosim.master.errors.Interrupted` raised. Where there is no fork server (Windows), SIGINT is ignored for the
 whole start-up, as before: a Ctrl-C then is lost (SIGTERM is not).
 
+Port 8787. The cluster shows no dashboard, and its scheduler's HTTP server takes a free local port
+(:data:`HTTP_ADDRESS`), so another cluster on the machine costs no warning.
+
 $TMPDIR. Dask's scheduler and workers keep a ``dask-scratch-space`` folder under ``$TMPDIR`` and leave it there; this
 cluster gives them a folder of its own there (``upfc-cosim-dask-*``), removed when the cluster is closed.
 """
@@ -33,6 +36,11 @@ from cosim.master.errors import Interrupted
 from cosim.master.interrupts import ignoring_sigint
 
 METHOD_KEY = "distributed.worker.multiprocessing-method"
+
+HTTP_ADDRESS = "127.0.0.1:0"
+"""Where the scheduler's HTTP server listens: any free local port. No dashboard is shown, but Dask's scheduler
+starts its HTTP server (health, metrics) anyway, on 8787 by default, and warned in four lines ("Port 8787 is
+already in use") whenever another cluster ran on the machine."""
 
 
 class SweepCluster(LocalCluster):
@@ -86,7 +94,8 @@ def start(n_workers: int, interrupt=None):
                 during.enter_context(ignoring_sigint())
             during.enter_context(interrupt.deferred() if interrupt is not None else nullcontext())
             cluster = SweepCluster(n_workers=n_workers, threads_per_worker=1, processes=True,
-                                   dashboard_address=None, silence_logs=logging.ERROR)
+                                   dashboard_address=None, silence_logs=logging.ERROR,
+                                   scheduler_kwargs={"dashboard_address": HTTP_ADDRESS})
             cluster.scratch = scratch
             cluster._restore = None if method is None else (lambda: method.__exit__(None, None, None))
             weakref.finalize(cluster, shutil.rmtree, scratch, True)
