@@ -21,7 +21,7 @@ def add_arguments(parser) -> None:
     from cosim.sweep.runner import WORKERS_PER_CORE
 
     where = parser.add_argument_group("points")
-    where.add_argument("--grid", metavar="NPxNQ", help=f"grid over the region, P points x Q points (default {DEFAULT_GRID}); at most {MAX_RUNS} "
+    where.add_argument("--grid", metavar="NPxNQ", help=f"grid over the region, P points x Q points (N alone: NxN; default {DEFAULT_GRID}); at most {MAX_RUNS} "
                             "runs (points x sets x scenarios) in one sweep")
     where.add_argument("--samples", type=int, metavar="N",
                        help="N uniform random points over the region; with --grid and --spread: N parameter draws "
