@@ -3,8 +3,8 @@ SSP schema, its FMUs' declared units and in a second FMI engine (libcosim).
 
 ``validate_dir(path)`` returns a :class:`Report`; ``report.ok`` is False if any check failed. Each check is a
 :class:`Check` (subject, what, ok, detail, skipped); :meth:`Report.as_dict` groups them per file (``validate
---json``). A file that cannot be read (not a zip, truncated, no modelDescription.xml / SystemStructure.ssd) fails
-its first check with the reason and skips the checks that need its contents; the other files are still checked.
+--json``). A file that cannot be read (not a zip, truncated, no modelDescription.xml / SystemStructure.ssd) or
+must not be unpacked (a member that would land outside it: zip slip) fails its first check with the reason and skips the checks that need its contents; the other files are still checked.
 Checks:
 
 * ``fmi``: ``fmpy.validation.validate_fmu`` (schema, variable names, model structure, start values, units);
@@ -26,6 +26,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+
+from cosim.master.master import DEFAULT_STEP
 
 TIGHT_RTOL, TIGHT_ATOL = 1e-9, 1e-12
 ENGINES_RTOL = 1e-9
@@ -84,10 +86,15 @@ class Report:
 
 
 def archive_problem(path: Path, member: str) -> str | None:
-    """Why ``path`` is not a readable archive holding ``member`` (garbage, truncated, member missing or corrupt),
-    or None."""
+    """Why ``path`` is not a safe, readable archive holding ``member`` (garbage, truncated, a member that would be
+    extracted outside it, ``member`` missing or corrupt), or None."""
+    from cosim.master.ssp import escaping_member
+
     try:
         with zipfile.ZipFile(path) as zf:
+            unsafe = escaping_member(zf.namelist())
+            if unsafe is not None:
+                return f"unsafe archive: member '{unsafe}' would be extracted outside it (zip slip)"
             if member not in zf.namelist():
                 return f"not a valid archive: it holds no {member}"
             bad = zf.testzip()
@@ -273,7 +280,7 @@ class LibcosimStopped(RuntimeError):
 def run_libcosim(ssp: Path, seconds: float | None = None, step: float | None = None,
                  outputs=("Pe2", "Vdc", "dw")):
     """Run ``ssp`` in libcosim for ``seconds`` (default: to the file's stop time) at ``step`` s (default: the
-    file's ``osp:FixedStepAlgorithm`` step, else 1 ms); returns (times s, {output: values}) of the plant after each
+    file's ``osp:FixedStepAlgorithm`` step, else the master's default step); returns (times s, {output: values}) of the plant after each
     macro step."""
     from libcosimpy.CosimEnums import CosimVariableType
     from libcosimpy.CosimExecution import CosimExecution
@@ -283,7 +290,7 @@ def run_libcosim(ssp: Path, seconds: float | None = None, step: float | None = N
     if seconds is None or step is None:
         facts = ssd_facts(ssp)
         seconds = facts["stop"] - facts["start"] if seconds is None else seconds
-        step = (facts["step"] or 1e-3) if step is None else step
+        step = (facts["step"] or DEFAULT_STEP) if step is None else step
     log_output_level(CosimLogLevel.ERROR)
     step_ns = int(round(step * 1e9))  # libcosim takes integer nanoseconds: a float 1e-3 would truncate to 0
     n_steps = int(round(seconds / step))
@@ -329,7 +336,7 @@ def check_libcosim(ssp: Path, compare: bool = True) -> tuple[bool, str, dict]:
     facts = ssd_facts(ssp)
     if facts["stop"] is None:
         return False, "the file gives no DefaultExperiment stopTime", {}
-    step = facts["step"] or 1e-3
+    step = facts["step"] or DEFAULT_STEP
     seconds = facts["stop"] - facts["start"]
     data = {"stop": facts["stop"], "step": step, "reached": None, "max_rel_diff": None}
     outputs = ("Pe2", "Vdc", "dw")

@@ -77,8 +77,17 @@ def test_a_negative_number_is_a_value_and_reaches_the_commands_check(command, op
     assert list(tmp_path.iterdir()) == []                                 # refused before any work
 
 
-def test_a_negative_range_is_a_value(tmp_path):
-    assert _parser("sweep").parse_args(["sweep", "--P", "-0.2:1"]).P == "-0.2:1"
+@pytest.mark.parametrize("option, text, attribute", [("--P", "-0.2:1", "P"), ("--Q", "-9:-9", "Q"),
+                                                     ("--grid", "-1x2", "grid")])
+def test_a_negative_range_or_grid_is_a_value_and_reaches_the_commands_check(option, text, attribute, tmp_path,
+                                                                           capsys):
+    assert getattr(_parser("sweep").parse_args(["sweep", option, text]), attribute) == text
+    if option == "--grid":     # the grid's own check answers, in one line, before any work
+        out = tmp_path / "s.csv"
+        assert main(["sweep", option, text, "--serial", "--out", str(out), "--fmus", str(tmp_path / "f")]) == 2
+        (line,) = _lines(capsys.readouterr().err)
+        assert line.startswith(f"upfc-cosim sweep: error: {option} ") and text in line
+        assert list(tmp_path.iterdir()) == []
 
 
 def test_the_installed_command(tmp_path):
@@ -91,3 +100,41 @@ def test_the_installed_command(tmp_path):
     assert len(_lines(negative.stderr)) == 1 and "Traceback" not in negative.stderr
     helped = subprocess.run([UPFC_COSIM, "run", "--help"], capture_output=True, text=True)
     assert helped.returncode == 0 and "--step" in helped.stdout and helped.stderr == ""
+
+
+@pytest.mark.parametrize("option, value", [("--scenario", "pm-step"), ("--set", "pi"),
+                                           ("--fmu-dir", "/nonexistent/fmus"), ("--kind", "python")])
+def test_run_ssp_refuses_every_option_it_would_ignore(option, value, tmp_path, capsys):
+    """``run --ssp FILE`` runs the file's own FMUs and scenario: an option that chooses others would be silently
+    ignored, so it is one line and exit 2, before anything is read or written (F27: --fmu-dir was ignored)."""
+    assert main(["run", "--ssp", str(tmp_path / "loop.ssp"), option, value, "--out", str(tmp_path / "run")]) == 2
+    (line,) = _lines(capsys.readouterr().err)
+    assert line.startswith("upfc-cosim run: error: --ssp ") and option in line
+    assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize("command", ["report", "sweep"])
+def test_help_shows_every_default(command, capsys):
+    """F27: ``report --help`` did not say where the report goes (runs/report). Every option that has a default
+    value names it in its help (a choice may say "(default)" beside its own description instead)."""
+    import argparse
+
+    parser = _parser(command).commands[command]
+    hidden = []
+    for action in parser._actions:
+        if action.default in (None, False, argparse.SUPPRESS) or not action.option_strings:
+            continue
+        text = parser._get_formatter()._expand_help(action)
+        shown = (str(action.default) in text or f"{action.default:g}" in text if isinstance(action.default, float)
+                 else str(action.default) in text) or (action.choices is not None and "(default)" in text)
+        if not shown:
+            hidden.append(action.option_strings[0])
+    assert hidden == []
+
+
+def test_the_fmu_folder_option_has_one_name_on_every_command():
+    """F27: the sweep called it --fmus, run and report --fmu-dir. Every command that takes one takes --fmu-dir
+    (the sweep keeps --fmus as an alias, for scripts that use it), into the same attribute."""
+    for command in ("run", "report", "sweep"):
+        assert _parser(command).parse_args([command, "--fmu-dir", "x"]).fmu_dir == "x"
+    assert _parser("sweep").parse_args(["sweep", "--fmus", "y"]).fmu_dir == "y"

@@ -206,6 +206,67 @@ def test_failed_rows_are_kept_and_not_retried_lost_rows_are(tmp_path):
     assert rows[good.point.id]["status"] == "ok" and rows[bad.point.id]["status"] == "failed"
 
 
+def test_an_internal_error_is_an_error_row_that_a_rerun_retries(tmp_path, monkeypatch):
+    """A bug of the sweep's own code (here: the indices raising ZeroDivisionError, once) is not the point's verdict:
+    the row says 'error' with the exception's type and origin, the sweep goes on, and a rerun computes it."""
+    import cosim.sweep.tasks as tasks
+
+    out = tmp_path / "s.csv"
+    first, second = _tasks(2, 1)
+    real, calls = tasks.summarize, []
+
+    def summarize_with_a_bug(*args, **kwargs):
+        calls.append(1)
+        if len(calls) == 1:
+            raise ZeroDivisionError("float division by zero")
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(tasks, "summarize", summarize_with_a_bug)
+    res = run_sweep([first, second], SHORT, out, serial=True, progress=False)
+    assert (res.computed, res.failed, res.errors, res.lost) == (2, 0, 1, 0)
+    rows = {r["point_id"]: r for r in read_results(out)[1]}
+    assert rows[first.point.id]["status"] == "error" and rows[second.point.id]["status"] == "ok"
+    assert rows[first.point.id]["error"].startswith("ZeroDivisionError: ")
+    assert "test_sweep_plan.py:" in rows[first.point.id]["error"]          # where the bug is
+    assert all(rows[first.point.id][k] is None for k in SUMMARY_KEYS)
+    monkeypatch.setattr(tasks, "summarize", real)
+    rerun = run_sweep([first, second], SHORT, out, serial=True, progress=False)
+    assert (rerun.computed, rerun.skipped, rerun.errors) == (1, 1, 0)
+    assert {r["status"] for r in read_results(out)[1]} == {"ok"}
+
+
+def test_a_worker_that_cannot_set_up_its_engine_gives_error_rows_not_failed_ones():
+    row = evaluate(Task(Point(0.9, 0.2), "pi", "pe2-step"), Settings(engine="cosim", step=5e-3), bundle=None)
+    assert row["status"] == "error" and row["error"]      # "no FMUs were given to this worker": not the point's fault
+
+
+@pytest.mark.parametrize("settings", [Settings(engine="monolithic", model="linear", step=1e-2, stop=1e300),
+                                      Settings(engine="monolithic", model="linear", step=1e-9)],
+                         ids=["stop-1e300", "step-1e-9"])
+def test_a_run_of_absurdly_many_steps_is_refused_before_the_file_is_opened(tmp_path, settings):
+    from cosim.sweep.steps import MAX_STEPS
+
+    out = tmp_path / "s.csv"
+    with pytest.raises(CosimError) as err:
+        run_sweep(_tasks(1, 1), settings, out, serial=True, progress=False)
+    assert len(str(err.value).splitlines()) == 1 and f"{MAX_STEPS:,}" in str(err.value)
+    assert list(tmp_path.iterdir()) == []
+    with pytest.raises(CosimError):
+        scenario_case("pe2-step", settings)       # what the command checks for every scenario before any work
+
+
+@pytest.mark.parametrize("engine", ["cosim", "monolithic"])
+def test_cli_stop_1e300_is_refused_in_one_line_before_any_work(tmp_path, capsys, engine):
+    from cosim.cli import main
+
+    out = tmp_path / "sweep" / "s.csv"
+    rc = main(["sweep", "--engine", engine, "--set", "pi", "--serial", "--grid", "1x1", "--stop", "1e300",
+               "--fmus", str(tmp_path / "fmus"), "--out", str(out), "--no-progress"])
+    (line,) = capsys.readouterr().err.strip().splitlines()
+    assert rc == 2 and line.startswith("upfc-cosim sweep: error: --stop 1e+300 ")
+    assert list(tmp_path.iterdir()) == []         # no FMU built, no results file, no folder
+
+
 def _write_foreign_parquet(path):
     import pyarrow as pa
     import pyarrow.parquet as pq
@@ -315,6 +376,66 @@ def test_cli_bad_input(tmp_path, capsys, argv, message):
     err = capsys.readouterr().err.strip()
     assert rc == 2 and message in err and len(err.splitlines()) == 1 and err.startswith("upfc-cosim sweep: error:")
     assert not out.exists()
+
+
+HEAVY = ("scipy", "control", "controllers", "distributed", "fmpy", "matplotlib")
+"""What the sweep command imports for its work (seconds of imports): a usage mistake is refused before them."""
+
+
+def _too_many_workers() -> str:
+    from cosim.sweep.runner import WORKERS_PER_CORE, default_workers
+
+    return str(WORKERS_PER_CORE * default_workers() + 1)
+
+
+@pytest.mark.parametrize("argv, option", [
+    (["--out", "x.txt"], "--out"),                                          # F2: a name's suffix
+    (["--workers", _too_many_workers()], "--workers"),                     # F20: no 1000 worker processes
+    (["--grid", "1000000x1000000"], "--grid"),                              # F18: no 1e12 points planned
+    (["--samples", "1000000"], "--samples"),
+    (["--grid", "300x300", "--set", "pi", "--set", "published"], "--grid"),  # 180 000 runs
+], ids=["suffix", "workers", "grid", "samples", "runs"])
+def test_cli_refuses_an_absurd_request_before_any_heavy_import(tmp_path, argv, option):
+    """One line, exit 2, nothing written, and none of the work's modules imported (the refusal takes a fraction
+    of a second, not the seconds those imports and the planning take)."""
+    import json
+    import subprocess
+    import sys
+
+    code = ("import json, sys; from cosim.cli import main; rc = main(sys.argv[1:]); "
+            "print(json.dumps([rc, sorted({m.split('.')[0] for m in sys.modules})]))")
+    out = ["--out", str(tmp_path / "s.csv")] if option != "--out" else []
+    proc = subprocess.run([sys.executable, "-c", code, "sweep", "--engine", "monolithic", "--no-progress", *out,
+                           *[str(tmp_path / a) if a == "x.txt" else a for a in argv]],
+                          capture_output=True, text=True, timeout=60)
+    rc, modules = json.loads(proc.stdout.splitlines()[-1])
+    (line,) = proc.stderr.strip().splitlines()
+    assert rc == 2 and line.startswith(f"upfc-cosim sweep: error: {option} "), proc.stderr
+    assert not set(HEAVY) & set(modules), set(HEAVY) & set(modules)
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_the_library_refuses_absurd_plans_and_worker_counts_too():
+    from cosim.sweep.grid import MAX_RUNS
+    from cosim.sweep.runner import WORKERS_PER_CORE, check_workers, connect, default_workers
+
+    def refused(call, *args, **kwargs) -> str:
+        with pytest.raises(CosimError) as info:
+            call(*args, **kwargs)
+        assert len(str(info.value).splitlines()) == 1
+        return str(info.value)
+
+    assert "1,000,000,000,000 points" in refused(grid_points, 1_000_000, 1_000_000)
+    assert f"{MAX_RUNS + 1:,} points" in refused(sample_points, MAX_RUNS + 1, 0)
+    assert len(grid_points(1000, 1000, Region((1.0, 1.0), (0.2, 0.2)))) == 1   # a degenerate region is one point
+    assert "120,000 runs" in refused(plan_tasks, grid_points(200, 100), ["pi", "published"],
+                                     ["pe2-step", "pm-step", "fault"])
+    too_many = WORKERS_PER_CORE * default_workers() + 1
+    for bad in (0, -2, too_many):
+        assert refused(check_workers, bad).startswith(f"--workers {bad}: ")
+        assert refused(connect, workers=bad).startswith(f"--workers {bad}: ")   # before Dask starts anything
+    check_workers(None)
+    check_workers(WORKERS_PER_CORE * default_workers())
 
 
 def test_cli_foreign_output_refused(tmp_path, capsys):

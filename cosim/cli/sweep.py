@@ -10,14 +10,19 @@ from pathlib import Path
 
 from cosim.master.errors import CosimError
 from cosim.study.runner import DEFAULT_FMU_DIR
-from cosim.cli.kind import add_kind_argument
+from cosim.cli.kind import add_kind_argument, resolve_fmu_dir
 
 DEFAULT_OUT = "runs/sweep/sweep.parquet"
+DEFAULT_GRID = "10x10"
 
 
 def add_arguments(parser) -> None:
+    from cosim.sweep.grid import MAX_RUNS
+    from cosim.sweep.runner import WORKERS_PER_CORE
+
     where = parser.add_argument_group("points")
-    where.add_argument("--grid", metavar="NPxNQ", help="grid over the region, P points x Q points (default 10x10)")
+    where.add_argument("--grid", metavar="NPxNQ", help=f"grid over the region, P points x Q points (N alone: NxN; default {DEFAULT_GRID}); at most {MAX_RUNS} "
+                            "runs (points x sets x scenarios) in one sweep")
     where.add_argument("--samples", type=int, metavar="N",
                        help="N uniform random points over the region; with --grid and --spread: N parameter draws "
                             "at every grid node")
@@ -36,19 +41,21 @@ def add_arguments(parser) -> None:
                       help="pe2-step (default), pm-step, fault (10 ms) or fault-<N>ms; repeatable or comma-separated")
     what.add_argument("--engine", choices=("cosim", "monolithic"), default="cosim",
                       help="co-simulate the FMUs (default) or solve the monolithic reference (quick screens)")
-    what.add_argument("--model", choices=("nonlinear", "linear"), default="nonlinear", help="plant model")
+    what.add_argument("--model", choices=("nonlinear", "linear"), default="nonlinear",
+                      help="plant model (default %(default)s)")
     what.add_argument("--step", type=float, default=None,
                       help="communication step in s (cosim; default 5e-3, or 1e-3 with the published set or a "
                            "fault scenario: see docs/sweep.md) or sample interval (monolithic, default 1e-2)")
     what.add_argument("--stop", type=float, default=None, help="stop time (s, default the scenario's 16 s)")
     what.add_argument("--algorithm", default=None, help="co-simulation algorithm (the master's default)")
-    what.add_argument("--fmus", metavar="DIR", default=str(DEFAULT_FMU_DIR),
+    what.add_argument("--fmu-dir", "--fmus", dest="fmu_dir", metavar="DIR", default=str(DEFAULT_FMU_DIR),
                       help=f"FMUs and SSP files for --engine cosim (built there if missing; default {DEFAULT_FMU_DIR})")
     add_kind_argument(what)
     run = parser.add_argument_group("execution")
     mode = run.add_mutually_exclusive_group()
     mode.add_argument("--workers", type=int, default=None,
-                      help="worker processes of the local Dask cluster (default: one per core)")
+                      help=f"worker processes of the local Dask cluster (default: one per core; at most "
+                           f"{WORKERS_PER_CORE} per core)")
     mode.add_argument("--scheduler", metavar="ADDRESS", help="use a running Dask cluster, e.g. tcp://host:8786")
     mode.add_argument("--serial", action="store_true", help="no Dask: every point in this process, in order")
     run.add_argument("--point-timeout", type=float, default=None, metavar="S",
@@ -87,8 +94,26 @@ def _points(args):
         return unique(sample_points(args.samples, args.seed, region, vt, spreads))
     if spreads:
         raise CosimError("--spread on a grid needs --samples N (parameter draws per grid node)")
-    n_p, n_q = parse_grid(args.grid or "10x10")
+    n_p, n_q = parse_grid(args.grid or DEFAULT_GRID)
     return unique(grid_points(n_p, n_q, region, vt))
+
+
+def _check_plan_size(args) -> None:
+    """The runs the options ask for, counted from the options alone (no point made, nothing imported but the
+    grid's module), refused above :data:`cosim.sweep.grid.MAX_RUNS`: a grid of 1e12 points never starts planning."""
+    from cosim.sweep.grid import Region, check_plan_size, grid_size, parse_grid, parse_range
+
+    region = Region(parse_range(args.P, "P"), parse_range(args.Q, "Q"))
+    sets = len(dict.fromkeys(args.set)) if args.set else 2         # the default is two sets
+    scenarios = len(_scenarios(args.scenario))
+    if args.samples is not None and args.grid is None:
+        points, what = args.samples, f"--samples {args.samples}"
+    else:
+        n_p, n_q = parse_grid(args.grid or DEFAULT_GRID)
+        draws = args.samples if args.samples is not None and args.samples > 0 else 1
+        points = grid_size(n_p, n_q, region, draws)
+        what = f"--grid {args.grid or DEFAULT_GRID}" + (f" --samples {args.samples}" if draws > 1 else "")
+    check_plan_size(points, sets, scenarios, what)
 
 
 def _build_fmus(fmu_dir, sets, kind) -> dict:
@@ -112,14 +137,16 @@ def _default_sets():
 def run(args) -> int:
     from cosim.cli.options import check_numbers
     from cosim.master.outputs import check_output, created_folders
+    from cosim.sweep.runner import check_workers
+    from cosim.sweep.store import check_name
 
+    check_name(args.out)            # the suffix: a check of the name alone, before anything is read or run
     check_output(args.out, "file", "--out")
-    if args.engine == "cosim":
-        from fmus.kinds import resolve
-
-        args.fmus, args.kind = resolve(args.fmus, args.kind)
-        check_output(args.fmus, "folder", "--fmus", cache=True)
     check_numbers(args, positive=("step", "stop", "Vt"), non_negative=("seed",))
+    check_workers(args.workers)
+    _check_plan_size(args)          # before any point is made or planned
+    if args.engine == "cosim":
+        check_output(resolve_fmu_dir(args), "folder", "--fmu-dir", cache=True)
     if args.engine == "cosim":
         from cosim.master.cache import check_environment
 
@@ -161,8 +188,6 @@ def _sweep(args) -> int:
     for label in scenarios:
         scenario_case(label, settings)
     out = Path(args.out)
-    if args.workers is not None and args.workers < 1:
-        raise CosimError(f"--workers {args.workers}: expected at least 1 (or --serial)")
     done = check_output(out, settings.as_dict())
     check_engine_available(settings)
     tasks = plan_tasks(points, sets, scenarios)
@@ -172,7 +197,7 @@ def _sweep(args) -> int:
         # an unreachable scheduler fails here, fast; a Ctrl-C while a local cluster starts stops the sweep after
         client, cluster = connect(args.scheduler, args.workers, getattr(args, "interrupt", None))
     try:
-        ssp = _build_fmus(args.fmus, sets, args.kind) if settings.engine == "cosim" and pending else None
+        ssp = _build_fmus(args.fmu_dir, sets, args.kind) if settings.engine == "cosim" and pending else None
         bundle = prepare_bundle(settings, sets, ssp) if pending else None
         where = "serial" if args.serial else (args.scheduler or "local cluster")
         kind = f"; {args.kind} FMUs" if settings.engine == "cosim" else ""
@@ -192,8 +217,9 @@ def _sweep(args) -> int:
     worst_path = write_worst_case(table, stem.with_name(f"{stem.name}-worst-case.csv"))
     maps = [] if args.no_maps else robustness_maps(outcome.rows, stem, sets, scenarios)
     print(format_worst_case(table))
+    errors = f"{outcome.errors} internal errors, " if outcome.errors else ""
     print(f"\n{outcome.computed} runs computed, {outcome.skipped} already in {out}, {outcome.failed} failed, "
-          f"{outcome.lost} lost, in {outcome.elapsed_s:.1f} s ({outcome.where}, {outcome.workers} workers)")
+          f"{errors}{outcome.lost} lost, in {outcome.elapsed_s:.1f} s ({outcome.where}, {outcome.workers} workers)")
     for f in outcome.failures[:5]:
         print(f"  {f['status']}: P={f['P']:.4g} Q={f['Q']:.4g} {f['set']} {f['scenario']}: {f['error']}")
     if len(outcome.failures) > 5:
@@ -201,7 +227,10 @@ def _sweep(args) -> int:
     print(f"results: {out}\nworst case: {worst_path}")
     for m in maps:
         print(f"map: {m}")
+    if outcome.errors:
+        print(f"{outcome.errors} runs stopped on an internal error of upfc-cosim (status 'error': a bug or a worker "
+              f"that could not set up, not the point's verdict; please report it with its 'error' text): a rerun "
+              f"retries them", file=sys.stderr)
     if outcome.lost:
         print(f"{outcome.lost} runs lost with their workers: rerun the same command to retry them", file=sys.stderr)
-        return 1
-    return 0
+    return 1 if outcome.lost or outcome.errors else 0

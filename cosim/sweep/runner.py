@@ -11,7 +11,10 @@ computes the rest:
 
 Every row is written the moment it arrives. A worker that dies takes only its current task with it; Dask reruns
 that task elsewhere (a LocalCluster restarts the dead worker). A task that kills its worker again and again
-(Dask's ``allowed-failures``) becomes a ``lost`` row, which a rerun retries.
+(Dask's ``allowed-failures``) becomes a ``lost`` row, which a rerun retries; so does an ``error`` row, an internal
+error of upfc-cosim rather than the point's verdict (:data:`~cosim.sweep.tasks.STATUS_ERROR`). Settings that no
+point could run (an unknown scenario, more than :data:`~cosim.sweep.steps.MAX_STEPS` steps per run) are a
+one-line :class:`~cosim.master.errors.CosimError` before the results file is opened.
 
 Ctrl-C / SIGTERM (``interrupt``, a :class:`cosim.master.interrupts.Interrupt`): the serial loop stops the point at its
 next step; on Dask the client cancels what is left and tells its local workers (signal forwarded) to stop
@@ -29,11 +32,11 @@ from typing import Callable, Iterable, Sequence
 
 from cosim.master.errors import CosimError, Interrupted
 from cosim.master.interrupts import Interrupt, forward
-from cosim.sweep.grid import Point
+from cosim.sweep.grid import Point, check_plan_size
 from cosim.sweep.progress import Progress
 from cosim.sweep.store import ResultStore
-from cosim.sweep.tasks import STATUS_FAILED, STATUS_LOST, Settings, Task, default_batch, evaluate, evaluate_batch, \
-    lost_row
+from cosim.sweep.tasks import STATUS_ERROR, STATUS_FAILED, STATUS_LOST, Settings, Task, default_batch, evaluate, \
+    evaluate_batch, lost_row, scenario_case
 
 CONNECT_TIMEOUT = 5.0
 """Seconds to reach a named scheduler and to see its first worker before giving up with an error."""
@@ -41,7 +44,8 @@ CONNECT_TIMEOUT = 5.0
 
 @dataclass
 class SweepOutcome:
-    """What a run did: rows computed now, rows skipped as already finished, failures, lost tasks, seconds."""
+    """What a run did: rows computed now, rows skipped as already finished, failures, lost tasks, internal
+    errors, seconds."""
 
     path: Path
     rows: list[dict]
@@ -49,6 +53,7 @@ class SweepOutcome:
     skipped: int = 0
     failed: int = 0
     lost: int = 0
+    errors: int = 0
     elapsed_s: float = 0.0
     workers: int = 0
     where: str = "serial"
@@ -56,7 +61,9 @@ class SweepOutcome:
 
 
 def plan_tasks(points: Sequence[Point], sets: Sequence[str], scenarios: Sequence[str]) -> list[Task]:
-    """Every (point, set, scenario), points outermost so early rows cover whole points; duplicates dropped."""
+    """Every (point, set, scenario), points outermost so early rows cover whole points; duplicates dropped. More
+    than :data:`~cosim.sweep.grid.MAX_RUNS` runs are a one-line error, before any is planned."""
+    check_plan_size(len(points), len(sets), len(scenarios))
     tasks, seen = [], set()
     for point in points:
         for scenario in scenarios:
@@ -76,6 +83,26 @@ def default_workers() -> int:
         return max(1, os.cpu_count() or 1)
 
 
+WORKERS_PER_CORE = 4
+"""Most local worker processes per core (:func:`default_workers`). A worker is a process of its own (about 75 MB
+with the native FMUs loaded, more with the Python kind) and the points are CPU-bound, so workers beyond the cores
+only share them; 1000 workers on 2 cores brought the machine to a load of 80 and Dask to hundreds of tracebacks."""
+
+
+def check_workers(workers: int | None) -> None:
+    """Raise a one-line :class:`CosimError` unless ``workers`` is None (one per core) or 1 to
+    :data:`WORKERS_PER_CORE` x the cores (``--workers``)."""
+    if workers is None:
+        return
+    cores = default_workers()
+    if workers < 1:
+        raise CosimError(f"--workers {workers}: expected at least 1 (or --serial)")
+    if workers > WORKERS_PER_CORE * cores:
+        raise CosimError(f"--workers {workers}: expected at most {WORKERS_PER_CORE * cores} ({WORKERS_PER_CORE} per "
+                         f"core, {cores} cores here): a worker is a process of its own and the points are CPU-bound, "
+                         f"so more only share the cores")
+
+
 def run_sweep(tasks: Iterable[Task], settings: Settings, out: str | Path, *, serial: bool = False,
               scheduler: str | None = None, workers: int | None = None, client=None, bundle=None,
               progress: bool = True, on_row: Callable[[dict], None] | None = None,
@@ -86,6 +113,8 @@ def run_sweep(tasks: Iterable[Task], settings: Settings, out: str | Path, *, ser
     monolithic engine's short rows); a worker lost mid-batch costs the batch's unfinished rows a recomputation.
     """
     tasks = list(tasks)
+    for label in dict.fromkeys(t.scenario for t in tasks):
+        scenario_case(label, settings)      # settings no point could run: one error now, not a row per point
     interrupt = interrupt if interrupt is not None else Interrupt(raises=False)   # never requested
     start = time.perf_counter()
     with interrupt.deferred(), ResultStore(out, settings.as_dict(), flush_every=flush_every) as store:
@@ -102,6 +131,9 @@ def run_sweep(tasks: Iterable[Task], settings: Settings, out: str | Path, *, ser
                 outcome.failures.append(row)
             elif row["status"] == STATUS_LOST:
                 outcome.lost += 1
+                outcome.failures.append(row)
+            elif row["status"] == STATUS_ERROR:
+                outcome.errors += 1
                 outcome.failures.append(row)
             bar.update(failed=row["status"] != "ok")
             if on_row is not None:
@@ -165,9 +197,8 @@ def connect(scheduler: str | None = None, workers: int | None = None, interrupt:
             raise CosimError(f"the Dask scheduler at {scheduler} has no workers (waited {CONNECT_TIMEOUT:g} s)") \
                 from None
         return client, None
+    check_workers(workers)
     n = workers or default_workers()
-    if n < 1:
-        raise CosimError(f"--workers {n}: expected at least 1 (or --serial)")
     from cosim.sweep import local_cluster
 
     return local_cluster.start(n, interrupt)

@@ -40,7 +40,7 @@ INPUT_COLUMNS = ("point_id", "P", "Q", "Vt", *(f"scale_{n}" for n in SPREAD_PARA
 RESULT_COLUMNS = (*SUMMARY_KEYS, "status", "error", "elapsed_s", "worker")
 COLUMNS = INPUT_COLUMNS + RESULT_COLUMNS
 """Every column, in file order: inputs (pu; scale_* are multipliers of the nominal value), the indices of
-summary.json, the outcome (ok / failed / lost), the error text, the seconds the point took, and who ran it."""
+summary.json, the outcome (ok / failed / lost / error), the error text, the seconds the point took, and who ran it."""
 
 STRING_COLUMNS = ("point_id", "set", "scenario", "status", "error", "worker")
 BOOL_COLUMNS = ("stable",)
@@ -89,14 +89,22 @@ def read_results(path: str | Path) -> tuple[dict, list[dict]]:
     return meta, list(_latest(rows).values())
 
 
+def check_name(path: str | Path) -> str:
+    """The format (``parquet`` or ``csv``) ``--out`` names by its suffix; a wrong suffix or a folder is a
+    one-line error. Reads nothing but the name and whether it is a folder: the command's first check."""
+    path = Path(path)
+    fmt = _format_of(path)
+    if path.is_dir():
+        raise CosimError(f"--out {path} is a directory; expected a .parquet or .csv file name")
+    return fmt
+
+
 def check_output(path: str | Path, settings: Mapping) -> set:
     """Raise the one-line error :class:`ResultStore` would raise for ``path`` (foreign file, other settings,
     wrong suffix) without opening it for writing, so ``--out`` is checked before a cluster starts; returns the
     keys a run would skip (empty for a new file)."""
     path = Path(path)
-    fmt = _format_of(path)
-    if path.is_dir():
-        raise CosimError(f"--out {path} is a directory; expected a .parquet or .csv file name")
+    fmt = check_name(path)
     rows = []
     if fmt == "parquet" and (path.exists() or _journal(path).exists()):
         rows = _read_parquet(path, dict(settings))[1]
@@ -247,7 +255,7 @@ class ResultStore:
     """The results file of one sweep run, opened for resuming and appending; use as a context manager.
 
     ``rows`` maps (point_id, set, scenario) to the latest row; ``done`` holds the keys a rerun skips (status ok or
-    failed; a lost row is retried). Only one process may write a file at a time (an advisory lock says so).
+    failed; a lost or error row is retried). Only one process may write a file at a time (an advisory lock says so).
     """
 
     def __init__(self, path: str | Path, settings: Mapping, flush_every: float = 5.0):
