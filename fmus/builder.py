@@ -19,12 +19,15 @@ import json
 import shutil
 import sys
 import tempfile
+import zipfile
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 
 from cosim.master.outputs import atomic_file, write_text
 
 from . import components as comp
+from .identity import check_built_fmu
 from .kinds import KINDS, MANIFEST
 from .ssp import DEFAULT_SCENARIO, SspScenario, system_structure, write_ssp
 
@@ -66,38 +69,88 @@ def _stage(component: comp.Component, stage: Path) -> tuple[Path, list[Path]]:
     return script, [package]
 
 
-def _build_fmu(component: comp.Component, out_dir: Path) -> Path:
-    """Run pythonfmu's builder for one component, leaving the caller's sys.path and sys.modules as they were.
+def _installed_pythonfmu_init() -> Path:
+    """``__init__.py`` of the installed pythonfmu distribution (the one with ``resources/binaries``)."""
+    from importlib import metadata
+
+    from plant.errors import UserInputError
+
+    try:
+        init = Path(metadata.distribution("pythonfmu").locate_file("pythonfmu/__init__.py"))
+    except metadata.PackageNotFoundError:
+        init = None
+    if init is None or not init.is_file():
+        raise UserInputError("the Python FMUs are built with pythonfmu, which is not installed "
+                             "(pip install pythonfmu)")
+    return init.resolve()
+
+
+def _named(names: tuple[str, ...]) -> list[str]:
+    """The modules in sys.modules that are one of the packages ``names`` or inside one."""
+    return [m for m in sys.modules if m in names or m.startswith(tuple(n + "." for n in names))]
+
+
+@contextmanager
+def _build_imports(component: comp.Component):
+    """Yield the installed pythonfmu package; while the block runs, ``pythonfmu`` and the component's own modules
+    (its slave script and runtime package) are imported fresh, from the installed distribution and the staging
+    folder. Afterwards the process's own modules of those names are put back.
+
+    A process that has run a Python FMU holds the copy of pythonfmu bundled in that FMU's ``resources/`` (its
+    slave code put that folder on sys.path) and that FMU's runtime package, whose slave classes derive from that
+    copy's ``Fmi2Slave``. The bundled copy has no ``resources/binaries``: an FMU built with it has no binaries. So
+    the installed pythonfmu is loaded from its own location, whatever sys.path says, and so that the slave class
+    derives from its ``Fmi2Slave``, the runtime package is not taken from sys.modules either. FMUs already loaded
+    keep their modules."""
+    import importlib.util
+
+    init = _installed_pythonfmu_init()
+    own = (component.package, component.module)
+    saved = {m: sys.modules.pop(m) for m in _named(("pythonfmu",) + own)}
+    installed = saved.get("pythonfmu")
+    if installed is not None and Path(getattr(installed, "__file__", "") or "").resolve() == init:
+        for name in _named(("pythonfmu",)):         # the installed one was imported already: keep using it
+            sys.modules[name] = saved.pop(name)
+    try:
+        if "pythonfmu" not in sys.modules:
+            spec = importlib.util.spec_from_file_location("pythonfmu", init,
+                                                          submodule_search_locations=[str(init.parent)])
+            module = importlib.util.module_from_spec(spec)
+            sys.modules["pythonfmu"] = module
+            spec.loader.exec_module(module)
+        yield sys.modules["pythonfmu"]
+    finally:
+        for name in _named(own + (("pythonfmu",) if "pythonfmu" in saved else ())):
+            del sys.modules[name]                    # what this build imported from its staging folder
+        sys.modules.update(saved)
+
+
+def _build_fmu(component: comp.Component, out_dir: Path) -> tuple[Path, str]:
+    """Run pythonfmu's builder for one component, leaving the caller's sys.path and sys.modules as they were;
+    returns the FMU and its GUID.
 
     pythonfmu imports the slave script (and so the bundled modules) from the staging folder to write the
-    modelDescription, and leaves that folder on sys.path; both are undone here.
+    modelDescription, and leaves that folder on sys.path; both are undone here (:func:`_build_imports`). The FMU is checked
+    (:func:`fmus.identity.check_built_fmu`) before it gets its name.
     """
-    from pythonfmu import FmuBuilder
-
     saved_path = list(sys.path)
-    saved_modules = set(sys.modules)
-    with tempfile.TemporaryDirectory(prefix=f"{component.name}_") as tmp:
+    with tempfile.TemporaryDirectory(prefix=f"{component.name}_") as tmp, _build_imports(component) as pythonfmu:
         try:
             script, files = _stage(component, Path(tmp))
             dest = out_dir / f"{component.name}.fmu"
             with atomic_file(dest) as partial:  # never leave a half-written FMU under its name
-                FmuBuilder.build_FMU(script, dest=partial, project_files=files, canGetAndSetFMUstate=True,
-                                     canSerializeFMUstate=True)
+                pythonfmu.FmuBuilder.build_FMU(script, dest=partial, project_files=files,
+                                               canGetAndSetFMUstate=True, canSerializeFMUstate=True)
                 _add_documentation(partial)
-            return dest
+                guid = check_built_fmu(partial, component.name)  # before it gets its name
+            return dest, guid
         finally:
             sys.path[:] = saved_path
-            staged = str(Path(tmp).resolve())
-            for name in set(sys.modules) - saved_modules:
-                origin = getattr(sys.modules.get(name), "__file__", None) or ""
-                if origin and str(Path(origin).resolve()).startswith(staged):
-                    sys.modules.pop(name, None)
 
 
 def _add_documentation(fmu: Path) -> None:
     """Add documentation/index.html (the model description as a readable table) to the FMU archive."""
     import html
-    import zipfile
 
     from fmpy import read_model_description
 

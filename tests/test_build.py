@@ -124,3 +124,56 @@ def test_rebuilt_fmu_of_the_same_name_runs_its_own_code_in_one_process(tmp_path,
         results.append(res["y"][-1])
     # a few products and sums of O(0.1) numbers per step, over the run's steps: ~1e-14 relative; 1e-12 bound
     assert results == [pytest.approx(-0.025, rel=1e-12), pytest.approx(-0.075, rel=1e-12)]
+
+
+def _platform_binaries(fmu) -> list[str]:
+    from fmpy import platform, sharedLibraryExtension
+
+    with zipfile.ZipFile(fmu) as zf:
+        return [n for n in zf.namelist() if n.startswith(f"binaries/{platform}/") and n.endswith(sharedLibraryExtension)]
+
+
+def test_a_build_after_fmus_ran_in_the_same_process_writes_fmus_with_binaries(built_fmus, tmp_path):
+    """The report's flow: FMUs of one set run (pythonfmu's slave code puts the copy of pythonfmu bundled in the
+    FMU's resources/ on sys.path and imports it), then the FMUs of another set are built in the same process. The
+    builder must use the installed pythonfmu (the bundled copy has no binaries/ to put in an FMU): every FMU it
+    writes holds this platform's binary, and it runs. A fresh interpreter, so that nothing imported pythonfmu
+    before the FMUs ran."""
+    import subprocess
+    import sys
+
+    out = tmp_path / "second"
+    script = f"""
+import sys
+from cosim.master.execution import Execution
+from cosim.master.ssp import read_system
+with Execution(read_system({str(built_fmus / "pi.ssp")!r})) as ex:
+    pass
+bundled = sys.modules["pythonfmu"].__file__
+assert "resources" in bundled, bundled       # the trap is set: the FMU's own copy of pythonfmu is the imported one
+from fmus.builder import build
+build({str(out)!r}, sets=("published",))
+with Execution(read_system({str(out / "published.ssp")!r})) as ex:
+    pass
+assert sys.modules["pythonfmu"].__file__ == bundled   # the running FMUs' modules are left as they were
+"""
+    proc = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    for name in ("upfc_plant", "upfc_damping", "upfc_published_kpe2", "upfc_published_kvdc"):
+        assert _platform_binaries(out / f"{name}.fmu"), name
+
+
+def test_the_builder_refuses_an_fmu_without_a_binary_for_this_platform(built_fmus, tmp_path):
+    """An archive without this platform's binary (what a bundled, binary-less pythonfmu writes) is never recorded
+    as built: the check names the file, and the FMU is not kept under its name."""
+    from plant.errors import UserInputError
+
+    broken = tmp_path / "upfc_pi_kpe2.fmu"
+    with zipfile.ZipFile(built_fmus / "upfc_pi_kpe2.fmu") as src, zipfile.ZipFile(broken, "w") as dst:
+        for item in src.infolist():
+            if not item.filename.startswith("binaries/"):
+                dst.writestr(item, src.read(item))
+    with pytest.raises(UserInputError) as info:
+        builder.check_built_fmu(broken, "upfc_pi_kpe2")
+    assert str(broken) in str(info.value) and len(str(info.value).splitlines()) == 1
+    builder.check_built_fmu(built_fmus / "upfc_pi_kpe2.fmu", "upfc_pi_kpe2")   # a good one passes

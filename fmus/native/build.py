@@ -24,6 +24,7 @@ from pathlib import Path
 
 from plant.errors import UserInputError
 
+from ..identity import check_built_fmu
 from . import compiler as cc
 from .generate import config_header, guid_for, source_files
 from .model_description import model_description
@@ -99,11 +100,15 @@ def _write_fmu(component: NativeComponent, files: dict, guid: str, out_dir: Path
             lib.replace(target)
         shutil.rmtree(tmp + "_build", ignore_errors=True)
         partial = out_dir / f"{component.name}.partial.fmu"
-        with zipfile.ZipFile(partial, "w", zipfile.ZIP_DEFLATED) as zf:
-            for path in sorted(stage.rglob("*")):
-                if path.is_file():
-                    zf.write(path, path.relative_to(stage).as_posix())
-        partial.replace(out_dir / f"{component.name}.fmu")
+        try:
+            with zipfile.ZipFile(partial, "w", zipfile.ZIP_DEFLATED) as zf:
+                for path in sorted(stage.rglob("*")):
+                    if path.is_file():
+                        zf.write(path, path.relative_to(stage).as_posix())
+            check_built_fmu(partial, component.name)   # this platform's binary is in, before it gets its name
+            partial.replace(out_dir / f"{component.name}.fmu")
+        finally:
+            partial.unlink(missing_ok=True)
     return guid
 
 
