@@ -5,7 +5,8 @@
 * ``upfc_plant.fmu``, ``upfc_damping.fmu``, ``upfc_<set>_kpe2.fmu``, ``upfc_<set>_kvdc.fmu``;
 * ``<fmu>_in.csv``, ``<fmu>_ref.csv``, ``<fmu>_ref.opt`` beside each FMU (fmi-cross-check layout);
 * ``<set>.ssp`` per set;
-* ``build-manifest.json``: the fingerprint of each output, so a second call rebuilds only what changed.
+* ``build-manifest.json``: the fingerprint of each output, so a second call rebuilds only what changed, and the
+  GUID of each FMU (``guids``), which run and report check before using it (:func:`fmus.identity.check_fmus`).
 
 Each FMU bundles in ``resources/`` its slave script and its runtime package (:mod:`fmus.runtime`: the FMI face and
 either a copy of ``plant/`` or the LTI kernel and its matrix exponential), so it runs on any host with Python and
@@ -27,7 +28,7 @@ from pathlib import Path
 from cosim.master.outputs import atomic_file, write_text
 
 from . import components as comp
-from .identity import check_built_fmu
+from .identity import check_built_fmu, fmu_identity, is_built
 from .kinds import KINDS, MANIFEST
 from .ssp import DEFAULT_SCENARIO, SspScenario, system_structure, write_ssp
 
@@ -217,6 +218,8 @@ def build(out_dir: Path | str, sets=None, force: bool = False, scenario: SspScen
         result.skipped += [n for n in result.fmus if n not in built]
     else:
         _build_python_fmus(out_dir, sets, manifest, result, say)
+    # what run/report check each FMU against before using it (fmus.identity.check_fmus)
+    manifest["guids"] = {name: fmu_identity(path)[1] for name, path in result.fmus.items()}
     _write_ssp_files(out_dir, sets, scenario, manifest, result, say)
     write_text(out_dir / MANIFEST, json.dumps(manifest, indent=1, sort_keys=True))
     return result
@@ -230,7 +233,8 @@ def _build_python_fmus(out_dir: Path, sets: tuple, manifest: dict, result: Build
         fp = component.fingerprint(BUILDER_VERSION)
         fmu = out_dir / f"{name}.fmu"
         ref_files = [out_dir / f"{name}{suffix}" for suffix in ("_in.csv", "_ref.csv", "_ref.opt")]
-        if manifest.get(name) == fp and fmu.is_file() and all(p.is_file() for p in ref_files):
+        recorded = manifest.get("guids", {}).get(name)    # None: a build from before GUIDs were recorded
+        if manifest.get(name) == fp and is_built(fmu, name, recorded) and all(p.is_file() for p in ref_files):
             result.skipped.append(name)
         else:
             say(f"building {fmu.name}")

@@ -41,3 +41,45 @@ def check_built_fmu(fmu: Path | str, name: str) -> str | None:
             raise UserInputError(f"{fmu}: the builder wrote an FMU without {binary}; expected a binary for this "
                                  "platform")
     return guid
+
+
+def is_built(fmu: Path | str, name: str, guid: str | None) -> bool:
+    """Whether ``fmu`` is the FMU ``name`` with GUID ``guid`` (None: any GUID), as the build recorded it."""
+    try:
+        identifier, found = fmu_identity(fmu)
+    except UserInputError:
+        return False
+    return identifier == name and (guid is None or found == guid)
+
+
+_REBUILD = " remove it, and the next run builds it again"
+
+
+def check_fmus(folder: Path | str, names) -> None:
+    """Check that each FMU ``<folder>/<name>.fmu`` is the one the build wrote: its modelIdentifier is its file name
+    and its GUID the one the build manifest (:data:`fmus.kinds.MANIFEST`, ``guids``) recorded. A one-line
+    :class:`~cosim.master.errors.CosimError` naming the file (its ``file``) otherwise: a file copied or rebuilt
+    elsewhere would be co-simulated under the wrong name."""
+    import json
+
+    from cosim.master.errors import CosimError
+
+    from .kinds import MANIFEST
+
+    folder = Path(folder)
+    try:
+        guids = json.loads((folder / MANIFEST).read_text()).get("guids", {})
+    except (OSError, ValueError, AttributeError):
+        guids = {}
+    for name in names:
+        fmu = folder / f"{name}.fmu"
+        try:
+            identifier, guid = fmu_identity(fmu)
+        except UserInputError as exc:
+            raise CosimError(str(exc), file=fmu) from None
+        if identifier != name:
+            raise CosimError(f"{fmu}: its modelIdentifier is {identifier!r}; expected {name!r}, its file name (another "
+                             f"FMU copied under this name?{_REBUILD})", file=fmu)
+        if guid != guids.get(name):
+            raise CosimError(f"{fmu}: its GUID {guid} is not the {guids.get(name) or 'GUID'} that {folder / MANIFEST} "
+                             f"records; expected the FMU the build wrote (copied from another build?{_REBUILD})", file=fmu)

@@ -177,3 +177,44 @@ def test_the_builder_refuses_an_fmu_without_a_binary_for_this_platform(built_fmu
         builder.check_built_fmu(broken, "upfc_pi_kpe2")
     assert str(broken) in str(info.value) and len(str(info.value).splitlines()) == 1
     builder.check_built_fmu(built_fmus / "upfc_pi_kpe2.fmu", "upfc_pi_kpe2")   # a good one passes
+
+
+def test_the_manifest_records_the_guid_of_every_fmu(built_fmus):
+    from fmus.identity import fmu_identity
+
+    guids = json.loads((built_fmus / builder.MANIFEST).read_text())["guids"]
+    assert guids and all(fmu_identity(built_fmus / f"{name}.fmu") == (name, guid) for name, guid in guids.items())
+
+
+def _with_foreign_fmu(built_fmus, tmp_path, foreign) -> "Path":
+    folder = tmp_path / "fmus"
+    shutil.copytree(built_fmus, folder)
+    shutil.copy2(foreign, folder / "upfc_pi_kpe2.fmu")
+    return folder
+
+
+def test_an_fmu_that_is_not_the_one_built_is_refused_before_running_and_rebuilt_by_build(built_fmus, tmp_path,
+                                                                                          capsys):
+    """Another FMU copied under an expected name (its modelIdentifier differs from the file name), or an FMU of
+    the right name that is not the one the build recorded (another GUID): run refuses it in one line naming the
+    file, before any work; build replaces it."""
+    from cosim.master.errors import CosimError
+    from cosim.study.runner import ensure_fmus
+    from cosim.study.setspec import parse_set_spec
+
+    other_build = tmp_path / "other"
+    builder.build(other_build, sets=("pi",))
+    for foreign in (built_fmus / "upfc_published_kpe2.fmu", other_build / "upfc_pi_kpe2.fmu"):
+        folder = _with_foreign_fmu(built_fmus, tmp_path / foreign.parent.name, foreign)
+        with pytest.raises(CosimError) as info:
+            ensure_fmus(folder, parse_set_spec("pi"))
+        assert info.value.file == str(folder / "upfc_pi_kpe2.fmu") and len(str(info.value).splitlines()) == 1
+        out = tmp_path / foreign.parent.name / "run"
+        code = main(["run", "--set", "pi", "--stop", "2", "--no-plot", "--fmu-dir", str(folder), "--out", str(out)])
+        err = capsys.readouterr().err
+        errors = [line for line in err.splitlines() if line.startswith("upfc-cosim run: error:")]
+        assert code == 2 and len(errors) == 1 and "upfc_pi_kpe2.fmu" in errors[0] and "Traceback" not in err
+        assert not out.exists()
+        result = builder.build(folder, sets=("pi",))
+        assert "upfc_pi_kpe2" in result.built
+        ensure_fmus(folder, parse_set_spec("pi"))                 # the build's own FMU again: accepted

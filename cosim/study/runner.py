@@ -72,21 +72,33 @@ def ensure_fmus(fmu_dir: Path, spec: SetSpec, say=None, kind: str | None = None)
     Quick test first, make-style: every set's SSP file and the build manifest exist and no source is newer than
     the manifest; only otherwise the builder runs (it compares exact fingerprints and rebuilds what changed; its
     fingerprints need python-control, a 2 s import the main job otherwise never pays). ``kind``
-    (:data:`fmus.kinds.KINDS`; default: the folder's own, else python) is what is built. Returns True if it built.
+    (:data:`fmus.kinds.KINDS`; default: the folder's own, else python) is what is built. Then every FMU the set
+    uses must be the one the build wrote (:func:`fmus.identity.check_fmus`: modelIdentifier = file name, GUID as
+    the manifest records), else a one-line :class:`CosimError` naming the file. Returns True if it built.
     """
+    import json
+
+    from fmus.identity import check_fmus
     from fmus.kinds import MANIFEST, kind_of
 
     kind = kind or kind_of(fmu_dir) or "python"
 
     sets = spec.sets_used or ("pi",)
+    names = sorted({name for name in slot_fmus(spec).values() if name is not None})
     manifest = Path(fmu_dir) / MANIFEST
-    if kind_of(fmu_dir) == kind and all((Path(fmu_dir) / f"{s}.ssp").is_file() for s in sets) \
-            and not _sources_newer_than(manifest):
-        return False
-    from fmus.builder import build
+    try:
+        guids = json.loads(manifest.read_text()).get("guids", {})
+    except (OSError, ValueError, AttributeError):
+        guids = {}
+    built = False
+    if not (kind_of(fmu_dir) == kind and all((Path(fmu_dir) / f"{s}.ssp").is_file() for s in sets)
+            and all(n in guids for n in names) and not _sources_newer_than(manifest)):
+        from fmus.builder import build
 
-    build(fmu_dir, sets=sets, log=say, kind=kind)
-    return True
+        build(fmu_dir, sets=sets, log=say, kind=kind)
+        built = True
+    check_fmus(fmu_dir, names)   # each FMU is the one the build wrote (not another copied under its name)
+    return built
 
 
 def write_case_ssp(path: Path, case: Case, spec: SetSpec, fmu_dir: Path, step: float) -> Path:

@@ -24,7 +24,7 @@ from pathlib import Path
 
 from plant.errors import UserInputError
 
-from ..identity import check_built_fmu
+from ..identity import check_built_fmu, is_built
 from . import compiler as cc
 from .generate import config_header, guid_for, source_files
 from .model_description import model_description
@@ -165,7 +165,7 @@ def build_native_fmus(out_dir: Path | str, sets=None, *, cross: bool = False, fo
     def one(component: NativeComponent) -> tuple[str, str, bool]:
         files, guid = _sources_and_guid(component, compilers, version)
         ref = out_dir / f"{component.name}_ref.csv"
-        if manifest.get(component.name) == guid and (out_dir / f"{component.name}.fmu").is_file() \
+        if manifest.get(component.name) == guid and is_built(out_dir / f"{component.name}.fmu", component.name, guid) \
                 and (ref.is_file() or not cross_check):
             return component.name, guid, False
         say(f"building native {component.name}.fmu")
