@@ -66,3 +66,16 @@ def test_a_set_whose_process_is_killed_is_one_line_and_exit_2(built_fmus, tmp_pa
     assert proc.returncode == 2, err[-2000:]
     assert last.startswith("upfc-cosim run: error: set ") and "process ended abnormally" in last
     assert "Traceback" not in err
+
+
+def test_a_time_beyond_the_int64_nanosecond_clock_is_a_cosim_error_naming_the_file():
+    """--stop 1e300 used to end in an OverflowError traceback inside the clock (F8)."""
+    import pytest
+
+    from cosim.master.errors import CosimError
+    from cosim.master.execution import Clock
+
+    for start, step, stop in ((0.0, 1e-3, 1e300), (0.0, 1e300, 2e300), (-1e12, 1e-3, 1.0)):
+        with pytest.raises(CosimError) as info:
+            Clock(start, step, stop, "x.ssp")
+        assert info.value.file == "x.ssp" and len(str(info.value).splitlines()) == 1

@@ -137,6 +137,45 @@ def test_a_run_folder_holding_other_files_is_refused_not_replaced(tmp_path):
     assert tree(tmp_path) == {"notes.txt": b"keep me"}
 
 
+@pytest.fixture(scope="module")
+def complete_run(tmp_path_factory):
+    """A complete monolithic run (results, summary, PNG) to re-run into: (its folder, its files' bytes)."""
+    root = tmp_path_factory.mktemp("complete")
+    out = root / "o2"
+    proc = cli(*QUICK_RUN, "--set", "pi", "--out", out, cwd=root)
+    assert proc.returncode == 0, proc.stderr
+    return out, tree(out)
+
+
+@pytest.mark.parametrize("args", [
+    ["--step", "1.5e-9"],                                    # not a whole number of nanoseconds
+    ["--stop", "1e20"], ["--stop", "1e300"],                 # beyond the master's int64-nanosecond clock
+    ["--step", "1e-9"],                                      # 2e9 steps
+    ["--step", "0.0007"],                                    # not a whole number of steps in 2 s
+    ["--controller-step", "kpe2=1e9"],                       # does not divide the run
+    ["--algorithm", "iterative", "--controller-step", "kpe2=0.005"],   # iterative is single-rate
+])
+@pytest.mark.parametrize("engine", ["cosim", "monolithic"])
+def test_a_run_the_master_would_refuse_at_its_start_is_refused_before_any_work(complete_run, tmp_path, args,
+                                                                                engine):
+    """Refused in one line before any work (no FMU built, nothing staged), and the earlier complete results
+    stay as they were (F7, F8)."""
+    out, before = complete_run
+    if engine == "monolithic" and args[0] in ("--controller-step", "--algorithm"):
+        pytest.skip("the monolithic engine has no communication steps")
+    fmus = tmp_path / "fmus"
+    one_line_error(cli("run", "--engine", engine, "--set", "pi", "--stop", "2", *args, "--fmu-dir", fmus,
+                       "--out", out, cwd=tmp_path))
+    assert tree(out) == before and sorted(p.name for p in out.parent.iterdir()) == ["o2"]
+    assert entries(tmp_path) == set()
+
+
+@pytest.mark.parametrize("args", [["--stop", "1e300"], ["--quick", "--step", "0.0007"], ["--step", "1e-9"]])
+def test_a_report_the_master_would_refuse_is_refused_before_any_work(tmp_path, args):
+    one_line_error(cli("report", *args, "--fmu-dir", tmp_path / "fmus", "--out", tmp_path / "r", cwd=tmp_path))
+    assert entries(tmp_path) == set()
+
+
 # ---- item 9: the smaller ones ---------------------------------------------------------------------------------------
 
 @pytest.mark.parametrize("args", [

@@ -24,3 +24,25 @@ def check_numbers(args, **rules) -> None:
             value = getattr(args, name, None)
             if value is not None and not ok(value):
                 raise CosimError(f"--{name.replace('_', '-')} {value!r}: expected {what}")
+
+
+MAX_STEPS = 10_000_000
+"""The most macro steps a command runs from 0 to --stop: 10^4 s at the 1 ms default. Beyond, the record alone
+(a dozen columns of doubles per step) passes a gigabyte and the run takes hours: such a --step or --stop is a typo."""
+
+
+def check_run_length(step: float, stop: float) -> int:
+    """The number of steps of a run from 0 to ``stop`` (s) at ``step`` (s), checked before any work as the
+    master's clock will (:class:`cosim.master.execution.Clock`: whole nanoseconds, whole steps) and against
+    :data:`MAX_STEPS`; a one-line :class:`CosimError` naming --step and --stop otherwise."""
+    from cosim.master.execution import Clock
+
+    where = f"--step {step:g} s, --stop {stop:g} s"
+    try:
+        steps = Clock(0.0, step, stop, where).steps
+    except CosimError as exc:
+        raise CosimError(str(exc)) from None
+    if steps > MAX_STEPS:
+        raise CosimError(f"{where}: {steps:.3g} steps; expected at most {MAX_STEPS:.0e} (a larger --step or a "
+                         "shorter --stop)")
+    return steps

@@ -42,7 +42,7 @@ REPORT_FILES = ("report.md", "*.png")
 
 
 def run(args) -> int:
-    from cosim.cli.options import check_numbers
+    from cosim.cli.options import check_numbers, check_run_length
     from cosim.master.outputs import check_output, staged_folder
 
     out = check_output(args.out, "folder", "--out", owned=REPORT_FILES)
@@ -55,6 +55,8 @@ def run(args) -> int:
         check_environment()
     specs = parse_set_specs(args.set, default=default_sets())
     grid = report_grid(args.quick, args.stop, args.model)
+    for stop in sorted({case.stop_time for case in grid}):   # what the master would refuse at a run's start
+        check_run_length(args.step, stop)
 
     def monolithic(case, spec):
         return monolithic_run_case(case, spec, args.step)

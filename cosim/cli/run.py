@@ -92,7 +92,9 @@ def _case(args):
     return case
 
 
-def _steps(args) -> dict[str, float]:
+def _steps(args, stop: float | None = None, algorithm: str | None = None) -> dict[str, float]:
+    """``--controller-step`` as slot -> s, each a positive multiple of --step; with ``stop`` (s) each must also
+    divide the run, and with ``algorithm`` a step other than --step needs one that takes several rates."""
     out = {}
     for item in args.controller_step:
         slot, _, value = item.partition("=")
@@ -102,20 +104,44 @@ def _steps(args) -> dict[str, float]:
             h = float(value)
         except ValueError:
             raise CosimError(f"--controller-step {item!r}: expected SLOT=SECONDS") from None
-        base = args.step if args.step is not None else 1e-3
+        base = args.step if args.step is not None else DEFAULT_STEP
         ratio = h / base
         if not (h > 0 and math.isfinite(h)) or abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
             raise CosimError(f"--controller-step {item!r}: expected a positive multiple of --step {base:g} s")
+        if stop is not None and (h > stop or abs(stop / h - round(stop / h)) > 1e-9 * max(1.0, stop / h)):
+            raise CosimError(f"--controller-step {item!r}: expected a step that divides the run, --stop {stop:g} s")
+        if algorithm is not None and round(ratio) != 1 and not ALGORITHMS[algorithm].supports_multirate:
+            raise CosimError(f"--controller-step {item!r}: the {algorithm} algorithm takes one communication step "
+                             f"for every FMU; expected --step alone, or another --algorithm")
         out[slot] = h
     return out
 
 
-def _check_step(step: float, stop: float) -> None:
-    if not (math.isfinite(step) and step > 0):
-        raise CosimError(f"--step {step}: expected a positive time in s")
-    n = stop / step
-    if abs(n - round(n)) > 1e-9 * max(1.0, n):
-        raise CosimError(f"--stop {stop:g} s is not a whole number of steps of {step:g} s")
+@dataclass(frozen=True)
+class _Plan:
+    """A scenario run's checked arguments: the case, the slots' own steps (s), the sets, the algorithm."""
+
+    case: object
+    steps: dict
+    specs: list
+    algorithm: str
+
+
+def _plan(args) -> _Plan:
+    """Every argument of a scenario run checked before any work, each refusal one line (what the master would
+    refuse only at its first step included: the step in whole nanoseconds, a whole number of steps, at most
+    :data:`cosim.cli.options.MAX_STEPS` of them, controller steps that divide the run)."""
+    from cosim.cli.options import check_run_length
+
+    if args.step is None:
+        args.step = DEFAULT_STEP
+    case = _case(args)
+    check_run_length(args.step, case.stop_time)
+    algorithm = args.algorithm or DEFAULT_ALGORITHM
+    if algorithm not in ALGORITHMS:
+        raise CosimError(f"--algorithm {algorithm!r}: expected one of {', '.join(ALGORITHMS)}")
+    steps = _steps(args, case.stop_time, algorithm if args.engine == "cosim" else None)
+    return _Plan(case, steps, parse_set_specs(args.set, default=default_specs()), algorithm)
 
 
 def default_specs() -> list[str]:
@@ -180,8 +206,9 @@ def run(args) -> int:
         return run_file(args)
     from cosim.master.outputs import staged_folder
 
+    plan = _plan(args)
     with staged_folder(out) as stage:
-        failure, per_set, walls = _run_cases(args, stage)
+        failure, per_set, walls = _run_cases(args, stage, plan)
     if failure is not None:
         spec, exc, written = failure
         where = f"results up to the failure are in {out}" if written else f"no results for it in {out}"
@@ -191,24 +218,16 @@ def run(args) -> int:
         facts = {k: getattr(exc, k, None) for k in ("component", "variable", "fmi_function", "status", "time")}
         raise CosimError(f"set {spec.label}: {moved(exc)} ({where})", file=moved(getattr(exc, "file", None)),
                          **facts)
-    _print_table(_case(args), per_set, walls, out)
+    _print_table(plan.case, per_set, walls, out)
     return 0
 
 
-def _run_cases(args, out: Path):
+def _run_cases(args, out: Path, plan: _Plan):
     """Every set's run, written into the folder ``out``; returns (failure or None, summaries, wall times).
     A failure is (spec, error, whether its partial results were written)."""
     from cosim.study.metrics import summarize, summary_document
 
-    if args.step is None:
-        args.step = DEFAULT_STEP
-    case = _case(args)
-    _check_step(args.step, case.stop_time)
-    steps = _steps(args)
-    specs = parse_set_specs(args.set, default=default_specs())
-    algorithm = args.algorithm or DEFAULT_ALGORITHM
-    if algorithm not in ALGORITHMS:
-        raise CosimError(f"--algorithm {algorithm!r}: expected one of {', '.join(ALGORITHMS)}")
+    case, steps, specs, algorithm = plan.case, plan.steps, plan.specs, plan.algorithm
     say = _say
     runs, per_set, walls = {}, {}, {}
     runner = None

@@ -283,11 +283,16 @@ class Simulator:
         return self._error(function, status, t, variable)
 
 
+MAX_TIME = (2 ** 63 - 1) / 1e9
+"""The largest time (s) a :class:`Clock` takes: int64 nanoseconds, about 292 years."""
+
+
 class Clock:
     """Communication points t_n = (start_ns + n * step_ns) / 1e9 s, counted in integer nanoseconds.
 
     Times are exact decimals (no accumulated rounding; the same doubles libcosim passes its FMUs). The step must
-    be a whole number of nanoseconds and the run length a whole number of steps.
+    be a whole number of nanoseconds, every time at most :data:`MAX_TIME` in magnitude, and the run length a
+    whole number of steps.
     """
 
     def __init__(self, start: float, step: float, stop: float, where: str):
@@ -316,6 +321,9 @@ def _nanoseconds(value: float, what: str, where: str) -> int:
         raise CosimError(f"{where}: the {what} must be a number, got {value!r}", file=where) from None
     if not math.isfinite(value):
         raise CosimError(f"{where}: the {what} must be finite, got {value!r}", file=where)
+    if abs(value) > MAX_TIME:
+        raise CosimError(f"{where}: the {what} {value:g} s is out of range; expected at most {MAX_TIME:.4g} s "
+                         "(the clock counts int64 nanoseconds, as FMI hosts such as libcosim do)", file=where)
     ns = round(value * 1e9)
     if abs(ns / 1e9 - value) > 1e-12 * max(1.0, abs(value)):
         raise CosimError(f"{where}: the {what} {value!r} s is not a whole number of nanoseconds", file=where)
