@@ -296,3 +296,80 @@ def test_an_interrupt_between_the_two_renames_of_a_swap_puts_the_old_run_back(tm
             (stage / "results.csv").write_text("new run\n")
     assert calls[1:] == [out, out]     # new in: interrupted; then the old folder back in
     assert tree(tmp_path) == {"latest/results.csv": b"old run\n"}
+
+
+# ---- where a folder replaced as a whole may be ----------------------------------------------------------------------
+
+@pytest.mark.parametrize("args", [QUICK_RUN, ["report", "--engine", "monolithic", "--quick", "--no-loops"]],
+                         ids=["run", "report"])
+@pytest.mark.parametrize("out", [".", ".."])
+def test_the_current_folder_as_out_is_one_line_exit_2_and_nothing_is_done(tmp_path, args, out):
+    """``--out .`` was a ValueError traceback (F4); replacing the folder one stands in as a whole would leave the
+    shell in a deleted folder: refused, before any work."""
+    here = tmp_path / "here"
+    here.mkdir()
+    one_line_error(cli(*args, "--out", out, cwd=here))
+    assert entries(tmp_path) == {"here"}
+
+
+def test_a_linked_out_folder_is_written_through_the_link(tmp_path):
+    """``--out`` a symbolic link to a folder: the link stays a link and its target holds the run (F6); a link
+    whose target does not exist is refused in one line."""
+    (tmp_path / "disk").mkdir()
+    (tmp_path / "disk" / "run42").mkdir()
+    link = tmp_path / "latest"
+    link.symlink_to(tmp_path / "disk" / "run42")
+    for _ in range(2):                                # a first run and a rerun through the same link
+        proc = cli(*QUICK_RUN, "--set", "pi", "--out", "latest", cwd=tmp_path)
+        assert proc.returncode == 0, proc.stderr
+        assert link.is_symlink() and (tmp_path / "disk" / "run42" / "results.csv").is_file()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["disk", "latest"]
+    assert sorted(p.name for p in (tmp_path / "disk").iterdir()) == ["run42"]
+    dangling = tmp_path / "gone"
+    dangling.symlink_to(tmp_path / "nowhere" / "run")
+    one_line_error(cli(*QUICK_RUN, "--out", dangling, cwd=tmp_path))
+    assert not (tmp_path / "nowhere").exists()
+
+
+@pytest.fixture
+def bind_mounted(tmp_path):
+    """A folder bind-mounted onto itself (it cannot be renamed: EBUSY), unmounted afterwards; root only."""
+    folder = tmp_path / "mounted"
+    folder.mkdir()
+    if not sys.platform.startswith("linux") or os.geteuid() != 0 or subprocess.run(
+            ["mount", "--bind", str(folder), str(folder)], capture_output=True).returncode != 0:
+        pytest.skip("bind mounts need root on Linux")
+    yield folder
+    subprocess.run(["umount", str(folder)], check=True)
+
+
+def test_a_mount_point_as_out_is_refused_before_any_work(bind_mounted, tmp_path):
+    """F5: the folder itself cannot be renamed (only its parent was probed): one line before the run, not a
+    traceback after it."""
+    one_line_error(cli(*QUICK_RUN, "--out", bind_mounted, cwd=tmp_path))
+    assert entries(tmp_path) == {"mounted"}
+
+
+def test_a_folder_that_cannot_be_replaced_at_the_end_keeps_the_new_output_beside_it(tmp_path):
+    """The final rename refused (the folder became a mount point while the output was written): the output
+    computed is kept in a visible sibling the error names (its ``file``), the folder is as it was."""
+    from cosim.master.errors import CosimError
+    from cosim.master.outputs import staging
+
+    out = tmp_path / "latest"
+    with staged_folder(out) as stage:
+        (stage / "results.csv").write_text("old run\n")
+    if not sys.platform.startswith("linux") or os.geteuid() != 0:
+        pytest.skip("bind mounts need root on Linux")
+    with pytest.raises(CosimError) as info:
+        with staging(out) as stage:
+            (stage.path / "results.csv").write_text("new run\n")
+            if subprocess.run(["mount", "--bind", str(out), str(out)], capture_output=True).returncode != 0:
+                pytest.skip("bind mounts are not allowed here")
+    try:
+        kept = Path(info.value.file)
+        assert len(str(info.value).splitlines()) == 1 and kept.parent == tmp_path and not kept.name.startswith(".")
+        assert tree(kept) == {"results.csv": b"new run\n"} and tree(out) == {"results.csv": b"old run\n"}
+        assert sorted(p.name for p in tmp_path.iterdir()) == sorted(["latest", kept.name])
+    finally:
+        subprocess.run(["umount", str(out)], check=True)

@@ -17,7 +17,9 @@ from cosim.cli.kind import add_kind_argument, resolve_fmu_dir
 
 
 def add_arguments(parser) -> None:
-    parser.add_argument("--out", default="runs/report", metavar="DIR", help="folder for report.md and its PNGs")
+    parser.add_argument("--out", default="runs/report", metavar="DIR",
+                        help="folder for report.md and its PNGs (default runs/report), replaced as a whole when the "
+                             "report is written; a symbolic link is followed (its target is replaced, the link kept)")
     parser.add_argument("--set", action="append", metavar="SPEC", dest="set",
                         help=f"controller set or slot mix, repeatable (default: every available one of {', '.join(DEFAULT_SETS)}); "
                              "e.g. pi or kpe2=pi,kvdc=published,damping=off")

@@ -44,7 +44,9 @@ def add_arguments(parser) -> None:
     parser.add_argument("--model", choices=("nonlinear", "linear"), help="plant model (default: the scenario's)")
     parser.add_argument("--engine", choices=("cosim", "monolithic"), default="cosim",
                         help="co-simulate the FMUs (default) or solve the closed loop as one model")
-    parser.add_argument("--out", default="runs/latest", help="output folder (default runs/latest)")
+    parser.add_argument("--out", default="runs/latest",
+                        help="output folder (default runs/latest), replaced as a whole when the run ends; a symbolic "
+                             "link is followed (its target is replaced, the link kept)")
     parser.add_argument("--fmu-dir", default=str(DEFAULT_FMU_DIR), help=f"where the FMUs are built (default {DEFAULT_FMU_DIR})")
     add_kind_argument(parser)
     parser.add_argument("--no-plot", action="store_true", help="skip the PNG")
