@@ -79,3 +79,31 @@ def test_a_time_beyond_the_int64_nanosecond_clock_is_a_cosim_error_naming_the_fi
         with pytest.raises(CosimError) as info:
             Clock(start, step, stop, "x.ssp")
         assert info.value.file == "x.ssp" and len(str(info.value).splitlines()) == 1
+
+
+def test_a_run_refused_before_its_first_step_leaves_the_earlier_run_as_it_was(built_fmus, tmp_path, capsys):
+    """The plant FMU's binary is damaged (the archive, its modelIdentifier and GUID as built): the set fails while
+    loading, before any sample. Nothing of the new run replaces the earlier complete one (F7), and no folder of
+    it is left anywhere."""
+    import shutil
+    import zipfile
+
+    from fmpy import platform, sharedLibraryExtension
+
+    out = tmp_path / "o2"
+    args = ["run", "--set", "pi", "--stop", "2", "--out", str(out)]
+    assert main([*args, "--fmu-dir", str(built_fmus)]) == 0
+    before = {p.name: p.read_bytes() for p in out.iterdir()}
+    damaged = tmp_path / "fmus"
+    shutil.copytree(built_fmus, damaged)
+    plant = damaged / "upfc_plant.fmu"
+    with zipfile.ZipFile(built_fmus / "upfc_plant.fmu") as src, zipfile.ZipFile(plant, "w") as dst:
+        for item in src.infolist():
+            binary = item.filename == f"binaries/{platform}/upfc_plant{sharedLibraryExtension}"
+            dst.writestr(item, b"not a shared library" if binary else src.read(item))
+    capsys.readouterr()
+    assert main([*args, "--fmu-dir", str(damaged)]) == 2
+    errors = [line for line in capsys.readouterr().err.splitlines() if line.startswith("upfc-cosim run: error:")]
+    assert len(errors) == 1 and "upfc_plant.fmu" in errors[0]
+    assert {p.name: p.read_bytes() for p in out.iterdir()} == before
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["fmus", "o2"]

@@ -29,10 +29,10 @@ WAIT = 90.0  # s: bound on reaching "mid-run" (FMU loading, a Dask cluster start
 class Command:
     """The installed command in a subprocess, stderr read line by line as it comes."""
 
-    def __init__(self, *args: str, env: dict | None = None):
+    def __init__(self, *args: str, env: dict | None = None, **popen):
         # its own process group, as a terminal's foreground job: stop(group=True) is what Ctrl-C there does
         self.proc = subprocess.Popen([COMMAND, *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                                     start_new_session=True, env=env)
+                                     start_new_session=True, env=env, **popen)
         self.lines: list[str] = []
         self.out: list[str] = []
         self._reader = threading.Thread(target=self._read, args=(self.proc.stderr, self.lines), daemon=True)
@@ -222,6 +222,74 @@ def test_an_interrupted_rerun_leaves_the_complete_run_intact(built_fmus, tmp_pat
     assert _snapshot(out) == before        # nothing of the unfinished run is written over the complete one
     gone = psutil.wait_procs(children, timeout=10)[1]
     assert not gone, "worker processes outlived the interrupted command"
+
+
+def _two_set_rerun(built_fmus, tmp_path, **popen):
+    """A complete two-set run in ``latest``, then a long rerun into it with both workers mid-run: (folder,
+    its complete results, the rerun, its two worker processes)."""
+    sets = ("pi", "published")
+    out = tmp_path / "latest"
+    first = subprocess.run([COMMAND, *_run_args(built_fmus, out, sets, "1.5")], capture_output=True, text=True,
+                           timeout=120)
+    assert first.returncode == 0, first.stderr[-2000:]
+    before = _snapshot(out)
+    cmd = Command(*_run_args(built_fmus, out, sets, "200"), **popen)
+
+    def ready():
+        children = psutil.Process(cmd.proc.pid).children()
+        return len(children) == 2 and all(_maps_plant(c.pid) for c in children)
+    seen = cmd.wait_for(ready)
+    return out, before, cmd, seen, psutil.Process(cmd.proc.pid).children()
+
+
+@pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM, signal.SIGKILL])
+def test_a_signal_to_one_sets_worker_loses_that_set_alone_and_keeps_the_earlier_run(built_fmus, tmp_path, signum):
+    """SIGINT/SIGTERM to one worker was a TypeError traceback (F13); SIGKILL lost both sets and the earlier run
+    (F14). Now: exit 2, one error line naming the lost set, the earlier complete run as it was, and the other
+    set's complete results in a dated sibling folder."""
+    out, before, cmd, seen, workers = _two_set_rerun(built_fmus, tmp_path)
+    os.kill(workers[0].pid, signum)
+    code = cmd.proc.wait(timeout=600)         # the other set runs to its end (200 s of simulated time)
+    cmd._reader.join(timeout=10)
+    errors = [line for line in cmd.lines[seen:] if line.startswith("upfc-cosim run: error:")]
+    assert code == 2 and len(errors) == 1, "".join(cmd.lines)[-3000:]
+    assert "Traceback" not in "".join(cmd.lines)
+    assert _snapshot(out) == before
+    kept = [p for p in tmp_path.iterdir() if p.name != "latest"]
+    assert len(kept) == 1 and kept[0].name.startswith("latest-")
+    summary = __import__("json").loads((kept[0] / "summary.json").read_text())
+    done = [label for label in ("pi", "published") if label in summary]
+    assert len(done) == 1 and f"set {({'pi', 'published'} - set(done)).pop()}:" in errors[0]
+    results = (kept[0] / f"results-{done[0]}.csv").read_text().splitlines()
+    assert float(results[-1].split(",")[0]) == 200.0                     # complete
+
+
+def test_a_rerun_whose_workers_all_die_leaves_the_earlier_run_and_nothing_else(built_fmus, tmp_path):
+    out, before, cmd, seen, workers = _two_set_rerun(built_fmus, tmp_path)
+    for worker in workers:
+        os.kill(worker.pid, signal.SIGKILL)
+    code = cmd.proc.wait(timeout=60)
+    cmd._reader.join(timeout=10)
+    errors = [line for line in cmd.lines[seen:] if line.startswith("upfc-cosim run: error:")]
+    assert code == 2 and len(errors) == 1 and "Traceback" not in "".join(cmd.lines)
+    assert _snapshot(out) == before and sorted(p.name for p in tmp_path.iterdir()) == ["latest"]
+
+
+def test_a_background_run_ignores_sigint_in_its_workers_as_it_does_itself(built_fmus, tmp_path):
+    """A shell's background job ignores SIGINT; a SIGINT to its whole process group used to stop the workers
+    (they installed their own handler) while the parent ran on, then a TypeError traceback (F13)."""
+    ignore = lambda: signal.signal(signal.SIGINT, signal.SIG_IGN)        # noqa: E731
+    sets = ("pi", "published")
+    out = tmp_path / "latest"
+    cmd = Command(*_run_args(built_fmus, out, sets, "8"), preexec_fn=ignore)
+
+    def ready():
+        children = psutil.Process(cmd.proc.pid).children()
+        return len(children) == 2 and all(_maps_plant(c.pid) for c in children)
+    cmd.wait_for(ready)
+    os.killpg(cmd.proc.pid, signal.SIGINT)
+    assert cmd.proc.wait(timeout=300) == 0, "".join(cmd.lines)[-3000:]
+    assert {"results-pi.csv", "results-published.csv", "summary.json"} <= set(_snapshot(out))
 
 
 # --------------------------------------------------------------------------------------------------------------

@@ -4,7 +4,9 @@ With no options this is the main job: build the FMUs if missing or stale, co-sim
 step at nominal loading with the mu set and the PI set, write ``runs/latest/`` and print the comparison table.
 Files: ``results-<set>.csv`` (``results.csv`` with one set), ``summary.json``, a PNG in the paper's layout, and
 the SSP file of every co-simulated set (it replays the run in any SSP tool). A run that fails mid-way still
-writes what it computed, then exits non-zero with a one-line error.
+writes what it computed, then exits non-zero with a one-line error; a run that recorded nothing writes nothing,
+and a run that lost a set does not replace an earlier run (it goes to a dated sibling folder; docs/master.md,
+"Errors").
 """
 from __future__ import annotations
 
@@ -206,38 +208,84 @@ def run(args) -> int:
         check_environment()
     if args.ssp is not None:
         return run_file(args)
-    from cosim.master.outputs import staged_folder
+    from cosim.master.outputs import staging
 
     plan = _plan(args)
-    with staged_folder(out) as stage:
-        failure, per_set, walls = _run_cases(args, stage, plan)
-    if failure is not None:
-        spec, exc, written = failure
-        where = f"results up to the failure are in {out}" if written else f"no results for it in {out}"
-        def moved(text):  # the set's SSP file was written in the staging folder, renamed to --out since
-            return None if text is None else str(text).replace(str(stage), str(out))
+    if args.engine == "cosim":      # build what is missing or stale, and check every FMU, before any run
+        from cosim.study.runner import ensure_fmus
 
-        facts = {k: getattr(exc, k, None) for k in ("component", "variable", "fmi_function", "status", "time")}
-        raise CosimError(f"set {spec.label}: {moved(exc)} ({where})", file=moved(getattr(exc, "file", None)),
-                         **facts)
-    _print_table(plan.case, per_set, walls, out)
+        for spec in plan.specs:
+            ensure_fmus(Path(args.fmu_dir), spec, _say, kind=args.kind)
+    had_run = out.is_dir() and any(out.iterdir())
+    with staging(out) as stage:
+        outcome = _run_cases(args, stage.path, plan)
+        if outcome.failures and not outcome.written:   # nothing of the new run to keep: the old one stays
+            raise _failure(outcome, stage.path, None, out, had_run)
+        if any(not f.samples for f in outcome.failures):
+            stage.set_aside()      # a set has no results at all: an earlier complete run is not replaced by this
+    if outcome.failures:
+        raise _failure(outcome, stage.path, stage.result, out, had_run)
+    _print_table(plan.case, outcome.per_set, outcome.walls, out)
     return 0
 
 
-def _run_cases(args, out: Path, plan: _Plan):
-    """Every set's run, written into the folder ``out``; returns (failure or None, summaries, wall times).
-    A failure is (spec, error, whether its partial results were written)."""
+@dataclass
+class _SetFailure:
+    """A set that did not complete: its error (a CosimError, or a worker's message) and how many samples of it
+    were recorded and written (0: refused before its first step, or its process was lost)."""
+
+    spec: object
+    error: object
+    samples: int
+
+
+@dataclass
+class _Outcome:
+    """Every set's run: summaries and wall times (s) of the sets that completed, the failures in set order, and
+    the labels of the sets whose results (complete or up to a failure) were written."""
+
+    per_set: dict
+    walls: dict
+    failures: list
+    written: list
+
+
+def _failure(outcome: _Outcome, stage: Path, result: Path | None, out: Path, had_run: bool) -> CosimError:
+    """The one-line error of a run with failed sets: each set's error and where its results are (``result``: the
+    folder they ended up in, None when nothing was written and ``out`` was left as it was)."""
+    def moved(text):  # the sets' SSP files were written in the staging folder, renamed since (or discarded)
+        return None if text is None else str(text).replace(str(stage), str(result if result is not None else out))
+
+    kept = f"{out} is as it was" if had_run else f"{out} is not written"
+    parts = []
+    for f in outcome.failures:
+        if result is None:
+            where = f"nothing written, {kept}"
+        elif f.samples:
+            where = f"results up to the failure are in {result}"
+        elif result != out:
+            where = f"no results for it; {out} keeps the earlier run, this run's other sets are in {result}"
+        else:
+            where = f"no results for it in {result}"
+        parts.append(f"set {f.spec.label}: {moved(f.error)} ({where})")
+    first = outcome.failures[0].error
+    facts = {k: getattr(first, k, None) for k in ("component", "variable", "fmi_function", "status", "time")}
+    return CosimError("; ".join(parts), file=moved(getattr(first, "file", None)), **facts)
+
+
+def _run_cases(args, out: Path, plan: _Plan) -> _Outcome:
+    """Every set's run, written into the folder ``out`` (the FMUs are built and checked already); a set that
+    fails does not stop the others."""
     from cosim.study.metrics import summarize, summary_document
 
     case, steps, specs, algorithm = plan.case, plan.steps, plan.specs, plan.algorithm
     say = _say
-    runs, per_set, walls = {}, {}, {}
+    runs, per_set, walls, failures = {}, {}, {}, []
     runner = None
-    failure = None
     if args.engine == "cosim":
         from cosim.study.runner import CosimRunner, RunFailed
 
-        runner = CosimRunner(args.fmu_dir, algorithm, args.step, steps, ssp_dir=out, say=say,
+        runner = CosimRunner(args.fmu_dir, algorithm, args.step, steps, ssp_dir=out, say=say, built=True,
                              interrupt=getattr(args, "interrupt", None), kind=args.kind)
     say(f"{case.title}: {case.model} plant, {args.engine} engine"
         + (f", {algorithm} at {args.step * 1e3:g} ms" if args.engine == "cosim" else ""))
@@ -255,31 +303,38 @@ def _run_cases(args, out: Path, plan: _Plan):
                 for line in done.notes:
                     say(f"  [{spec.label}] {line}")
                 if done.error is not None:
-                    failure = (spec, done.error)
-                    break
-                per_set[spec.label] = done.summary
+                    failures.append(_SetFailure(spec, done.error, len(done.time)))
+                else:
+                    per_set[spec.label] = done.summary
                 continue
             started = time.perf_counter()
+            failed = None
             if args.engine == "cosim":
                 try:
                     result = runner.run(case, spec, ssp_path=out / f"{spec.slug}.ssp")
                 except RunFailed as exc:
-                    failure = (spec, exc)
-                    result = exc.partial
-                if failure is None:
-                    for line in _local_input_notes(result):
-                        say(f"  [{spec.label}] {line}")
-                t, signals = result.time, result.signals
+                    failed, result = exc, exc.partial
+                except CosimError as exc:       # refused before its first step (loading, initialization)
+                    failed, result = exc, None
+                if result is None:
+                    t, signals = (), {}
+                else:
+                    t, signals = result.time, result.signals
+                    if failed is None:
+                        for line in _local_input_notes(result):
+                            say(f"  [{spec.label}] {line}")
             else:
                 from cosim.study.runner import monolithic_run_case
 
                 t, signals = monolithic_run_case(case, spec, args.step)
             walls[spec.label] = time.perf_counter() - started
-            runs[spec.label] = (t, signals)
-            _write_results(t, signals, out / name)
-            if failure is not None:
-                break
-            per_set[spec.label] = summarize(t, signals, case)
+            if len(t):
+                runs[spec.label] = (t, signals)
+                _write_results(t, signals, out / name)
+            if failed is not None:
+                failures.append(_SetFailure(spec, failed, len(t)))
+            else:
+                per_set[spec.label] = summarize(t, signals, case)
     finally:
         if runner is not None:
             runner.close()
@@ -292,17 +347,14 @@ def _run_cases(args, out: Path, plan: _Plan):
         from cosim.study.plots import plot_case
 
         plot_case(runs, out / f"{case.label.replace('@', '_')}.png", case)
-    if failure is not None:
-        spec, exc = failure
-        return (spec, exc, spec.label in runs), per_set, walls
-    return None, per_set, walls
+    return _Outcome(per_set, walls, failures, list(runs))
 
 
 @dataclass
 class _SetDone:
     """What a worker process hands back for one set: the signals (for the plot), its summary (None after a
     failure), the run's wall time (s), its notes on local inputs and the error message or None. The worker has
-    already written the set's results CSV, the partial one too."""
+    already written the set's results CSV, the partial one too (none when nothing was recorded)."""
 
     time: object
     signals: dict
@@ -312,6 +364,8 @@ class _SetDone:
     error: str | None
     interrupted_at: float | None = None
     """Simulation time (s) where a stop request ended the set (nothing of it is written), else None."""
+    signum: int | None = None
+    """The signal of that stop request."""
 
 
 def _write_results(t, signals, path: Path) -> Path:
@@ -347,12 +401,16 @@ def _cosim_one(fmu_dir, algorithm, step, steps, case_label, stop, model, spec_la
         result = runner.run(case, parse_set_spec(spec_label), ssp_path=Path(ssp_path))
     except RunFailed as exc:
         result, error = exc.partial, str(exc)
-    except Interrupted as exc:  # the parent asked this worker to stop: an unfinished set writes nothing
-        return _SetDone((), {}, None, time.perf_counter() - started, [], None, interrupted_at=exc.time)
+    except CosimError as exc:               # refused before its first step: nothing recorded
+        return _SetDone((), {}, None, time.perf_counter() - started, [], str(exc))
+    except Interrupted as exc:  # a stop request: an unfinished set writes nothing
+        return _SetDone((), {}, None, time.perf_counter() - started, [], None, interrupted_at=exc.time,
+                        signum=exc.signum)
     finally:
         runner.close()
     wall = time.perf_counter() - started
-    _write_results(result.time, result.signals, Path(csv_path))
+    if len(result.time):
+        _write_results(result.time, result.signals, Path(csv_path))
     if error is not None:
         return _SetDone(result.time, result.signals, None, wall, [], error)
     return _SetDone(result.time, result.signals, summarize(result.time, result.signals, case), wall,
@@ -360,47 +418,68 @@ def _cosim_one(fmu_dir, algorithm, step, steps, case_label, stop, model, spec_la
 
 
 def _cosim_in_parallel(args, algorithm, steps, case, specs, out, say) -> dict:
-    """Co-simulate the sets side by side, one process each (at most one per core): the sets are independent,
-    and each run is single-threaded Python inside pythonfmu. The FMUs are built first, in this process."""
-    from concurrent.futures import ProcessPoolExecutor, wait
+    """Co-simulate the sets side by side, one process each (at most one per core at a time): the sets are
+    independent, and each run is single-threaded Python inside pythonfmu. The FMUs are built already.
+
+    Each set has a process pool of its own, so a process that dies (killed, or an FMU crashing the interpreter)
+    loses its set alone. A worker stopped by a signal this process did not get (someone signalled that one
+    process) is a lost set too; a worker ignores SIGINT where this process does (a shell's background job)."""
+    import signal
+    from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
     from multiprocessing import active_children, get_context
 
     from cosim.master.errors import Interrupted
     from cosim.master.interrupts import Interrupt, forward, install_in_worker
-    from cosim.study.runner import ensure_fmus
 
-    for spec in specs:
-        ensure_fmus(Path(args.fmu_dir), spec, say, kind=args.kind)
     workers = min(len(specs), os.cpu_count() or 1)
     interrupt = getattr(args, "interrupt", None) or Interrupt(raises=False)
+    sigint_ignored = signal.getsignal(signal.SIGINT) == signal.SIG_IGN
+    queue, running, done, told = list(specs), {}, {}, False
     # the platform's default start method (fork on Linux up to Python 3.13, spawn on Windows and macOS): the
     # worker's function and arguments are plain picklable values, so every method works; none is forced
-    with interrupt.deferred(), ProcessPoolExecutor(max_workers=workers, mp_context=get_context(),
-                                                   initializer=install_in_worker) as pool:
-        futures = {spec.label: pool.submit(_cosim_one, args.fmu_dir, algorithm, args.step, steps, case.label,
-                                           case.stop_time, case.model, spec.label, out / f"{spec.slug}.ssp",
-                                           out / f"results-{spec.slug}.csv")
-                   for spec in specs}
-        if not args.no_plot:  # this process idles meanwhile: load the plotting stack now, not after the runs
-            threading.Thread(target=_load_plotting, daemon=True).start()
-        pending, told = set(futures.values()), False
-        while pending:  # wait, checking for Ctrl-C / SIGTERM: the workers are told to stop at their next step
-            pending = wait(pending, timeout=0.1)[1]
-            if interrupt.requested and not told:
-                forward(interrupt.signum, [p.pid for p in active_children()])
-                told = True
-        done = {}
-        for label, future in futures.items():
-            try:
-                done[label] = future.result()
-            except Exception as exc:  # the process died under the set (e.g. killed): one line, not a traceback
-                done[label] = _SetDone((), {}, None, 0.0, [], f"its co-simulation process ended abnormally "
-                                                               f"({type(exc).__name__}: {exc})")
+    with interrupt.deferred():
+        try:
+            while queue or running:
+                while queue and len(running) < workers and not interrupt.requested:
+                    spec = queue.pop(0)
+                    pool = ProcessPoolExecutor(max_workers=1, mp_context=get_context(),
+                                               initializer=install_in_worker, initargs=(sigint_ignored,))
+                    future = pool.submit(_cosim_one, args.fmu_dir, algorithm, args.step, steps, case.label,
+                                         case.stop_time, case.model, spec.label, out / f"{spec.slug}.ssp",
+                                         out / f"results-{spec.slug}.csv")
+                    running[future] = (spec.label, pool)
+                    if not args.no_plot and len(running) == 1 and not done:
+                        # this process idles meanwhile: load the plotting stack now, not after the runs
+                        threading.Thread(target=_load_plotting, daemon=True).start()
+                if interrupt.requested and not queue and not running:
+                    break
+                finished = wait(list(running), timeout=0.1, return_when=FIRST_COMPLETED)[0]
+                if interrupt.requested and not told:  # the workers stop at their next step
+                    forward(interrupt.signum, [p.pid for p in active_children()])
+                    told, queue = True, []
+                for future in finished:
+                    label, pool = running.pop(future)
+                    try:
+                        done[label] = future.result()
+                    except Exception as exc:  # the process died under the set: one line, not a traceback
+                        done[label] = _SetDone((), {}, None, 0.0, [], f"its co-simulation process ended "
+                                                                       f"abnormally ({type(exc).__name__}: {exc})")
+                    pool.shutdown(wait=True)
+        finally:
+            for _, pool in running.values():
+                pool.shutdown(wait=True, cancel_futures=True)
+    def at(d):
+        return "" if d.interrupted_at is None else f" at t = {d.interrupted_at:.6g} s"
+
     if interrupt.requested:
-        stopped = {label: d.interrupted_at for label, d in done.items() if d.interrupted_at is not None}
-        where = ", ".join(f"set {label} at t = {t:.6g} s" for label, t in stopped.items())
-        raise Interrupted(min(stopped.values(), default=None), interrupt.signum,
-                          f"{where or 'no set'} unfinished, not written")
+        stopped = {label: d for label, d in done.items() if d.signum is not None}
+        where = ", ".join(f"set {label}{at(d)}" for label, d in stopped.items())
+        times = [d.interrupted_at for d in stopped.values() if d.interrupted_at is not None]
+        raise Interrupted(min(times, default=None), interrupt.signum, f"{where or 'no set'} unfinished, not written")
+    for d in done.values():     # stopped by a signal sent to its process alone: the set is lost
+        if d.signum is not None:
+            d.error = (f"its co-simulation process was stopped by {signal.Signals(d.signum).name}{at(d)} "
+                       "(a signal to that process alone, not to this command)")
     return done
 
 

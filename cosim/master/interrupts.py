@@ -98,22 +98,28 @@ def ignore_signals() -> None:
 
 
 def installed() -> Interrupt | None:
-    """The Interrupt this process's SIGINT handler records into (a worker's, installed at its start), or None."""
-    handler = signal.getsignal(signal.SIGINT)
-    return handler if isinstance(handler, Interrupt) else None
+    """The Interrupt this process's SIGINT (or, where SIGINT is ignored, SIGTERM) handler records into (a
+    worker's, installed at its start), or None."""
+    for sig in SIGNALS:
+        handler = signal.getsignal(sig)
+        if isinstance(handler, Interrupt):
+            return handler
+    return None
 
 
-def install_in_worker() -> None:
+def install_in_worker(sigint_ignored: bool = False) -> None:
     """Process-pool initializer and Dask worker set-up: record stop signals, never raise them (the parent stops
     its workers and keeps what they finished). A request a forked worker received before this keeps; a SIGINT
-    ignored since the worker started (:func:`ignoring_sigint`) is recorded from now on."""
+    ignored since the worker started (:func:`ignoring_sigint`) is recorded from now on, unless
+    ``sigint_ignored``: the parent itself ignores SIGINT (a shell's background job, which a terminal's Ctrl-C is
+    not meant for), and so does the worker."""
     interrupt = Interrupt(raises=False)
     inherited = installed()
     if inherited is not None and inherited.signum is not None:
         interrupt.request(inherited.signum)
     if threading.current_thread() is threading.main_thread():
         for sig in SIGNALS:
-            signal.signal(sig, interrupt)
+            signal.signal(sig, signal.SIG_IGN if sig == signal.SIGINT and sigint_ignored else interrupt)
 
 
 @contextmanager
