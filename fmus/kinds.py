@@ -19,6 +19,11 @@ from plant.errors import UserInputError
 
 KINDS = ("native", "python")
 MANIFEST = "build-manifest.json"
+BUILD_FILES = ("*.fmu", "*_in.csv", "*_ref.csv", "*_ref.opt", "*.ssp", MANIFEST, "native-manifest.json*", "cases",
+               ".*")
+"""What a folder of one kind holds (glob patterns): FMUs, cross-check data, SSP files, manifests, the study's
+``cases/`` SSP files and hidden temporaries. ``build --out`` writes only into a folder holding nothing else (the
+layout's root: a folder per kind, or an older build of one kind)."""
 
 
 def kind_of(folder: Path | str) -> str | None:

@@ -373,3 +373,37 @@ def test_a_folder_that_cannot_be_replaced_at_the_end_keeps_the_new_output_beside
         assert sorted(p.name for p in tmp_path.iterdir()) == sorted(["latest", kept.name])
     finally:
         subprocess.run(["umount", str(out)], check=True)
+
+
+# ---- outputs that are not the command's own are never overwritten ---------------------------------------------------
+
+@pytest.mark.parametrize("name, content", [("build-manifest.json", '{"kind": "python", "guids": {}}'),
+                                           ("README.md", "# my notes\n"), ("empty.json", "")])
+def test_design_refuses_to_overwrite_a_file_that_is_not_a_design_before_any_work(tmp_path, name, content):
+    """F28: ``design --out build/fmus/build-manifest.json`` replaced the manifest after minutes of D-K."""
+    target = tmp_path / name
+    target.write_text(content)
+    one_line_error(cli("design", "--max-iter", "1", "--out", target, cwd=tmp_path))
+    assert tree(tmp_path) == {name: content.encode()}
+
+
+def test_a_design_file_is_recognised_as_one():
+    from cosim.cli.design import is_design_file
+
+    assert is_design_file(ROOT / "controllers" / "designs" / "mu.json")
+    assert not is_design_file(ROOT / "pyproject.toml")
+
+
+def test_build_refuses_a_folder_holding_other_things(tmp_path):
+    """F29: ``build --out runs/latest`` mixed 30 FMU files into a run folder and replaced its case SSP files."""
+    run = tmp_path / "latest"
+    proc = cli(*QUICK_RUN, "--set", "pi", "--out", run, cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    (run / "pi.ssp").write_bytes(b"the run's own case file")
+    before = tree(tmp_path)
+    one_line_error(cli("build", "--kind", "python", "--out", run, cwd=tmp_path))
+    assert tree(tmp_path) == before
+    (tmp_path / "layout" / "python").mkdir(parents=True)
+    (tmp_path / "layout" / "python" / "notes.txt").write_text("mine")
+    one_line_error(cli("build", "--kind", "python", "--out", tmp_path / "layout", cwd=tmp_path))
+    assert (tmp_path / "layout" / "python").exists() and entries(tmp_path / "layout") == {"python", "python/notes.txt"}

@@ -20,7 +20,8 @@ def add_arguments(parser) -> None:
                         help="native binaries for every platform (linux64, aarch64-linux, win64, darwin64, "
                              "aarch64-darwin) with the ziglang package's compiler: pip install \"upfc-cosim[cross]\"")
     parser.add_argument("--out", type=Path, default=DEFAULT_OUT,
-                        help=f"output folder; each kind goes into OUT/<kind>/ (default {DEFAULT_OUT})")
+                        help=f"output folder; each kind goes into OUT/<kind>/ (default {DEFAULT_OUT}); a folder "
+                             "holding anything but builds is refused")
     parser.add_argument("--force", action="store_true", help="rebuild even what is up to date")
     parser.add_argument("--quiet", action="store_true", help="print only the summary line")
 
@@ -28,9 +29,13 @@ def add_arguments(parser) -> None:
 def run(args) -> int:
     from cosim.master.errors import CosimError
     from cosim.master.outputs import check_output, created_folders
-    from fmus.kinds import KINDS, compiler_available
+    from fmus.kinds import BUILD_FILES, KINDS, compiler_available
 
-    check_output(args.out, "folder", "--out")
+    # a folder of other things (a run's, whose case SSP files would be overwritten) is refused, as run/report do
+    check_output(args.out, "folder", "--out", owned=(*KINDS, *BUILD_FILES), replaced=False)
+    for kind in KINDS:
+        if (args.out / kind).is_dir():
+            check_output(args.out / kind, "folder", "--out", owned=BUILD_FILES, replaced=False)
     kinds = list(dict.fromkeys(args.kind or KINDS))
     if args.cross and "native" not in kinds:
         raise CosimError("--cross builds native binaries: it needs --kind native (or no --kind)")

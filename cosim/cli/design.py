@@ -18,7 +18,7 @@ def add_arguments(parser) -> None:
                         help="which loop to design (default: all; the build needs both)")
     parser.add_argument("--out", type=Path, default=DEFAULT_OUT,
                         help=f"JSON file to write (default: {DEFAULT_OUT}; the shipped design is "
-                             "controllers/designs/mu.json)")
+                             "controllers/designs/mu.json); an existing file is replaced only if it is a design")
     parser.add_argument("--P", type=float, default=None, help="design-point active power (pu, default 1.0)")
     parser.add_argument("--Q", type=float, default=None, help="design-point reactive power (pu, default 0.2)")
     parser.add_argument("--Vt", type=float, default=None, help="design-point terminal voltage (pu, default 1.032)")
@@ -30,11 +30,26 @@ def add_arguments(parser) -> None:
     parser.add_argument("--quiet", action="store_true", help="print only the summary")
 
 
+def is_design_file(path: Path) -> bool:
+    """Whether ``path`` holds a design JSON as this command writes it (``controllers.mu.design.write``: an object
+    with the design point and at least one designed loop), read without the design's imports."""
+    import json
+
+    try:
+        data = json.loads(Path(path).read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return False
+    return isinstance(data, dict) and "design_point" in data and ("kpe2" in data or "kvdc" in data)
+
+
 def run(args) -> int:
     from cosim.cli.options import check_numbers
     from cosim.master.outputs import atomic_file, check_output
 
     check_output(args.out, "file", "--out")      # before the imports and the minutes of D-K iteration
+    if args.out.is_file() and not is_design_file(args.out):
+        raise CosimError(f"--out {args.out}: holds something other than a design this command wrote; expected a "
+                         "new file or an earlier design JSON (it is replaced)", file=args.out)
     check_numbers(args, finite=("P", "Q"), positive=("Vt",), count=("max_iter",), non_negative=("tune_seconds",))
     from controllers.mu import design as mu_design
     from controllers.mu.errors import SynthesisError
