@@ -18,7 +18,7 @@ from functools import lru_cache
 import numpy as np
 
 from . import newton
-from .errors import UserInputError
+from .errors import NoSteadyState, UserInputError
 from .model import PlantModel, converter_power, source_phasors
 from .network import NetworkCoefficients, solve_network
 from .params import LOADINGS, Loading, PlantParams, resolve_loading
@@ -169,16 +169,22 @@ def operating_point(params: PlantParams | None = None, load: str | None = None, 
 
 def _continuation(p, loading, nominal, unknowns, fixed) -> OperatingPoint:
     guess = [getattr(nominal, name) for name in unknowns]
-    start = nominal.loading
+    start = last = nominal.loading
     for frac in np.linspace(0.1, 1.0, 10):
         step = Loading(start.P + frac * (loading.P - start.P), start.Q + frac * (loading.Q - start.Q),
                        start.Vt + frac * (loading.Vt - start.Vt))
         try:
             op = _solve(p, step, unknowns, fixed, guess)
         except UserInputError as exc:
-            raise UserInputError(f"loading P={loading.P}, Q={loading.Q}, Vt={loading.Vt}: no steady state "
-                                 f"(the solution branch from the nominal point ends near P={step.P:.3g}, "
-                                 f"Q={step.Q:.3g}); expected a loading the network can carry, "
-                                 "e.g. inside 0.7<=P<=1.15, 0.1<=Q<=0.3") from exc
+            def at(x):
+                return f"P={x.P:.4g}, Q={x.Q:.4g}, Vt={x.Vt:.4g}"
+            where = (f"the solution branch from the nominal point {at(start)} breaks off within the first tenth of "
+                     f"the way: none at {at(step)}" if last == start else
+                     f"the solution branch from the nominal point ends between {at(last)}, the last loading solved, "
+                     f"and {at(step)}")
+            raise NoSteadyState(f"loading P={loading.P}, Q={loading.Q}, Vt={loading.Vt}: no steady state ({where}); "
+                                "expected a loading the network can carry, e.g. inside 0.7<=P<=1.15, 0.1<=Q<=0.3",
+                                loading, last, step) from exc
         guess = [getattr(op, name) for name in unknowns]
+        last = step
     return op

@@ -407,3 +407,22 @@ def test_build_refuses_a_folder_holding_other_things(tmp_path):
     (tmp_path / "layout" / "python" / "notes.txt").write_text("mine")
     one_line_error(cli("build", "--kind", "python", "--out", tmp_path / "layout", cwd=tmp_path))
     assert (tmp_path / "layout" / "python").exists() and entries(tmp_path / "layout") == {"python", "python/notes.txt"}
+
+
+def test_design_warns_at_a_motoring_point_as_plant_does_before_the_d_k_iteration(tmp_path):
+    """F15: ``design --P -1`` ran minutes of D-K without a word; ``plant --P -1`` warns. The same warning line is
+    on design's stderr before its first D-K iteration (the command is stopped once it is there)."""
+    plant = cli("plant", "--P", "-1", "--Q", "0.2", "--Vt", "1.032", "--json", cwd=tmp_path)   # the design point's
+    warning = plant.stderr.strip().split("upfc-cosim plant: ", 1)[1]
+    proc = subprocess.Popen([UPFC, "design", "--loop", "vdc", "--max-iter", "1", "--P", "-1", "--out",
+                             str(tmp_path / "d.json")], cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True)
+    first_iteration = ""
+    while "iter" not in first_iteration:            # stdout: the design point, the loop, then its first iteration
+        first_iteration = proc.stdout.readline()
+        assert first_iteration or proc.poll() is None, proc.stderr.read()
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130
+    assert err.splitlines()[0] == f"upfc-cosim design: {warning}"
+    assert not (tmp_path / "d.json").exists()

@@ -266,3 +266,20 @@ def test_cli_json_has_exactly_the_interface_keys():
     assert set(d["C"]) == set(d["D"]) == {"Pe2", "Vdc"}
     assert set(d["electromechanical_mode"]) == {"frequency_hz", "damping_ratio"}
     assert len(d["eigenvalues"]) == 5
+
+
+@pytest.mark.parametrize("far", [{"P": 1e308}, {"Vt": 1e-9}, {"P": 3.0, "Q": 0.2}])
+def test_no_steady_state_names_where_the_branch_really_ends(far):
+    """F16: the message named the first loading that failed as the branch's end (P=1e307 for P=1e308; for
+    Vt=1e-9 a P, Q equal to the requested ones). The error carries the last loading solved, which has a steady
+    state, and the next one on the way, which has none."""
+    from plant.errors import NoSteadyState
+
+    with pytest.raises(NoSteadyState) as info:
+        operating_point(PlantParams(), load="nominal", **far)
+    err = info.value
+    assert len(str(err).splitlines()) == 1
+    solved = operating_point(PlantParams(), P=err.last_solved.P, Q=err.last_solved.Q, Vt=err.last_solved.Vt)
+    assert solved.loading == err.last_solved != err.loading
+    with pytest.raises(UserInputError):
+        operating_point(PlantParams(), P=err.first_failed.P, Q=err.first_failed.Q, Vt=err.first_failed.Vt)

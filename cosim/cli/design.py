@@ -57,6 +57,13 @@ def run(args) -> int:
     for key in ("P", "Q", "Vt"):
         if getattr(args, key) is not None:
             point[key] = float(getattr(args, key))
+    from cosim.cli.plant import plant_report, warnings
+    from plant import PlantParams
+
+    # the same warning as 'plant' at this point (P < 0 motoring: an unstable plant), before minutes of D-K
+    report = plant_report(PlantParams(), "nominal", point["P"], point["Q"], point["Vt"])
+    for line in warnings(report, point["P"]):
+        print(f"upfc-cosim design: {line}", file=sys.stderr, flush=True)
     loops = ("pe2", "vdc") if args.loop == "all" else (args.loop,)
     log = (lambda *a: None) if args.quiet else (lambda msg: print(msg, flush=True))
     log(f"design point P = {point['P']:g} pu, Q = {point['Q']:g} pu, Vt = {point['Vt']:g} pu; "
