@@ -20,7 +20,8 @@ from cosim.master.errors import CosimError
 UPFC_COSIM = str(Path(sys.executable).parent / "upfc-cosim")
 BAD_BOUNDS = [("UPFC_COSIM_CACHE_MAX_ENTRIES", "0"), ("UPFC_COSIM_CACHE_MAX_ENTRIES", "-3"),
               ("UPFC_COSIM_CACHE_MAX_ENTRIES", "many"), ("UPFC_COSIM_CACHE_MAX_MB", "1.5"),
-              ("UPFC_COSIM_CACHE_MAX_MB", "0")]
+              ("UPFC_COSIM_CACHE_MAX_MB", "0"), ("UPFC_COSIM_CACHE_MAX_MB", "inf"),
+              ("UPFC_COSIM_CACHE_MAX_MB", "1e300")]
 
 
 def _env(tmp_path: Path, **extra) -> dict:
@@ -120,3 +121,16 @@ def test_cache_clear_with_a_bad_bound_removes_nothing(tmp_path):
                           capture_output=True, text=True, timeout=60)
     _refused(proc, "cache", "$UPFC_COSIM_CACHE_MAX_ENTRIES", "'0'")
     assert entry.is_dir()
+
+
+def test_a_relative_cache_folder_is_taken_from_the_current_folder(built_fmus, tmp_path):
+    """F22: ``UPFC_COSIM_CACHE=rel/cache`` extracted FMUs and then failed in fmi2Instantiate ("relative path can't
+    be expressed as a file URI"). It is resolved against the current folder, as any relative path is."""
+    env = _env(tmp_path, UPFC_COSIM_CACHE="rel/cache")
+    code = "from cosim.master import cache; print(cache.root())"
+    where = subprocess.run([sys.executable, "-c", code], env=env, cwd=tmp_path, capture_output=True, text=True)
+    assert Path(where.stdout.strip()) == tmp_path / "rel" / "cache"
+    proc = subprocess.run([UPFC_COSIM, "run", "--ssp", str(built_fmus / "pi.ssp"), "--stop", "0.1", "--out", "o"],
+                          env=env, cwd=tmp_path, capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    assert (tmp_path / "o" / "results.csv").is_file() and any((tmp_path / "rel" / "cache" / "fmus").iterdir())

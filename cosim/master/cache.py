@@ -1,8 +1,9 @@
 """The unzip cache: FMU and SSP archives extracted once per content, shared by processes, bounded, clearable.
 
-Where: ``$UPFC_COSIM_CACHE``, else ``$XDG_CACHE_HOME/upfc-cosim``, else ``~/.cache/upfc-cosim`` (never ``$TMPDIR``:
-a finished command leaves nothing there). Layout: ``<root>/<kind>/<stem>-<sha256 prefix>/`` with ``kind`` ``fmus``
-(an unzipped FMU, loaded by the master) or ``ssp`` (an unpacked SSP archive: its SSD and FMUs).
+Where: ``$UPFC_COSIM_CACHE`` (a relative path is taken from the current folder), else ``$XDG_CACHE_HOME/upfc-cosim``
+(if absolute), else ``~/.cache/upfc-cosim`` (never ``$TMPDIR``: a finished command leaves nothing there).
+Layout: ``<root>/<kind>/<stem>-<sha256 prefix>/`` with ``kind`` ``fmus`` (an unzipped FMU, loaded by the master)
+or ``ssp`` (an unpacked SSP archive: its SSD and FMUs).
 
 Bound: at most ``$UPFC_COSIM_CACHE_MAX_ENTRIES`` entries (default 48) and ``$UPFC_COSIM_CACHE_MAX_MB`` MB (default
 256), each a positive whole number, over both kinds; after each new entry the least recently used ones are evicted.
@@ -45,10 +46,10 @@ def root() -> Path:
 def _root() -> tuple[Path, str]:
     """The cache folder and what chose it (named in errors)."""
     base = os.environ.get("UPFC_COSIM_CACHE")
-    if base:
-        return Path(base), "$UPFC_COSIM_CACHE"
+    if base:    # relative: from the current folder (an FMU's location must be an absolute file URI)
+        return Path(os.path.abspath(base)), "$UPFC_COSIM_CACHE"
     xdg = os.environ.get("XDG_CACHE_HOME")
-    if xdg:
+    if xdg and os.path.isabs(xdg):   # a relative one is invalid, and ignored (XDG Base Directory specification)
         return Path(xdg) / "upfc-cosim", "the cache folder ($XDG_CACHE_HOME/upfc-cosim)"
     return Path.home() / ".cache" / "upfc-cosim", "the cache folder (~/.cache/upfc-cosim)"
 
