@@ -330,6 +330,39 @@ def test_a_signal_during_a_run_ends_it_at_a_step_boundary_with_its_time(built_fm
     assert caught.value.signum == signal.SIGINT
 
 
+@pytest.mark.parametrize("model", ["nonlinear", "linear"])
+def test_a_signal_stops_the_monolithic_engine_within_a_second_with_its_time(model):
+    """F10: the monolithic engine said no time and (with huge arrays) reacted only after tens of seconds. A
+    SIGTERM 1 s into a long solve (its handler the Interrupt, as the CLI installs it) ends it within a second of
+    wall time with Interrupted carrying the model time reached."""
+    from cosim.master.errors import Interrupted
+    from cosim.master.interrupts import Interrupt, install
+    from cosim.study.runner import monolithic_run_case
+    from cosim.study.scenarios import get_case
+    from cosim.study.setspec import parse_set_spec
+
+    case = get_case("pe2-step@nominal").with_stop_time(2000.0).with_model(model)
+    monolithic_run_case(case.with_stop_time(1.5), parse_set_spec("pi"), 1e-3)   # the imports, before the clock
+    interrupt = Interrupt()
+    restore = install(interrupt)
+    sent = []
+
+    def send():
+        sent.append(time.monotonic())
+        os.kill(os.getpid(), signal.SIGTERM)
+    timer = threading.Timer(1.0, send)
+    try:
+        timer.start()
+        with pytest.raises(Interrupted) as caught:
+            monolithic_run_case(case, parse_set_spec("pi"), 1e-3, interrupt=interrupt)
+        ended = time.monotonic()
+    finally:
+        timer.cancel()
+        restore()
+    assert sent and ended - sent[0] < 1.0
+    assert caught.value.signum == signal.SIGTERM and 0.0 <= caught.value.time <= 2000.0
+
+
 # --------------------------------------------------------------------------------------------------------------
 # commands without a simulation time: build, validate, design
 # --------------------------------------------------------------------------------------------------------------

@@ -61,7 +61,7 @@ def run(args) -> int:
         check_run_length(args.step, stop)
 
     def monolithic(case, spec):
-        return monolithic_run_case(case, spec, args.step)
+        return monolithic_run_case(case, spec, args.step, interrupt=getattr(args, "interrupt", None))
 
     if args.engine == "monolithic":
         run_case, run_reference, paper_rows, close = monolithic, None, plant_paper_rows, None

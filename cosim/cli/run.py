@@ -326,7 +326,7 @@ def _run_cases(args, out: Path, plan: _Plan) -> _Outcome:
             else:
                 from cosim.study.runner import monolithic_run_case
 
-                t, signals = monolithic_run_case(case, spec, args.step)
+                t, signals = monolithic_run_case(case, spec, args.step, interrupt=getattr(args, "interrupt", None))
             walls[spec.label] = time.perf_counter() - started
             if len(t):
                 runs[spec.label] = (t, signals)

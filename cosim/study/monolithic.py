@@ -95,9 +95,26 @@ def plant_setup(parameters: Mapping, plant_params: PlantParams | None = None):
 
 
 def simulate(slots: Mapping, parameters: Mapping, stop: float, step: float, model: str = "nonlinear",
-             plant_params: PlantParams | None = None) -> Trajectories:
+             plant_params: PlantParams | None = None, interrupt=None) -> Trajectories:
     """Simulate the closed loop with controllers ``slots`` ({slot: Controller or None}) to ``stop`` (s),
-    sampled every ``step`` (s)."""
+    sampled every ``step`` (s).
+
+    ``interrupt`` (:class:`cosim.master.interrupts.Interrupt`, Ctrl-C / SIGTERM): a signal is recorded, and the
+    run raises :class:`~cosim.master.errors.Interrupted` with the model time (s) it had reached at its next check:
+    every right-hand-side evaluation of the integrator, every step of the linear recursion and every output
+    sample (all far below a second of wall time apart)."""
+    if interrupt is not None:
+        with interrupt.deferred():
+            return _simulate(slots, parameters, stop, step, model, plant_params, interrupt)
+    return _simulate(slots, parameters, stop, step, model, plant_params, None)
+
+
+def _check(interrupt, t: float) -> None:
+    if interrupt is not None and interrupt.requested:
+        interrupt.check(float(t))
+
+
+def _simulate(slots, parameters, stop, step, model, plant_params, interrupt) -> Trajectories:
     n_steps = round(stop / step)
     if not (step > 0 and stop > 0) or abs(n_steps * step - stop) > 1e-9 * stop:
         raise CosimError(f"stop time {stop:g} s is not a whole number of steps of {step:g} s")
@@ -109,9 +126,9 @@ def simulate(slots: Mapping, parameters: Mapping, stop: float, step: float, mode
     if model == "linear":
         if sc.fault_duration > 0:
             raise CosimError("a fault needs the nonlinear plant: expected --model nonlinear")
-        sig = _simulate_linear(p, op, sc, ctrls, time, step)
+        sig = _simulate_linear(p, op, sc, ctrls, time, step, interrupt)
     else:
-        sig = _simulate_nonlinear(p, op, sc, ctrls, time)
+        sig = _simulate_nonlinear(p, op, sc, ctrls, time, interrupt)
     return Trajectories(time, sig, {"engine": "monolithic", "model": model, "Pe2_0": op.Pe2, "Vdc_0": op.Vdc})
 
 
@@ -177,7 +194,7 @@ def closed_loop_matrices(p: PlantParams, op, ctrls: Mapping[str, _Ctrl]):
     return Acl, Bcl, outputs, active
 
 
-def _simulate_linear(p, op, sc, ctrls, time, step):
+def _simulate_linear(p, op, sc, ctrls, time, step, interrupt=None):
     Acl, Bcl, outputs, active = closed_loop_matrices(p, op, ctrls)
     N = Acl.shape[0]
     aug = np.zeros((N + 4, N + 4))
@@ -189,9 +206,11 @@ def _simulate_linear(p, op, sc, ctrls, time, step):
     for j, s in enumerate(SLOTS):
         if s in ctrls:
             W[:, j] = [ctrls[s].r(t) for t in time]
+            _check(interrupt, 0.0)
     W[:, 3] = [sc.Pm(t, 0.0) for t in time]
     X = np.zeros((len(time), N))
     for i in range(len(time) - 1):
+        _check(interrupt, time[i])
         X[i + 1] = Ad @ X[i] + Bd @ W[i]
     base = {"Pe2": op.Pe2, "Vdc": op.Vdc, "dw": 0.0, "delta": op.delta, "Vt": op.Vt, "Pe": op.Pm}
     sig = {}
@@ -280,7 +299,7 @@ class _NonlinearLoop:
         return dX
 
 
-def _simulate_nonlinear(p, op, sc, ctrls, time):
+def _simulate_nonlinear(p, op, sc, ctrls, time, interrupt=None):
     loop = _NonlinearLoop(p, op, sc, ctrls)
     events = set(sc.events())
     for c in ctrls.values():
@@ -301,6 +320,7 @@ def _simulate_nonlinear(p, op, sc, ctrls, time):
         ref_t = mid  # references are constant on (a, b)
 
         def f(t, Xv, Pm=Pm, faulted=faulted, ref_t=ref_t):
+            _check(interrupt, t)
             return loop.rhs(ref_t, Xv, Pm, faulted)
 
         sol = solve_ivp(f, (a, b), state, method="Radau", t_eval=np.clip(t_eval, a, b), rtol=1e-10, atol=1e-12)
@@ -309,7 +329,7 @@ def _simulate_nonlinear(p, op, sc, ctrls, time):
                              f"{sol.message}")
         X[mask] = sol.y.T
         state = sol.y[:, -1] if sol.t.size and sol.t[-1] == b else _final(f, a, b, state)
-    return _nonlinear_signals(loop, sc, time, X)
+    return _nonlinear_signals(loop, sc, time, X, interrupt)
 
 
 def _final(f, a, b, state):
@@ -317,12 +337,13 @@ def _final(f, a, b, state):
     return sol.y[:, -1]
 
 
-def _nonlinear_signals(loop, sc, time, X):
+def _nonlinear_signals(loop, sc, time, X, interrupt=None):
     op = loop.op
     names = ("Pe2", "Vdc", "dw", "delta", "Vt", "Pe")
     sig = {f"plant.{n}": np.empty(len(time)) for n in names}
     ys = {f"{s}.y": np.empty(len(time)) for s in loop.active}
     for i, t in enumerate(time):
+        _check(interrupt, time[-1])        # the whole run is solved: its end is the time reached
         faulted = sc.faulted(t)
         y, u = loop.inputs(t, X[i], faulted)
         out = loop.model.outputs(tuple(X[i, :5]), u, faulted)

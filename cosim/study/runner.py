@@ -310,7 +310,7 @@ def case_engine(fmu_dir: Path | str | None = None, step: float = DEFAULT_STEP, *
         return run.time, run.signals
 
     def run_reference(case: Case, spec: SetSpec) -> tuple:
-        return monolithic_run_case(case, spec, runner.step)
+        return monolithic_run_case(case, spec, runner.step, interrupt=runner.interrupt)
 
     return run_case, run_reference, runner.close
 
@@ -320,10 +320,12 @@ def run_reference(case: Case, spec: SetSpec, step: float = DEFAULT_STEP) -> tupl
     return monolithic_run_case(case, spec, step)
 
 
-def monolithic_run_case(case: Case, spec: SetSpec, step: float = DEFAULT_STEP) -> tuple:
+def monolithic_run_case(case: Case, spec: SetSpec, step: float = DEFAULT_STEP, interrupt=None) -> tuple:
     """The case solved as one model (``cosim.study.monolithic``) with the controllers ``spec`` names; ``(time, signals)``.
 
     Parameters of a slot that is switched off are dropped, as a master drops them for an absent FMU instance.
+    ``interrupt``: Ctrl-C / SIGTERM end the solution within a fraction of a second with the model time reached
+    (:func:`cosim.study.monolithic.simulate`).
     """
     from controllers.definitions import controller_set
     from cosim.study.monolithic import simulate
@@ -332,5 +334,5 @@ def monolithic_run_case(case: Case, spec: SetSpec, step: float = DEFAULT_STEP) -
     sets = {name: controller_set(name) for name in spec.sets_used}
     slots = {slot: (sets[src][slot] if src else None) for slot, src in sources.items()}
     parameters = case_parameters(case, spec)
-    run = simulate(slots, parameters, stop=case.stop_time, step=step, model=case.model)
+    run = simulate(slots, parameters, stop=case.stop_time, step=step, model=case.model, interrupt=interrupt)
     return run.time, run.signals
