@@ -426,3 +426,20 @@ def test_design_warns_at_a_motoring_point_as_plant_does_before_the_d_k_iteration
     assert proc.returncode == 130
     assert err.splitlines()[0] == f"upfc-cosim design: {warning}"
     assert not (tmp_path / "d.json").exists()
+
+
+def test_an_error_leaving_a_staged_folder_names_the_output_not_the_staging_folder(tmp_path):
+    """F23: messages named ``.X.new-PID-N/...``, which no longer exists when the user reads them."""
+    from cosim.master.errors import CosimError
+    from plant.errors import UserInputError
+
+    out = tmp_path / "latest"
+    for error in (CosimError, UserInputError):
+        with pytest.raises(error) as info:
+            with staged_folder(out) as stage:
+                kwargs = {"file": stage / "pi.ssp"} if error is CosimError else {}
+                raise error(f"{stage / 'pi.ssp'}: component 'plant': refused", **kwargs)
+        assert str(info.value) == f"{out / 'pi.ssp'}: component 'plant': refused"
+        if error is CosimError:
+            assert info.value.file == str(out / "pi.ssp")
+    assert entries(tmp_path) == set()

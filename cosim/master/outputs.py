@@ -290,6 +290,15 @@ def _keep_beside(tmp: Path, path: Path) -> Path:
     return tmp
 
 
+def _unstaged(exc: BaseException, tmp: Path, name: Path) -> None:
+    """Name ``name`` instead of the temporary folder ``tmp`` in an error leaving a staged block (its message and its
+    ``file``): the temporary folder is gone when the user reads the message."""
+    if isinstance(exc, Exception) and exc.args and isinstance(exc.args[0], str) and str(tmp) in exc.args[0]:
+        exc.args = (exc.args[0].replace(str(tmp), str(name)), *exc.args[1:])
+    if isinstance(getattr(exc, "file", None), str):
+        exc.file = exc.file.replace(str(tmp), str(name))
+
+
 @contextmanager
 def staging(path) -> Iterator[Staging]:
     """Yield a :class:`Staging` whose ``path`` is an empty temporary sibling folder of ``path``; write every output
@@ -311,8 +320,9 @@ def staging(path) -> Iterator[Staging]:
         stage = Staging(name, tmp)
         try:
             yield stage
-        except BaseException:
+        except BaseException as exc:
             _discard(tmp)
+            _unstaged(exc, tmp, name)
             raise
         if stage.aside and target.is_dir() and any(target.iterdir()):
             stage.result = _keep_beside(tmp, target)
