@@ -256,11 +256,10 @@ def _failure(outcome: _Outcome, stage: Path, result: Path | None, out: Path, had
     def moved(text):  # the sets' SSP files were written in the staging folder, renamed since (or discarded)
         return None if text is None else str(text).replace(str(stage), str(result if result is not None else out))
 
-    kept = f"{out} is as it was" if had_run else f"{out} is not written"
     parts = []
     for f in outcome.failures:
         if result is None:
-            where = f"nothing written, {kept}"
+            where = f"nothing written; {out} is as it was" if had_run else "nothing written"
         elif f.samples:
             where = f"results up to the failure are in {result}"
         elif result != out:
