@@ -137,6 +137,45 @@ def test_a_run_folder_holding_other_files_is_refused_not_replaced(tmp_path):
     assert tree(tmp_path) == {"notes.txt": b"keep me"}
 
 
+@pytest.fixture(scope="module")
+def complete_run(tmp_path_factory):
+    """A complete monolithic run (results, summary, PNG) to re-run into: (its folder, its files' bytes)."""
+    root = tmp_path_factory.mktemp("complete")
+    out = root / "o2"
+    proc = cli(*QUICK_RUN, "--set", "pi", "--out", out, cwd=root)
+    assert proc.returncode == 0, proc.stderr
+    return out, tree(out)
+
+
+@pytest.mark.parametrize("args", [
+    ["--step", "1.5e-9"],                                    # not a whole number of nanoseconds
+    ["--stop", "1e20"], ["--stop", "1e300"],                 # beyond the master's int64-nanosecond clock
+    ["--step", "1e-9"],                                      # 2e9 steps
+    ["--step", "0.0007"],                                    # not a whole number of steps in 2 s
+    ["--controller-step", "kpe2=1e9"],                       # does not divide the run
+    ["--algorithm", "iterative", "--controller-step", "kpe2=0.005"],   # iterative is single-rate
+])
+@pytest.mark.parametrize("engine", ["cosim", "monolithic"])
+def test_a_run_the_master_would_refuse_at_its_start_is_refused_before_any_work(complete_run, tmp_path, args,
+                                                                                engine):
+    """Refused in one line before any work (no FMU built, nothing staged), and the earlier complete results
+    stay as they were (F7, F8)."""
+    out, before = complete_run
+    if engine == "monolithic" and args[0] in ("--controller-step", "--algorithm"):
+        pytest.skip("the monolithic engine has no communication steps")
+    fmus = tmp_path / "fmus"
+    one_line_error(cli("run", "--engine", engine, "--set", "pi", "--stop", "2", *args, "--fmu-dir", fmus,
+                       "--out", out, cwd=tmp_path))
+    assert tree(out) == before and sorted(p.name for p in out.parent.iterdir()) == ["o2"]
+    assert entries(tmp_path) == set()
+
+
+@pytest.mark.parametrize("args", [["--stop", "1e300"], ["--quick", "--step", "0.0007"], ["--step", "1e-9"]])
+def test_a_report_the_master_would_refuse_is_refused_before_any_work(tmp_path, args):
+    one_line_error(cli("report", *args, "--fmu-dir", tmp_path / "fmus", "--out", tmp_path / "r", cwd=tmp_path))
+    assert entries(tmp_path) == set()
+
+
 # ---- item 9: the smaller ones ---------------------------------------------------------------------------------------
 
 @pytest.mark.parametrize("args", [
@@ -257,3 +296,150 @@ def test_an_interrupt_between_the_two_renames_of_a_swap_puts_the_old_run_back(tm
             (stage / "results.csv").write_text("new run\n")
     assert calls[1:] == [out, out]     # new in: interrupted; then the old folder back in
     assert tree(tmp_path) == {"latest/results.csv": b"old run\n"}
+
+
+# ---- where a folder replaced as a whole may be ----------------------------------------------------------------------
+
+@pytest.mark.parametrize("args", [QUICK_RUN, ["report", "--engine", "monolithic", "--quick", "--no-loops"]],
+                         ids=["run", "report"])
+@pytest.mark.parametrize("out", [".", ".."])
+def test_the_current_folder_as_out_is_one_line_exit_2_and_nothing_is_done(tmp_path, args, out):
+    """``--out .`` was a ValueError traceback (F4); replacing the folder one stands in as a whole would leave the
+    shell in a deleted folder: refused, before any work."""
+    here = tmp_path / "here"
+    here.mkdir()
+    one_line_error(cli(*args, "--out", out, cwd=here))
+    assert entries(tmp_path) == {"here"}
+
+
+def test_a_linked_out_folder_is_written_through_the_link(tmp_path):
+    """``--out`` a symbolic link to a folder: the link stays a link and its target holds the run (F6); a link
+    whose target does not exist is refused in one line."""
+    (tmp_path / "disk").mkdir()
+    (tmp_path / "disk" / "run42").mkdir()
+    link = tmp_path / "latest"
+    link.symlink_to(tmp_path / "disk" / "run42")
+    for _ in range(2):                                # a first run and a rerun through the same link
+        proc = cli(*QUICK_RUN, "--set", "pi", "--out", "latest", cwd=tmp_path)
+        assert proc.returncode == 0, proc.stderr
+        assert link.is_symlink() and (tmp_path / "disk" / "run42" / "results.csv").is_file()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["disk", "latest"]
+    assert sorted(p.name for p in (tmp_path / "disk").iterdir()) == ["run42"]
+    dangling = tmp_path / "gone"
+    dangling.symlink_to(tmp_path / "nowhere" / "run")
+    one_line_error(cli(*QUICK_RUN, "--out", dangling, cwd=tmp_path))
+    assert not (tmp_path / "nowhere").exists()
+
+
+@pytest.fixture
+def bind_mounted(tmp_path):
+    """A folder bind-mounted onto itself (it cannot be renamed: EBUSY), unmounted afterwards; root only."""
+    folder = tmp_path / "mounted"
+    folder.mkdir()
+    if not sys.platform.startswith("linux") or os.geteuid() != 0 or subprocess.run(
+            ["mount", "--bind", str(folder), str(folder)], capture_output=True).returncode != 0:
+        pytest.skip("bind mounts need root on Linux")
+    yield folder
+    subprocess.run(["umount", str(folder)], check=True)
+
+
+def test_a_mount_point_as_out_is_refused_before_any_work(bind_mounted, tmp_path):
+    """F5: the folder itself cannot be renamed (only its parent was probed): one line before the run, not a
+    traceback after it."""
+    one_line_error(cli(*QUICK_RUN, "--out", bind_mounted, cwd=tmp_path))
+    assert entries(tmp_path) == {"mounted"}
+
+
+def test_a_folder_that_cannot_be_replaced_at_the_end_keeps_the_new_output_beside_it(tmp_path):
+    """The final rename refused (the folder became a mount point while the output was written): the output
+    computed is kept in a visible sibling the error names (its ``file``), the folder is as it was."""
+    from cosim.master.errors import CosimError
+    from cosim.master.outputs import staging
+
+    out = tmp_path / "latest"
+    with staged_folder(out) as stage:
+        (stage / "results.csv").write_text("old run\n")
+    if not sys.platform.startswith("linux") or os.geteuid() != 0:
+        pytest.skip("bind mounts need root on Linux")
+    with pytest.raises(CosimError) as info:
+        with staging(out) as stage:
+            (stage.path / "results.csv").write_text("new run\n")
+            if subprocess.run(["mount", "--bind", str(out), str(out)], capture_output=True).returncode != 0:
+                pytest.skip("bind mounts are not allowed here")
+    try:
+        kept = Path(info.value.file)
+        assert len(str(info.value).splitlines()) == 1 and kept.parent == tmp_path and not kept.name.startswith(".")
+        assert tree(kept) == {"results.csv": b"new run\n"} and tree(out) == {"results.csv": b"old run\n"}
+        assert sorted(p.name for p in tmp_path.iterdir()) == sorted(["latest", kept.name])
+    finally:
+        subprocess.run(["umount", str(out)], check=True)
+
+
+# ---- outputs that are not the command's own are never overwritten ---------------------------------------------------
+
+@pytest.mark.parametrize("name, content", [("build-manifest.json", '{"kind": "python", "guids": {}}'),
+                                           ("README.md", "# my notes\n"), ("empty.json", "")])
+def test_design_refuses_to_overwrite_a_file_that_is_not_a_design_before_any_work(tmp_path, name, content):
+    """F28: ``design --out build/fmus/build-manifest.json`` replaced the manifest after minutes of D-K."""
+    target = tmp_path / name
+    target.write_text(content)
+    one_line_error(cli("design", "--max-iter", "1", "--out", target, cwd=tmp_path))
+    assert tree(tmp_path) == {name: content.encode()}
+
+
+def test_a_design_file_is_recognised_as_one():
+    from cosim.cli.design import is_design_file
+
+    assert is_design_file(ROOT / "controllers" / "designs" / "mu.json")
+    assert not is_design_file(ROOT / "pyproject.toml")
+
+
+def test_build_refuses_a_folder_holding_other_things(tmp_path):
+    """F29: ``build --out runs/latest`` mixed 30 FMU files into a run folder and replaced its case SSP files."""
+    run = tmp_path / "latest"
+    proc = cli(*QUICK_RUN, "--set", "pi", "--out", run, cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    (run / "pi.ssp").write_bytes(b"the run's own case file")
+    before = tree(tmp_path)
+    one_line_error(cli("build", "--kind", "python", "--out", run, cwd=tmp_path))
+    assert tree(tmp_path) == before
+    (tmp_path / "layout" / "python").mkdir(parents=True)
+    (tmp_path / "layout" / "python" / "notes.txt").write_text("mine")
+    one_line_error(cli("build", "--kind", "python", "--out", tmp_path / "layout", cwd=tmp_path))
+    assert (tmp_path / "layout" / "python").exists() and entries(tmp_path / "layout") == {"python", "python/notes.txt"}
+
+
+def test_design_warns_at_a_motoring_point_as_plant_does_before_the_d_k_iteration(tmp_path):
+    """F15: ``design --P -1`` ran minutes of D-K without a word; ``plant --P -1`` warns. The same warning line is
+    on design's stderr before its first D-K iteration (the command is stopped once it is there)."""
+    plant = cli("plant", "--P", "-1", "--Q", "0.2", "--Vt", "1.032", "--json", cwd=tmp_path)   # the design point's
+    warning = plant.stderr.strip().split("upfc-cosim plant: ", 1)[1]
+    proc = subprocess.Popen([UPFC, "design", "--loop", "vdc", "--max-iter", "1", "--P", "-1", "--out",
+                             str(tmp_path / "d.json")], cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True)
+    first_iteration = ""
+    while "iter" not in first_iteration:            # stdout: the design point, the loop, then its first iteration
+        first_iteration = proc.stdout.readline()
+        assert first_iteration or proc.poll() is None, proc.stderr.read()
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130
+    assert err.splitlines()[0] == f"upfc-cosim design: {warning}"
+    assert not (tmp_path / "d.json").exists()
+
+
+def test_an_error_leaving_a_staged_folder_names_the_output_not_the_staging_folder(tmp_path):
+    """F23: messages named ``.X.new-PID-N/...``, which no longer exists when the user reads them."""
+    from cosim.master.errors import CosimError
+    from plant.errors import UserInputError
+
+    out = tmp_path / "latest"
+    for error in (CosimError, UserInputError):
+        with pytest.raises(error) as info:
+            with staged_folder(out) as stage:
+                kwargs = {"file": stage / "pi.ssp"} if error is CosimError else {}
+                raise error(f"{stage / 'pi.ssp'}: component 'plant': refused", **kwargs)
+        assert str(info.value) == f"{out / 'pi.ssp'}: component 'plant': refused"
+        if error is CosimError:
+            assert info.value.file == str(out / "pi.ssp")
+    assert entries(tmp_path) == set()

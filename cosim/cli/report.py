@@ -17,7 +17,9 @@ from cosim.cli.kind import add_kind_argument, resolve_fmu_dir
 
 
 def add_arguments(parser) -> None:
-    parser.add_argument("--out", default="runs/report", metavar="DIR", help="folder for report.md and its PNGs (default %(default)s)")
+    parser.add_argument("--out", default="runs/report", metavar="DIR",
+                        help="folder for report.md and its PNGs (default %(default)s), replaced as a whole when the "
+                             "report is written; a symbolic link is followed (its target is replaced, the link kept)")
     parser.add_argument("--set", action="append", metavar="SPEC", dest="set",
                         help=f"controller set or slot mix, repeatable (default: every available one of {', '.join(DEFAULT_SETS)}); "
                              "e.g. pi or kpe2=pi,kvdc=published,damping=off")
@@ -42,7 +44,7 @@ REPORT_FILES = ("report.md", "*.png")
 
 
 def run(args) -> int:
-    from cosim.cli.options import check_numbers
+    from cosim.cli.options import check_numbers, check_run_length
     from cosim.master.outputs import check_output, staged_folder
 
     out = check_output(args.out, "folder", "--out", owned=REPORT_FILES)
@@ -55,9 +57,11 @@ def run(args) -> int:
         check_environment()
     specs = parse_set_specs(args.set, default=default_sets())
     grid = report_grid(args.quick, args.stop, args.model)
+    for stop in sorted({case.stop_time for case in grid}):   # what the master would refuse at a run's start
+        check_run_length(args.step, stop)
 
     def monolithic(case, spec):
-        return monolithic_run_case(case, spec, args.step)
+        return monolithic_run_case(case, spec, args.step, interrupt=getattr(args, "interrupt", None))
 
     if args.engine == "monolithic":
         run_case, run_reference, paper_rows, close = monolithic, None, plant_paper_rows, None
