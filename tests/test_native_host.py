@@ -1,6 +1,7 @@
 """No Python needed: a small C host (tests/native_host/host.c) loads each native FMU's binary in an empty
 environment (``env -i``: no PYTHONPATH, no LD_PRELOAD), runs two instances side by side 20 times, and prints what
-an FMPy run of the same inputs prints; under valgrind, no invalid access and no leak."""
+an FMPy run of the same inputs prints; under valgrind, no invalid access and no leak. The error and state paths
+(stress.c) run in a C host too, also on a build of the sources with -ffast-math."""
 import os
 import shutil
 import subprocess
@@ -117,6 +118,25 @@ def test_error_and_state_paths_are_clean_under_valgrind(stress, name):
     proc = subprocess.run(["env", "-i", shutil.which("valgrind"), "--error-exitcode=9", "--leak-check=full",
                            "--errors-for-leak-kinds=definite,indirect,possible", "-q", str(stress),
                            *_stress_args(name)], capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+
+
+@pytest.mark.parametrize("name", ["upfc_plant", "upfc_published_kvdc"])
+def test_a_fast_math_build_still_refuses_non_finite_values(stress, tmp_path, name):
+    """An importer may compile sources/ with -ffast-math (x - x == 0.0 then folds to true): NaN and inf inputs and
+    h = NaN are refused all the same (the test reads the IEEE bits), and the state paths still restore bit-identically."""
+    from fmus.native.build import extract_sources
+
+    cc = host_compiler()
+    src = extract_sources(native_dir() / f"{name}.fmu", tmp_path)
+    lib = tmp_path / f"{name}{cc.suffix}"
+    probe = subprocess.run([*cc.command, "-std=c99", "-O2", "-ffast-math", "-fPIC", "-shared", f"-I{src}",
+                            str(src / "fmu.c"), "-o", str(lib), "-lm"], capture_output=True, text=True)
+    if probe.returncode != 0:
+        pytest.skip(f"the compiler takes no -ffast-math: {probe.stderr.strip()[:200]}")
+    args = _stress_args(name)
+    args[0] = str(lib)
+    proc = subprocess.run(["env", "-i", str(stress), *args], capture_output=True, text=True, timeout=60)
     assert proc.returncode == 0, proc.stderr
 
 

@@ -1,6 +1,7 @@
-/* Error and state paths of a native FMU from plain C, for valgrind: a wrong GUID, calls out of order, a NaN input,
- * h <= 0, a communication point that does not continue, get/set/serialise/deserialise FMU state across two
- * instances (checked bit-identical), reset, and a corrupt serialised state.
+/* Error and state paths of a native FMU from plain C, for valgrind: a wrong GUID, calls out of order, a NaN and an
+ * infinite input, h <= 0 or NaN, a communication point that does not continue, get/set/serialise/deserialise FMU
+ * state across two instances (checked bit-identical), reset, and a corrupt serialised state. Also run on a build of
+ * the sources with -ffast-math, whose non-finite values must be refused all the same.
  *
  * usage: stress LIBRARY GUID VR_IN VR_OUT
  * exit: 0 every call answered as expected; 2 loading failure; 3 a call answered unexpectedly (named on stderr).
@@ -30,7 +31,7 @@ int main(int argc, char **argv) {
     fmi2Component a, b;
     fmi2FMUstate s = NULL, s2 = NULL;
     fmi2ValueReference vr_in, vr_out;
-    fmi2Real nan_value, u = 1e-3, ya, yb, t = 0.0;
+    fmi2Real nan_value, inf_value, u = 1e-3, ya, yb, t = 0.0;
     fmi2Byte *blob;
     size_t size;
     int k;
@@ -38,6 +39,7 @@ int main(int argc, char **argv) {
     vr_in = (fmi2ValueReference)strtol(argv[3], NULL, 10);
     vr_out = (fmi2ValueReference)strtol(argv[4], NULL, 10);
     nan_value = strtod("nan", NULL);
+    inf_value = strtod("inf", NULL);
     lib = dlopen(argv[1], RTLD_NOW | RTLD_LOCAL);
     if (!lib) { fprintf(stderr, "dlopen: %s\n", dlerror()); return 2; }
     {
@@ -57,6 +59,13 @@ int main(int argc, char **argv) {
         EXPECT(fmi2ExitInitializationMode(a), fmi2OK);
         EXPECT(fmi2DoStep(a, 0.0, 0.0, fmi2True), fmi2Error);         /* h <= 0: error state ... */
         EXPECT(fmi2DoStep(a, 0.0, 1e-3, fmi2True), fmi2Error);        /* ... until reset */
+        EXPECT(fmi2Reset(a), fmi2OK);
+        EXPECT(fmi2EnterInitializationMode(a), fmi2OK);
+        EXPECT(fmi2ExitInitializationMode(a), fmi2OK);
+        EXPECT(fmi2DoStep(a, 0.0, nan_value, fmi2True), fmi2Error);   /* h = NaN */
+        EXPECT(fmi2Reset(a), fmi2OK);
+        EXPECT(fmi2EnterInitializationMode(a), fmi2OK);
+        EXPECT(fmi2SetReal(a, &vr_in, 1, &inf_value), fmi2Error);     /* an infinite input */
         EXPECT(fmi2Reset(a), fmi2OK);
         EXPECT(fmi2EnterInitializationMode(a), fmi2OK);
         EXPECT(fmi2ExitInitializationMode(a), fmi2OK);

@@ -36,7 +36,7 @@ UPFC_INTERNAL int upfc_expm(const double *a_in, int n, double *out) {
         for (i = 0; i < n; i++) col += fabs(a_in[i * n + j]);
         if (col > norm) norm = col;
     }
-    if (!(norm - norm == 0.0)) return 0;
+    if (!upfc_isfinite(norm)) return 0;
     if (norm > theta13) {
         s = (int)ceil(log(norm / theta13) / log(2.0));
         if (s < 0) s = 0;

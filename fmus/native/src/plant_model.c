@@ -511,7 +511,7 @@ static void op_residual(const ModelData *m, const OpProblem *pb, const double *z
 static double max_abs3(const double *r) {
     double a = fabs(r[0]), b = fabs(r[1]), c = fabs(r[2]);
     double mx = a > b ? a : b;
-    if (!(a == a && b == b && c == c)) return HUGE_VAL;
+    if (!(upfc_isfinite(a) && upfc_isfinite(b) && upfc_isfinite(c))) return HUGE_VAL;
     return mx > c ? mx : c;
 }
 

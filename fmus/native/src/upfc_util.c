@@ -1,7 +1,11 @@
 /* Helpers shared by the models and the FMI layer (see upfc_util.h). */
 #include <math.h>
 #include <stdio.h>
+#include <string.h>
 #include "upfc_util.h"
+
+/* The finiteness test reads a double's bits: binary64 is assumed (and checked here at compile time). */
+typedef char upfc_double_is_binary64[sizeof(double) == sizeof(uint64_t) ? 1 : -1];
 
 UPFC_INTERNAL void upfc_vlog(const ModelLogger *lg, ModelStatus status, const char *category, const char *fmt,
                              va_list ap) {
@@ -27,7 +31,12 @@ UPFC_INTERNAL ModelStatus upfc_error(const ModelLogger *lg, const char *fmt, ...
 }
 
 UPFC_INTERNAL int upfc_isfinite(double x) {
-    return x - x == 0.0; /* false for NaN and +-inf, without C99's isfinite macro on old MSVC */
+    /* NaN and +-inf are the values whose exponent bits are all ones; integer arithmetic on the bits is untouched by
+     * fast-math options (and needs no C99 isfinite macro, which old MSVC lacks) */
+    const uint64_t exponent = UINT64_C(0x7FF0000000000000);
+    uint64_t bits;
+    memcpy(&bits, &x, sizeof bits);
+    return (bits & exponent) != exponent;
 }
 
 UPFC_INTERNAL int upfc_lu_solve(double *a, double *b, int n, int nrhs) {

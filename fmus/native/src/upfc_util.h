@@ -1,8 +1,9 @@
-/* Small helpers shared by the models and the FMI layer: formatted logging, a dense LU solve. */
+/* Small helpers shared by the models and the FMI layer: formatted logging, a finiteness test, a dense LU solve. */
 #ifndef UPFC_UTIL_H
 #define UPFC_UTIL_H
 
 #include <stdarg.h>
+#include <stdint.h>
 #include "upfc_model.h"
 
 #define UPFC_PI 3.141592653589793
@@ -11,6 +12,8 @@ UPFC_INTERNAL void upfc_log(const ModelLogger *lg, ModelStatus status, const cha
 UPFC_INTERNAL void upfc_vlog(const ModelLogger *lg, ModelStatus status, const char *category, const char *fmt,
                              va_list ap);
 UPFC_INTERNAL ModelStatus upfc_error(const ModelLogger *lg, const char *fmt, ...);
+/* 1 unless x is NaN or +-inf: a test of the IEEE 754 bits, so that -ffast-math, -ffinite-math-only or /fp:fast
+ * (under which x - x == 0.0 and x == x fold to true) cannot remove it. */
 UPFC_INTERNAL int upfc_isfinite(double x);
 /* Solve a x = b in place for an n x n row-major matrix (partial pivoting); 0 when a is singular. */
 UPFC_INTERNAL int upfc_lu_solve(double *a, double *b, int n, int nrhs);
