@@ -17,6 +17,8 @@ def _step_fails(inst, h):
     ({"load": 3, "P": 4.0, "Q": 0.2, "Vt0": 1.032}, "steady"),  # a loading with no steady state
     ({"load": 7}, "load=7"),
     ({"substeps": 0}, "substeps"),
+    ({"substeps": 100_001}, "substeps"),                          # bounded, as in the native kind
+    ({"max_internal_step": 1e-300}, "max_internal_step"),
     ({"linear": True, "fault_duration": 0.01}, "fault"),
     ({"fault_duration": -1.0}, "fault_duration"),
 ])

@@ -92,7 +92,12 @@ def test_model_description_matches_the_python_kind(built_fmus):
     ({"fault_duration": -0.1}, ("fault_duration",)),
     ({"linear": True, "fault_duration": 0.1}, ("linear",)),
     ({"substeps": 0}, ("substeps=0",)),
+    ({"substeps": 2_000_000_000}, ("substeps=2000000000",)),  # each step would run for hours
+    ({"substeps": 100_001}, ("substeps=100001",)),
     ({"max_internal_step": 0.0}, ("max_internal_step",)),
+    ({"max_internal_step": 1e-300}, ("max_internal_step",)),  # no step would fit the 1e7 sub-steps per step
+    ({"Cdc": 1e-300}, ("Cdc",)),   # finite, but dVdc/dt ~ 1e288 at the operating point: refused before any step
+    ({"f0": 1e308}, ("f0",)),      # omega0 = 2 pi f0 overflows
     ({"pm_step_time": math.nan}, ("pm_step_time",)),
 ])
 def test_bad_plant_parameter_is_refused_at_initialisation(fmu, params, words):
@@ -107,6 +112,16 @@ def test_bad_plant_parameter_is_refused_at_initialisation(fmu, params, words):
     inst.initialize()
     inst.step(1e-3)
     assert inst.get("dw") == 0.0
+
+
+def test_largest_substeps_runs_and_a_step_needing_too_many_sub_steps_is_refused(fmu):
+    inst = fmu("upfc_plant")
+    inst.initialize(substeps=100_000)
+    inst.step(1e-3)
+    inst.fmu.reset()
+    inst.initialize(max_internal_step=1e-9)
+    _refused(inst, inst.fmu.doStep, 0.0, 1.0)  # 1e9 sub-steps
+    _error_logged(inst, "sub-steps")
 
 
 def test_bad_controller_parameter_and_input(fmu):

@@ -24,6 +24,9 @@ from .physics.stepper import PlantStepper, Scenario
 
 #: Values of the ``load`` parameter; 3 selects the custom loading (P, Q, Vt0).
 LOAD_PRESETS = ("nominal", "heavy", "very-heavy")
+#: Bounds that keep every step finite in time (the native plant has the same): the largest ``substeps``, the
+#: smallest ``max_internal_step`` (s), and the RK4 sub-steps of one communication step (fewer than this).
+MAX_SUBSTEPS, MIN_INTERNAL_STEP, MAX_STEP_SUBSTEPS = 100_000, 1e-9, 10_000_000
 
 #: Unit and description of each PlantParams field exposed as a parameter.
 PARAMETER_DOCS = {
@@ -81,8 +84,9 @@ class PlantSlave(UpfcSlave):
         self.parameter("Q", LOADINGS["nominal"].Q, "pu", "custom loading: terminal reactive power Q (pu; load=3)")
         self.parameter("Vt0", LOADINGS["nominal"].Vt, "pu", "custom loading: terminal voltage magnitude (pu; load=3)")
         self.parameter("linear", False, None, "true: the linearised model (deviations; no fault model)")
-        self.parameter("substeps", 1, None, "minimum RK4 sub-steps per communication step")
-        self.parameter("max_internal_step", 1e-3, "s", "largest RK4 sub-step (s)")
+        self.parameter("substeps", 1, None, "minimum RK4 sub-steps per communication step (1 to 100000)")
+        self.parameter("max_internal_step", 1e-3, "s", "largest RK4 sub-step (s; at least 1e-9 s, and a step of h "
+                       "may need at most 1e7 sub-steps)")
         self.parameter("pm_step_time", 1.0, "s", "time of the mechanical power step (s)")
         self.parameter("pm_step_size", 0.0, "pu", "size of the mechanical power step (pu); 0 disables it")
         self.parameter("fault_start", 1.0, "s", "start of the three-phase terminal fault, Vt = 0 (s)")
@@ -127,10 +131,11 @@ class PlantSlave(UpfcSlave):
                             float(self.fault_duration))
         if self.linear and scenario.fault_duration > 0.0:
             raise ValueError("linear=true has no fault model: set fault_duration=0 or use the nonlinear model")
-        if not (isinstance(self.substeps, int) and self.substeps >= 1):
-            raise ValueError(f"substeps={self.substeps!r}: expected an integer >= 1")
-        if not (math.isfinite(self.max_internal_step) and self.max_internal_step > 0.0):
-            raise ValueError(f"max_internal_step={self.max_internal_step!r}: expected a positive number of seconds")
+        if not (isinstance(self.substeps, int) and 1 <= self.substeps <= MAX_SUBSTEPS):
+            raise ValueError(f"substeps={self.substeps!r}: expected an integer from 1 to {MAX_SUBSTEPS}")
+        if not (math.isfinite(self.max_internal_step) and self.max_internal_step >= MIN_INTERNAL_STEP):
+            raise ValueError(f"max_internal_step={self.max_internal_step!r}: expected a number of seconds >= "
+                             f"{MIN_INTERNAL_STEP:g}")
         self.params, self.op, self.scenario = params, op, scenario
         self.model = LinearPlantModel(params, op) if self.linear else PlantModel(params, op)
         self.stepper = PlantStepper(self.model, scenario, substeps=int(self.substeps), t0=self.time)
@@ -173,7 +178,12 @@ class PlantSlave(UpfcSlave):
             raise ValueError(f"non-finite input (mE, deltaE, mB, deltaB) = {u}")
         st = self.stepper
         st.t = t
-        st.substeps = max(int(self.substeps), math.ceil(h / self.max_internal_step - 1e-9))
+        n = max(int(self.substeps), math.ceil(h / self.max_internal_step - 1e-9))
+        if n >= MAX_STEP_SUBSTEPS:
+            raise ValueError(f"step h={h!r} s needs {n} RK4 sub-steps (substeps={self.substeps}, max_internal_step="
+                             f"{self.max_internal_step!r} s): expected fewer than {MAX_STEP_SUBSTEPS:g} per "
+                             "communication step")
+        st.substeps = n
         x = st.advance(h, u)
         self._cache = None
         if not all(math.isfinite(v) for v in x):

@@ -7,6 +7,8 @@
  * Python code term by term (same operations, same order), so both kinds agree to rounding.
  * Each communication step [t, t+h] is cut exactly at the Pm step and at the fault instants; every piece gets
  * max(1, ceil(n (b - a)/h - 1e-9)) classical RK4 steps, n = max(substeps, ceil(h / max_internal_step - 1e-9)).
+ * Bounds (so that no parameter makes a step run for hours): substeps <= MAX_SUBSTEPS and max_internal_step >=
+ * MIN_INTERNAL_STEP, checked at initialisation; n < MAX_STEP_SUBSTEPS per communication step, checked per step.
  */
 #include <math.h>
 #include <stdio.h>
@@ -18,6 +20,10 @@
 #define CUT_TOLERANCE 1e-12
 #define RESIDUAL_TOL 1e-10
 #define OPTION_LEN 64
+#define MAX_SUBSTEPS 100000          /* largest substeps parameter */
+#define MIN_INTERNAL_STEP 1e-9       /* smallest max_internal_step (s) */
+#define MAX_STEP_SUBSTEPS 1e7        /* RK4 sub-steps of one communication step: fewer than this */
+#define EQUILIBRIUM_TOL 1e-3         /* largest |dx/dt| (per s) of the state at its operating point */
 
 enum { Z_DELTA, Z_EQP, Z_VDC, Z_ME, Z_DELTAE, Z_MB, Z_DELTAB, NZ };
 enum { V_DELTA, V_VB, V_ME, V_DELTAE, V_MB, V_DELTAB, NV }; /* operating-point variables */
@@ -36,6 +42,15 @@ typedef struct {
 typedef struct {
     double delta, Id, Iq, Vtd, Vtq, Eqp, Efd, Vb, mE, deltaE, mB, deltaB, Vdc, Pe2, Pm, Vref, residual;
 } OpPoint;
+
+typedef char netcoef_is_doubles_only[sizeof(NetCoef) == 10 * sizeof(double) ? 1 : -1];
+typedef char oppoint_is_doubles_only[sizeof(OpPoint) == 17 * sizeof(double) ? 1 : -1];
+
+/* The assumption options as the model uses them (derived from the String parameters by validate). */
+typedef struct {
+    int topo, from_bus, pe2_at_bus, fix_vb;
+    double s;
+} Options;
 
 struct ModelData {
     /* parameters (plant_slave.py names) */
@@ -132,6 +147,10 @@ static double *real_parameter(ModelData *m, unsigned vr) {
     case VR_f0: return &m->f0;
     default: return NULL;
     }
+}
+
+static double parameter_value(const ModelData *m, unsigned vr) {
+    return *real_parameter((ModelData *)m, vr); /* read only */
 }
 
 static double *real_input(ModelData *m, unsigned vr) {
@@ -658,20 +677,21 @@ static ModelStatus check_option(const char *name, const char *value, const char 
     return MODEL_OK;
 }
 
-static ModelStatus validate(ModelData *m, const ModelLogger *lg) {
+/* The parameters' checks (PlantParams validation, plant_slave.configure); the options they select into o. */
+static ModelStatus validate(const ModelData *m, Options *o, const ModelLogger *lg) {
     static const unsigned positive[] = {VR_M, VR_Tdo, VR_xd, VR_xq, VR_xdp, VR_TA, VR_x_tE, VR_x_E, VR_x_B, VR_x_tl,
                                         VR_x_BV, VR_Vdc0, VR_Cdc, VR_dc_scale, VR_f0};
     static const unsigned finite[] = {VR_D, VR_KA, VR_mE0, VR_mB0, VR_deltaB0_deg};
     int idx;
     size_t i;
     for (i = 0; i < sizeof positive / sizeof positive[0]; i++) {
-        double v = *real_parameter(m, positive[i]);
+        double v = parameter_value(m, positive[i]);
         if (!(upfc_isfinite(v) && v > 0))
             return upfc_error(lg, "rejected parameters: plant parameter %s=%.17g: expected a finite positive number",
                               MODEL_VARS[positive[i]].name, v);
     }
     for (i = 0; i < sizeof finite / sizeof finite[0]; i++) {
-        double v = *real_parameter(m, finite[i]);
+        double v = parameter_value(m, finite[i]);
         if (!upfc_isfinite(v))
             return upfc_error(lg, "rejected parameters: plant parameter %s=%g: expected a finite number",
                               MODEL_VARS[finite[i]].name, v);
@@ -682,15 +702,15 @@ static ModelStatus validate(ModelData *m, const ModelLogger *lg) {
     if (m->KA == 0)
         return upfc_error(lg, "rejected parameters: plant parameter KA=0: the exciter reference Vref = Vt + Efd/KA "
                           "is undefined; expected KA > 0");
-    if (check_option("topology", m->topology, TOPOLOGIES, 3, &m->topo, lg)) return MODEL_ERROR;
+    if (check_option("topology", m->topology, TOPOLOGIES, 3, &o->topo, lg)) return MODEL_ERROR;
     if (check_option("series", m->series, SERIES, 2, &idx, lg)) return MODEL_ERROR;
-    m->s = idx == 0 ? 1.0 : -1.0;
+    o->s = idx == 0 ? 1.0 : -1.0;
     if (check_option("angle_reference", m->angle_reference, ANGLE_REFS, 2, &idx, lg)) return MODEL_ERROR;
-    m->from_bus = idx == 0;
+    o->from_bus = idx == 0;
     if (check_option("pe2_location", m->pe2_location, PE2_LOCATIONS, 2, &idx, lg)) return MODEL_ERROR;
-    m->pe2_at_bus = idx == 0;
+    o->pe2_at_bus = idx == 0;
     if (check_option("off_nominal", m->off_nominal, OFF_NOMINAL, 2, &idx, lg)) return MODEL_ERROR;
-    m->fix_vb = idx == 0;
+    o->fix_vb = idx == 0;
     if (m->xdp > m->xd)
         return upfc_error(lg, "rejected parameters: plant parameters xdp=%.17g > xd=%.17g: expected x'd <= xd",
                           m->xdp, m->xd);
@@ -709,7 +729,7 @@ static ModelStatus validate(ModelData *m, const ModelLogger *lg) {
     {
         static const unsigned sc[] = {VR_pm_step_time, VR_pm_step_size, VR_fault_start, VR_fault_duration};
         for (i = 0; i < 4; i++) {
-            double v = *real_parameter(m, sc[i]);
+            double v = parameter_value(m, sc[i]);
             if (!upfc_isfinite(v))
                 return upfc_error(lg, "rejected parameters: scenario parameter %s=%g: expected a finite number",
                                   MODEL_VARS[sc[i]].name, v);
@@ -721,11 +741,62 @@ static ModelStatus validate(ModelData *m, const ModelLogger *lg) {
     if (m->linear && m->fault_duration > 0.0)
         return upfc_error(lg, "rejected parameters: linear=true has no fault model: set fault_duration=0 or use the "
                           "nonlinear model");
-    if (m->substeps < 1)
-        return upfc_error(lg, "rejected parameters: substeps=%d: expected an integer >= 1", m->substeps);
-    if (!(upfc_isfinite(m->max_internal_step) && m->max_internal_step > 0.0))
-        return upfc_error(lg, "rejected parameters: max_internal_step=%g: expected a positive number of seconds",
-                          m->max_internal_step);
+    if (m->substeps < 1 || m->substeps > MAX_SUBSTEPS)
+        return upfc_error(lg, "rejected parameters: substeps=%d: expected an integer from 1 to %d", m->substeps,
+                          MAX_SUBSTEPS);
+    if (!(upfc_isfinite(m->max_internal_step) && m->max_internal_step >= MIN_INTERNAL_STEP))
+        return upfc_error(lg, "rejected parameters: max_internal_step=%g: expected a number of seconds >= %g (a "
+                          "step of h needs h / max_internal_step sub-steps, fewer than %g)", m->max_internal_step,
+                          MIN_INTERNAL_STEP, MAX_STEP_SUBSTEPS);
+    return MODEL_OK;
+}
+
+/* The scenario's event instants, sorted (as Scenario.events()); returns their number. */
+static int scenario_events(const ModelData *m, double *ev) {
+    int n = 0, i, j;
+    ev[0] = ev[1] = ev[2] = 0.0;
+    if (m->pm_step_size != 0.0) ev[n++] = m->pm_step_time;
+    if (m->fault_duration > 0.0) { ev[n++] = m->fault_start; ev[n++] = m->fault_start + m->fault_duration; }
+    for (i = 1; i < n; i++)
+        for (j = i; j > 0 && ev[j] < ev[j - 1]; j--) { double t = ev[j]; ev[j] = ev[j - 1]; ev[j - 1] = t; }
+    return n;
+}
+
+static int all_finite(const double *v, size_t n) {
+    size_t i;
+    for (i = 0; i < n; i++) if (!upfc_isfinite(v[i])) return 0;
+    return 1;
+}
+
+/* Cheap checks of the model built from the parameters: every coefficient finite, and the operating point a steady
+ * state of the nonlinear model (|dx/dt| <= EQUILIBRIUM_TOL). Parameters that would only fail in the first step are
+ * refused here: f0 = 1e308 (omega0 = inf), Cdc = 1e-300 (dVdc/dt of 1e288 at the operating point). */
+static ModelStatus check_built(const ModelData *m, const ModelLogger *lg) {
+    static const char *const STATES[5] = {"d(delta)/dt", "d(dw)/dt", "dE'q/dt", "dEfd/dt", "dVdc/dt"};
+    static const char *const SCALES[5] = {"f0", "M, D", "Tdo, xd, xdp", "KA, TA", "Cdc, dc_scale, Vdc0"};
+    const double scalars[] = {m->s, m->x_BB, m->omega0, m->inv_d, m->inv_q, m->y_E, m->y_BB, m->xd_xdp, m->dc_k,
+                              m->y0_Pe, m->y0_Pe2, m->y0_Vt, m->y0_Qe, m->y0_Eq};
+    double coef[sizeof(NetCoef) / sizeof(double)], op[sizeof(OpPoint) / sizeof(double)], x0[5], dx[5];
+    HeldInput in;
+    int i;
+    memcpy(coef, &m->c, sizeof coef); /* structs of doubles only (checked where they are declared) */
+    memcpy(op, &m->op, sizeof op);
+    if (!(all_finite(scalars, sizeof scalars / sizeof scalars[0]) && all_finite(coef, sizeof coef / sizeof *coef)
+          && all_finite(op, sizeof op / sizeof *op) && all_finite(&m->A[0][0], 25) && all_finite(&m->B[0][0], 20)
+          && all_finite(&m->Cout[0][0], 20) && all_finite(&m->Dout[0][0], 16)))
+        return upfc_error(lg, "rejected parameters: the model built from them has a non-finite coefficient (omega0 = "
+                          "2 pi f0 = %g, dc_scale/Cdc = %g, operating point delta = %g): expected physical values",
+                          m->omega0, m->dc_k, m->op.delta);
+    x0[0] = m->op.delta; x0[1] = 0.0; x0[2] = m->op.Eqp; x0[3] = m->op.Efd; x0[4] = m->op.Vdc;
+    in.mE = m->op.mE; in.mB = m->op.mB; in.Pm = m->op.Pm; in.faulted = 0;
+    in.cE = cos(m->op.deltaE); in.sE = sin(m->op.deltaE); in.cB = cos(m->op.deltaB); in.sB = sin(m->op.deltaB);
+    derivatives(m, x0, &in, dx);
+    for (i = 0; i < 5; i++) {
+        if (!(fabs(dx[i]) <= EQUILIBRIUM_TOL))
+            return upfc_error(lg, "rejected parameters: the operating point is no steady state of the model built "
+                              "from them (%s = %g at t0, expected about 0): %s out of any physical range?", STATES[i],
+                              dx[i], SCALES[i]);
+    }
     return MODEL_OK;
 }
 
@@ -737,11 +808,12 @@ static void initial_state(ModelData *m, double t0) {
 
 UPFC_INTERNAL ModelStatus model_configure(ModelData *m, double t0, const ModelLogger *lg) {
     ModelStatus st;
-    double P, Q, Vt, ev[3];
-    int n = 0, i, j;
+    Options o;
+    double P, Q, Vt;
     if (m->configured && !m->dirty) return MODEL_OK;
     m->configured = 0;
-    if ((st = validate(m, lg)) != MODEL_OK) return st;
+    if ((st = validate(m, &o, lg)) != MODEL_OK) return st;
+    m->topo = o.topo; m->s = o.s; m->from_bus = o.from_bus; m->pe2_at_bus = o.pe2_at_bus; m->fix_vb = o.fix_vb;
     m->x_BB = m->x_B + m->x_BV;
     m->omega0 = 2.0 * UPFC_PI * m->f0;
     network_coefficients(m, &m->c);
@@ -767,12 +839,8 @@ UPFC_INTERNAL ModelStatus model_configure(ModelData *m, double t0, const ModelLo
         m->y0_Eq = x[2] + (m->xd - m->xdp) * nn.Itd;
     }
     if (m->linear) build_linear(m);
-    if (m->pm_step_size != 0.0) ev[n++] = m->pm_step_time;
-    if (m->fault_duration > 0.0) { ev[n++] = m->fault_start; ev[n++] = m->fault_start + m->fault_duration; }
-    for (i = 1; i < n; i++) /* sorted, as Scenario.events() */
-        for (j = i; j > 0 && ev[j] < ev[j - 1]; j--) { double t = ev[j]; ev[j] = ev[j - 1]; ev[j - 1] = t; }
-    memcpy(m->events, ev, sizeof ev);
-    m->n_events = n;
+    m->n_events = scenario_events(m, m->events);
+    if ((st = check_built(m, lg)) != MODEL_OK) return st;
     upfc_log(lg, MODEL_OK, "logEvents", "operating point: delta=%.12g rad, Vb=%.12g, mE=%.12g, deltaE=%.12g rad, "
              "Pe2=%.12g pu (residual %.1e)", m->op.delta, m->op.Vb, m->op.mE, m->op.deltaE, m->op.Pe2,
              m->op.residual);
@@ -879,16 +947,18 @@ UPFC_INTERNAL ModelStatus model_step(ModelData *m, double t, double h, const Mod
     double u[4], x[5], t_end = t + h, a = t;
     double need = ceil(h / m->max_internal_step - 1e-9);
     int substeps, i, k;
+    if (need < m->substeps) need = m->substeps;
     held_input(m, u);
     for (i = 0; i < 4; i++) {
         if (!upfc_isfinite(u[i]))
             return upfc_error(lg, "non-finite input (mE, deltaE, mB, deltaB) = (%g, %g, %g, %g)", u[0], u[1], u[2],
                               u[3]);
     }
-    if (!(need < 1e7))
-        return upfc_error(lg, "step h=%.17g s needs %g RK4 sub-steps of at most max_internal_step=%g s: expected "
-                          "fewer than 1e7", h, need, m->max_internal_step);
-    substeps = m->substeps > (int)need ? m->substeps : (int)need;
+    if (!(need < MAX_STEP_SUBSTEPS))
+        return upfc_error(lg, "step h=%.17g s needs %g RK4 sub-steps (substeps=%d, max_internal_step=%g s): expected "
+                          "fewer than %g per communication step", h, need, m->substeps, m->max_internal_step,
+                          MAX_STEP_SUBSTEPS);
+    substeps = (int)need;
     memcpy(x, m->x, sizeof x);
     for (k = 0; k <= m->n_events; k++) {
         double b;
