@@ -98,6 +98,7 @@ def test_model_description_matches_the_python_kind(built_fmus):
     ({"max_internal_step": 1e-300}, ("max_internal_step",)),  # no step would fit the 1e7 sub-steps per step
     ({"Cdc": 1e-300}, ("Cdc",)),   # finite, but dVdc/dt ~ 1e288 at the operating point: refused before any step
     ({"f0": 1e308}, ("f0",)),      # omega0 = 2 pi f0 overflows
+    ({"topology": "t" * 63}, ("topology",)),  # the longest string a parameter holds: set, then checked as usual
     ({"pm_step_time": math.nan}, ("pm_step_time",)),
 ])
 def test_bad_plant_parameter_is_refused_at_initialisation(fmu, params, words):
@@ -122,6 +123,15 @@ def test_largest_substeps_runs_and_a_step_needing_too_many_sub_steps_is_refused(
     inst.initialize(max_internal_step=1e-9)
     _refused(inst, inst.fmu.doStep, 0.0, 1.0)  # 1e9 sub-steps
     _error_logged(inst, "sub-steps")
+
+
+def test_too_long_string_parameter_is_refused_when_set(fmu):
+    inst = fmu("upfc_plant")
+    _refused(inst, inst.set, topology="x" * 99_999)
+    _error_logged(inst, "topology", "63")
+    inst.fmu.reset()
+    inst.initialize(topology="bus-e")  # the instance works after a reset
+    inst.step(1e-3)
 
 
 def test_bad_controller_parameter_and_input(fmu):
@@ -171,6 +181,18 @@ def test_communication_point_must_continue_the_last_one(fmu):
     inst.initialize()
     inst.step(1e-3)
     _refused(inst, inst.fmu.doStep, 0.5, 1e-3)
+    _error_logged(inst, "currentCommunicationPoint")
+
+
+def test_a_jump_in_time_is_refused_also_late_in_a_run(fmu):
+    """The tolerance scales with the step, not with t alone: at t = 1e9 s a master's t0 + k h continues (rounding of
+    a few ulps), half a second ahead does not."""
+    t0, h = 1e9, 1e-3
+    inst = fmu("upfc_damping")
+    inst.initialize(start_time=t0)
+    for k in range(100):
+        inst.fmu.doStep(currentCommunicationPoint=t0 + k * h, communicationStepSize=h)
+    _refused(inst, inst.fmu.doStep, t0 + 100 * h + 0.5, h)
     _error_logged(inst, "currentCommunicationPoint")
 
 

@@ -10,6 +10,7 @@
  * FMU state: a copy of the instance's phase, time and the model's pointer-free data block; serialised behind a
  * header naming the FMU (model identifier, GUID, version), so a state of another FMU is refused.
  */
+#include <float.h>
 #include <stdlib.h>
 #include <string.h>
 #include <math.h>
@@ -31,6 +32,8 @@ static const unsigned CATEGORY_BITS[] = {CAT_EVENTS, CAT_WARNING, CAT_ERROR, CAT
 #define STATE_MAGIC 0x55504643u /* "UPFC" */
 #define SERIAL_MAGIC "UPFCSTA"
 #define SERIAL_LAYOUT 1u
+#define TIME_TOL_STEPS 1e-6 /* a communication point continues the last one within this fraction of h ... */
+#define TIME_TOL_ULPS 4.0   /* ... plus this many DBL_EPSILON of |t| */
 
 typedef struct {
     fmi2CallbackLogger logger;
@@ -540,9 +543,12 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint, fmi2R
     if (!(upfc_isfinite(h) && h > 0.0))
         return fail(S, 1, "fmi2DoStep at t=%.17g s: communication step h=%g s rejected, expected a finite positive "
                     "number", t, h);
-    if (!(upfc_isfinite(t) && fabs(t - S->time) <= 1e-9 * (1.0 + fabs(S->time))))
+    /* the master's t may differ from this FMU's last t + h by its own rounding: a few units in the last place of t,
+     * never a fraction of a step (a tolerance relative to t alone accepted a 1 s jump at t = 1e9 s) */
+    if (!(upfc_isfinite(t) && fabs(t - S->time) <= TIME_TOL_STEPS * h + TIME_TOL_ULPS * DBL_EPSILON
+                                                      * (fabs(t) > fabs(S->time) ? fabs(t) : fabs(S->time))))
         return fail(S, 1, "fmi2DoStep: currentCommunicationPoint=%.17g s does not continue the last communication "
-                    "point %.17g s", t, S->time);
+                    "point %.17g s (tolerance %g h + %g ulp)", t, S->time, TIME_TOL_STEPS, TIME_TOL_ULPS);
     st = model_result(S, model_step(S->model, t, h, &S->lg));
     if (st != fmi2Error) S->time = t + h;
     return st;

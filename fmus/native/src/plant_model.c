@@ -19,7 +19,7 @@
 #define EVENT_TOLERANCE 1e-10
 #define CUT_TOLERANCE 1e-12
 #define RESIDUAL_TOL 1e-10
-#define OPTION_LEN 64
+#define OPTION_LEN 64                /* a String parameter holds at most OPTION_LEN - 1 characters */
 #define MAX_SUBSTEPS 100000          /* largest substeps parameter */
 #define MIN_INTERNAL_STEP 1e-9       /* smallest max_internal_step (s) */
 #define MAX_STEP_SUBSTEPS 1e7        /* RK4 sub-steps of one communication step: fewer than this */
@@ -92,11 +92,14 @@ UPFC_INTERNAL const ModelVariable *model_variable(unsigned vr) {
     return vr < MODEL_N_VARS ? &MODEL_VARS[vr] : NULL;
 }
 
-static void set_option(char *dst, const char *src) {
-    size_t n = strlen(src);
-    if (n >= OPTION_LEN) n = OPTION_LEN - 1;
+/* Copy src into a String parameter; 0 (nothing copied) when it is longer than OPTION_LEN - 1 characters. */
+static int set_option(char *dst, const char *src) {
+    size_t n = 0;
+    while (n < OPTION_LEN && src[n]) n++; /* reads no further than the buffer it could fill */
+    if (n >= OPTION_LEN) return 0;
     memcpy(dst, src, n);
     dst[n] = '\0';
+    return 1;
 }
 
 UPFC_INTERNAL void model_reset(ModelData *m) {
@@ -203,7 +206,9 @@ UPFC_INTERNAL ModelStatus model_set_integer(ModelData *m, unsigned vr, int value
 UPFC_INTERNAL ModelStatus model_set_string(ModelData *m, unsigned vr, const char *value, const ModelLogger *lg) {
     char *p = string_parameter(m, vr);
     if (!p) return upfc_error(lg, "value reference %u is not a String parameter", vr);
-    set_option(p, value);
+    if (!set_option(p, value))
+        return upfc_error(lg, "rejected parameter: %s is longer than the limit of %d characters ('%.20s...')",
+                          MODEL_VARS[vr].name, OPTION_LEN - 1, value);
     m->dirty = 1;
     return MODEL_OK;
 }
