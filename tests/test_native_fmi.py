@@ -319,6 +319,79 @@ def test_state_of_another_fmu_is_refused(fmu):
     ctrl.step(1e-3)  # still usable
 
 
+def test_in_memory_state_of_another_fmu_of_the_same_size_is_refused(fmu):
+    """Every PI controller has the same data size: the state names its FMU, so kvdc refuses kpe2's."""
+    kpe2 = fmu("upfc_pi_kpe2")
+    kpe2.initialize()
+    kpe2.step(1e-3)
+    kvdc = fmu("upfc_pi_kvdc")
+    kvdc.initialize()
+    kvdc.step(1e-3)
+    state = kpe2.fmu.getFMUstate()
+    try:
+        _refused(kvdc, kvdc.fmu.setFMUstate, state)
+        _error_logged(kvdc, "upfc_pi_kpe2", "upfc_pi_kvdc")
+    finally:
+        kpe2.fmu.freeFMUstate(state)
+    kvdc.step(1e-3)  # still usable, with its own state
+
+
+#: The state block's layout (fmus/native/src/fmi2_cs.c FmuState; in memory and serialised alike): a 184-byte header
+#: with the FNV-1a checksum at byte 8 and the phase at byte 168, then the model's data.
+HEADER, CHECKSUM_AT, PHASE_AT = 184, 8, 168
+
+
+def _reseal(block: bytearray) -> bytes:
+    """The block with its checksum recomputed (FNV-1a 64 of all bytes, the checksum's own counted as zero), as a
+    crafted state would carry it."""
+    import sys
+
+    block[CHECKSUM_AT:CHECKSUM_AT + 8] = bytes(8)
+    h = 0xCBF29CE484222325
+    for b in block:
+        h = ((h ^ b) * 0x100000001B3) & 0xFFFFFFFFFFFFFFFF
+    block[CHECKSUM_AT:CHECKSUM_AT + 8] = h.to_bytes(8, sys.byteorder)
+    return bytes(block)
+
+
+def test_corrupt_or_crafted_state_is_refused_with_a_reason(fmu):
+    """A state whose discretisation-cache counters are out of range (it crashed the next doStep), whose phase is no
+    phase, or that is truncated: refused by fmi2DeSerializeFMUstate and, in memory, by fmi2SetFMUstate."""
+    import ctypes
+    import struct
+
+    ctrl = fmu("upfc_pi_kvdc")
+    ctrl.initialize()
+    ctrl.step(1e-3)
+    blob = ctrl.fmu.serializeFMUstate(ctrl.fmu.getFMUstate())
+    order = np.atleast_2d(native_components(("pi",))["upfc_pi_kvdc"].matrices[0]).shape[0]
+    at = HEADER + 8 * (4 + max(order, 1))  # controller_model.c ModelData: 4 doubles, x[n], then n_cached, next_slot
+    assert struct.unpack_from("ii", blob, at) == (1, 0)  # one discretisation cached: the layout is as assumed
+    crafted = bytearray(blob)
+    struct.pack_into("ii", crafted, at, 100_000_000, 100_000_000)
+    _refused(ctrl, ctrl.fmu.deSerializeFMUstate, bytes(crafted))
+    _error_logged(ctrl, "checksum")
+    _refused(ctrl, ctrl.fmu.deSerializeFMUstate, _reseal(crafted))
+    _error_logged(ctrl, "cache")
+    phase = bytearray(blob)
+    struct.pack_into("i", phase, PHASE_AT, 12345)
+    _refused(ctrl, ctrl.fmu.deSerializeFMUstate, _reseal(phase))
+    _error_logged(ctrl, "phase")
+    _refused(ctrl, ctrl.fmu.deSerializeFMUstate, blob[:-1])
+    _error_logged(ctrl, "bytes")
+    state = ctrl.fmu.getFMUstate()
+    try:
+        ctypes.memmove(state.value, _reseal(bytearray(crafted)), len(blob))
+        _refused(ctrl, ctrl.fmu.setFMUstate, state)
+        _error_logged(ctrl, "cache")
+    finally:
+        ctrl.fmu.freeFMUstate(state)
+    restored = ctrl.fmu.deSerializeFMUstate(blob)  # the intact state still restores
+    ctrl.fmu.setFMUstate(restored)
+    ctrl.fmu.freeFMUstate(restored)
+    ctrl.step(1e-3)
+
+
 def test_state_restore_leaves_the_error_state(fmu):
     inst = fmu("upfc_plant")
     inst.initialize()

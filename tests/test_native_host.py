@@ -1,8 +1,10 @@
 """No Python needed: a small C host (tests/native_host/host.c) loads each native FMU's binary in an empty
 environment (``env -i``: no PYTHONPATH, no LD_PRELOAD), runs two instances side by side 20 times, and prints what
 an FMPy run of the same inputs prints; under valgrind, no invalid access and no leak. The error and state paths
-(stress.c) run in a C host too, also on a build of the sources with -ffast-math."""
+(stress.c, also on a -ffast-math build) and thousands of corrupted or crafted FMU states (fuzz.c) run in C hosts
+too, in subprocesses: a crash fails the test instead of killing pytest."""
 import os
+import re
 import shutil
 import subprocess
 from pathlib import Path
@@ -88,15 +90,25 @@ def test_no_invalid_access_and_no_leak_under_valgrind(host, name):
 
 
 STRESS_SOURCE = Path(__file__).parent / "native_host" / "stress.c"
+FUZZ_SOURCE = Path(__file__).parent / "native_host" / "fuzz.c"
+
+
+def _c_program(tmp_path_factory, source: Path) -> Path:
+    cc = host_compiler()
+    exe = tmp_path_factory.mktemp(source.stem) / source.stem
+    subprocess.run([*cc.command, "-std=c99", "-D_POSIX_C_SOURCE=200809L", "-O2", f"-I{fmi_headers_dir()}",
+                    str(source), "-o", str(exe), "-ldl", "-lm"], check=True, capture_output=True)
+    return exe
 
 
 @pytest.fixture(scope="module")
 def stress(tmp_path_factory):
-    cc = host_compiler()
-    exe = tmp_path_factory.mktemp("stress") / "stress"
-    subprocess.run([*cc.command, "-std=c99", "-D_POSIX_C_SOURCE=200809L", "-O2", f"-I{fmi_headers_dir()}",
-                    str(STRESS_SOURCE), "-o", str(exe), "-ldl", "-lm"], check=True, capture_output=True)
-    return exe
+    return _c_program(tmp_path_factory, STRESS_SOURCE)
+
+
+@pytest.fixture(scope="module")
+def fuzz(tmp_path_factory):
+    return _c_program(tmp_path_factory, FUZZ_SOURCE)
 
 
 def _stress_args(name):
@@ -140,6 +152,42 @@ def test_a_fast_math_build_still_refuses_non_finite_values(stress, tmp_path, nam
     assert proc.returncode == 0, proc.stderr
 
 
+FUZZ_ITERATIONS = 3000
+
+
+def _fuzz_args(name, iterations, seed):
+    """fuzz.c's arguments: the run's scenario puts events (plant) or a reference step (controllers) into the state."""
+    library, guid, _, _, vr_in, vr_out = _args(name)
+    md, _ = extracted(name)
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    params = ({"pm_step_time": 0.02, "pm_step_size": 0.05, "fault_start": 0.03, "fault_duration": 0.01}
+              if name == "upfc_plant" else {"ref_step_time": 0.02, "ref_step_size": 0.1})
+    return [library, guid, vr_in, vr_out, str(iterations), str(seed), *(f"{vr[k]}={v!r}" for k, v in params.items())]
+
+
+def _fuzz(cmd):
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, (proc.returncode, proc.stderr[-2000:])  # a crash: a negative return code
+    accepted, refused = map(int, re.fullmatch(r"accepted (\d+) refused (\d+)\s*", proc.stdout).groups())
+    assert accepted > 0 and refused > 0  # both kinds of answer were exercised
+
+
+@pytest.mark.parametrize("name", NATIVE)
+def test_corrupted_and_crafted_fmu_states_are_refused_or_run_but_never_crash(fuzz, name):
+    """3000 mutated copies of valid states (flipped bits, truncated, extended, randomised; crafted fields with the
+    checksum recomputed) through fmi2DeSerializeFMUstate and fmi2SetFMUstate: each answer is fmi2OK or fmi2Error,
+    a corrupted state is always refused, an accepted one steps without a crash (tests/native_host/fuzz.c)."""
+    _fuzz(["env", "-i", str(fuzz), *_fuzz_args(name, FUZZ_ITERATIONS, NATIVE.index(name) + 1)])
+
+
+@pytest.mark.skipif(not shutil.which("valgrind"), reason="valgrind is not installed")
+@pytest.mark.parametrize("name", ["upfc_plant", "upfc_mu_kvdc"])
+def test_fuzzed_fmu_states_are_clean_under_valgrind(fuzz, name):
+    """An accepted crafted state reads and writes nothing outside the FMU's memory, even where that would not crash."""
+    _fuzz(["env", "-i", shutil.which("valgrind"), "--error-exitcode=9", "--leak-check=full",
+           "--errors-for-leak-kinds=definite,indirect,possible", "-q", str(fuzz), *_fuzz_args(name, 600, 7)])
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("name", ["upfc_plant", "upfc_published_kpe2"])
 def test_sources_and_hosts_are_clean_under_address_and_undefined_behaviour_sanitizers(tmp_path, name):
@@ -156,12 +204,14 @@ def test_sources_and_hosts_are_clean_under_address_and_undefined_behaviour_sanit
     if probe.returncode != 0:
         pytest.skip(f"the compiler has no sanitizers: {probe.stderr.strip()[:200]}")
     exes = {}
-    for prog, source in (("host", HOST_SOURCE), ("stress", STRESS_SOURCE)):
+    for prog, source in (("host", HOST_SOURCE), ("stress", STRESS_SOURCE), ("fuzz", FUZZ_SOURCE)):
         exes[prog] = tmp_path / prog
         subprocess.run([*cc.command, "-std=c99", "-D_POSIX_C_SOURCE=200809L", *san, f"-I{fmi_headers_dir()}",
                         str(source), "-o", str(exes[prog]), "-ldl", "-lm"], check=True, capture_output=True)
     args = _args(name)
     args[0] = str(lib)
-    for prog, argv in (("host", args), ("stress", [args[0], args[1], args[4], args[5]])):
+    fuzz_args = _fuzz_args(name, 2000, 11)
+    fuzz_args[0] = str(lib)
+    for prog, argv in (("host", args), ("stress", [args[0], args[1], args[4], args[5]]), ("fuzz", fuzz_args)):
         proc = subprocess.run([str(exes[prog]), *argv], capture_output=True, text=True, timeout=300)
         assert proc.returncode == 0, (prog, proc.stderr[-2000:])

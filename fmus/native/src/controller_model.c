@@ -181,3 +181,29 @@ UPFC_INTERNAL ModelStatus model_step(ModelData *m, double t, double h, const Mod
     if (s == MODEL_OK) m->time = t + h;
     return s;
 }
+
+static int all_finite(const double *v, int n) {
+    int i;
+    for (i = 0; i < n; i++) if (!upfc_isfinite(v[i])) return 0;
+    return 1;
+}
+
+UPFC_INTERNAL ModelStatus model_check(const ModelData *m, int started, const ModelLogger *lg) {
+    int k;
+    if (m->n_cached < 0 || m->n_cached > CACHE_SLOTS || m->next_slot < 0 || m->next_slot >= CACHE_SLOTS
+        || (m->next_slot != 0 && m->n_cached < CACHE_SLOTS))
+        return upfc_error(lg, "discretisation cache count %d and next slot %d out of range (0..%d, a slot only "
+                          "once the cache is full)", m->n_cached, m->next_slot, CACHE_SLOTS);
+    if (!(upfc_isfinite(m->u) && upfc_isfinite(m->time) && all_finite(m->x, CTRL_N)))
+        return upfc_error(lg, "non-finite input u, time or controller state");
+    if (started && !(upfc_isfinite(m->ref_step_time) && upfc_isfinite(m->ref_step_size)))
+        return upfc_error(lg, "non-finite reference step (ref_step_time=%g, ref_step_size=%g) after initialisation",
+                          m->ref_step_time, m->ref_step_size);
+    for (k = 0; k < m->n_cached; k++) {
+        if (!(upfc_isfinite(m->cache_h[k]) && m->cache_h[k] > 0.0 && all_finite(m->cache_ad[k], CTRL_N * CTRL_N)
+              && all_finite(m->cache_bd[k], CTRL_N)))
+            return upfc_error(lg, "discretisation cache slot %d: step %g s or its matrices not finite and positive",
+                              k, m->cache_h[k]);
+    }
+    return MODEL_OK;
+}

@@ -7,10 +7,15 @@
  * getters, FMU-state functions, fmi2Terminate, fmi2Reset and fmi2FreeInstance are allowed. Nothing here is global or mutable:
  * several instances live side by side in one process.
  *
- * FMU state: a copy of the instance's phase, time and the model's pointer-free data block; serialised behind a
- * header naming the FMU (model identifier, GUID, version), so a state of another FMU is refused.
+ * FMU state: one block, in memory and serialised alike: a header naming the FMU (model identifier, GUID, version),
+ * the instance's phase and time, then the model's pointer-free data block; a checksum over the whole block. A state
+ * is checked before it is used (fmi2SetFMUstate, fmi2SerializeFMUstate, fmi2DeSerializeFMUstate): another FMU's,
+ * another build's, a truncated or corrupted one (checksum), or one whose content the model could not have produced
+ * (model_check: counts, indices, options, phase, finite numbers) is refused with fmi2Error and a logged reason.
  */
 #include <float.h>
+#include <stddef.h>
+#include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 #include <math.h>
@@ -29,11 +34,10 @@ enum { CAT_EVENTS = 1, CAT_WARNING = 2, CAT_ERROR = 4, CAT_ALL = 7 };
 static const char *const CATEGORIES[] = {"logEvents", "logStatusWarning", "logStatusError", "logAll"};
 static const unsigned CATEGORY_BITS[] = {CAT_EVENTS, CAT_WARNING, CAT_ERROR, CAT_ALL};
 
-#define STATE_MAGIC 0x55504643u /* "UPFC" */
-#define SERIAL_MAGIC "UPFCSTA"
-#define SERIAL_LAYOUT 1u
+#define STATE_MAGIC "UPFCST2"
 #define TIME_TOL_STEPS 1e-6 /* a communication point continues the last one within this fraction of h ... */
 #define TIME_TOL_ULPS 4.0   /* ... plus this many DBL_EPSILON of |t| */
+#define STATE_LAYOUT 2u
 
 typedef struct {
     fmi2CallbackLogger logger;
@@ -48,22 +52,21 @@ typedef struct {
     ModelData *model;
 } Instance;
 
+/* An FMU state, in memory and serialised (the same bytes; the layout is the binary's own, so a serialised state
+ * moves between instances and processes of one build, not between platforms). 184 bytes, then the model data. */
 typedef struct {
-    unsigned magic;
-    int phase;
-    double time;
-    size_t model_size;
+    char magic[8];              /* STATE_MAGIC */
+    uint64_t checksum;          /* FNV-1a (64 bit) of the whole block, these 8 bytes counted as zero */
+    char identifier[64];        /* MODEL_IDENTIFIER */
+    char guid[48];              /* MODEL_GUID */
+    char version[32];           /* MODEL_VERSION */
+    unsigned layout;            /* STATE_LAYOUT */
+    unsigned model_size;        /* model_data_size() */
+    int phase;                  /* the instance's phase (one PH_ bit) */
+    int reserved;               /* zero */
+    double time;                /* the last communication point (s) */
     /* followed by model_size bytes of model data */
 } FmuState;
-
-typedef struct {
-    char magic[8];
-    char identifier[64];
-    char guid[48];
-    char version[32];
-    unsigned layout;
-    unsigned payload_size;
-} SerialHeader;
 
 /* ---- logging ----------------------------------------------------------------------------------------------- */
 
@@ -408,6 +411,85 @@ fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t 
 
 static size_t state_size(void) { return sizeof(FmuState) + model_data_size(); }
 
+static uint64_t state_checksum(const unsigned char *block, size_t size) {
+    static const unsigned char zero[sizeof(uint64_t)] = {0};
+    const size_t at = offsetof(FmuState, checksum), after = at + sizeof(uint64_t);
+    uint64_t h = upfc_fnv1a(block, at, UPFC_FNV_BASIS);
+    h = upfc_fnv1a(zero, sizeof zero, h);
+    return upfc_fnv1a(block + after, size - after, h);
+}
+
+/* Where the checks of a state send their messages: prefixed with "<function>: state refused by <FMU>: ". */
+typedef struct {
+    Instance *S;
+    const char *function;
+} StateCheck;
+
+static void state_check_log(void *env, ModelStatus status, const char *category, const char *message) {
+    const StateCheck *c = (const StateCheck *)env;
+    char buf[1400];
+    snprintf(buf, sizeof buf, "%s: state refused by %s: %s", c->function, MODEL_IDENTIFIER, message);
+    instance_log(c->S, status, category, buf);
+}
+
+static int valid_phase(int phase) {
+    return phase == PH_INSTANTIATED || phase == PH_INIT || phase == PH_STEP_COMPLETE || phase == PH_STEP_FAILED
+        || phase == PH_TERMINATED || phase == PH_ERROR;
+}
+
+/* 0 when the size bytes at block (any alignment) are a state of this FMU as far as its header tells: identity,
+ * size and checksum; else 1, with the reason logged. */
+static int bad_header(Instance *S, const char *function, const unsigned char *block, size_t size) {
+    StateCheck c;
+    ModelLogger lg;
+    FmuState h;
+    c.S = S; c.function = function;
+    lg.fn = state_check_log; lg.env = &c;
+    if (size < sizeof h) {
+        upfc_error(&lg, "%u bytes are no upfc-cosim FMU state (expected %u)", (unsigned)size, (unsigned)state_size());
+        return 1;
+    }
+    memcpy(&h, block, sizeof h);
+    h.identifier[sizeof h.identifier - 1] = h.guid[sizeof h.guid - 1] = h.version[sizeof h.version - 1] = '\0';
+    if (memcmp(h.magic, STATE_MAGIC, sizeof STATE_MAGIC) != 0) {
+        upfc_error(&lg, "not an upfc-cosim FMU state (no header)");
+        return 1;
+    }
+    if (strcmp(h.identifier, MODEL_IDENTIFIER) != 0) {
+        upfc_error(&lg, "it is a state of FMU %s %s, not of %s", h.identifier, h.version, MODEL_IDENTIFIER);
+        return 1;
+    }
+    if (strcmp(h.guid, MODEL_GUID) != 0 || h.layout != STATE_LAYOUT || h.model_size != model_data_size()) {
+        upfc_error(&lg, "it is a state of another build of %s (GUID %s, version %s, layout %u, %u bytes of model "
+                   "data; this one is %s, %s, layout %u, %u bytes)", MODEL_IDENTIFIER, h.guid, h.version, h.layout,
+                   h.model_size, MODEL_GUID, MODEL_VERSION, STATE_LAYOUT, (unsigned)model_data_size());
+        return 1;
+    }
+    if (size != state_size()) {
+        upfc_error(&lg, "%u bytes, expected %u (truncated or extended)", (unsigned)size, (unsigned)state_size());
+        return 1;
+    }
+    if (state_checksum(block, size) != h.checksum) {
+        upfc_error(&lg, "corrupt: its checksum does not match its content");
+        return 1;
+    }
+    return 0;
+}
+
+/* 0 when the content of a state whose header passed (aligned: one of ours) is one the instance could have been in. */
+static int bad_content(Instance *S, const char *function, const FmuState *st) {
+    StateCheck c;
+    ModelLogger lg;
+    c.S = S; c.function = function;
+    lg.fn = state_check_log; lg.env = &c;
+    if (!valid_phase(st->phase) || st->reserved != 0 || !upfc_isfinite(st->time)) {
+        upfc_error(&lg, "phase %d or time %g out of range", st->phase, st->time);
+        return 1;
+    }
+    return model_check((const ModelData *)(const void *)(st + 1),
+                       (st->phase & (PH_STEP_COMPLETE | PH_STEP_FAILED)) != 0, &lg) != MODEL_OK;
+}
+
 fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *FMUstate) {
     FmuState *st;
     BEGIN("fmi2GetFMUstate", PH_ANY);
@@ -416,14 +498,21 @@ fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *FMUstate) {
     if (!st) {
         st = (FmuState *)allocate(S, state_size());
         if (!st) return fail(S, 0, "fmi2GetFMUstate: out of memory");
-    } else if (st->magic != STATE_MAGIC || st->model_size != model_data_size()) {
-        return fail(S, 0, "fmi2GetFMUstate: *FMUstate is not a state of %s to overwrite", MODEL_IDENTIFIER);
+    } else if (bad_header(S, "fmi2GetFMUstate (the *FMUstate to overwrite)", (const unsigned char *)st,
+                          state_size())) {
+        return fmi2Error;
     }
-    st->magic = STATE_MAGIC;
+    memset(st, 0, sizeof *st);
+    memcpy(st->magic, STATE_MAGIC, sizeof STATE_MAGIC);
+    strncpy(st->identifier, MODEL_IDENTIFIER, sizeof st->identifier - 1);
+    strncpy(st->guid, MODEL_GUID, sizeof st->guid - 1);
+    strncpy(st->version, MODEL_VERSION, sizeof st->version - 1);
+    st->layout = STATE_LAYOUT;
+    st->model_size = (unsigned)model_data_size();
     st->phase = S->phase;
     st->time = S->time;
-    st->model_size = model_data_size();
     memcpy(st + 1, S->model, model_data_size());
+    st->checksum = state_checksum((const unsigned char *)st, state_size());
     *FMUstate = st;
     return fmi2OK;
 }
@@ -432,8 +521,10 @@ fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate FMUstate) {
     const FmuState *st = (const FmuState *)FMUstate;
     BEGIN("fmi2SetFMUstate", PH_ANY);
     if (!st) return fail(S, 0, "fmi2SetFMUstate: FMUstate is NULL");
-    if (st->magic != STATE_MAGIC || st->model_size != model_data_size())
-        return fail(S, 0, "fmi2SetFMUstate: not a state of %s", MODEL_IDENTIFIER);
+    /* identity first: the block is read past its header (checksum) only when it names this FMU and its size */
+    if (bad_header(S, "fmi2SetFMUstate", (const unsigned char *)st, state_size())
+        || bad_content(S, "fmi2SetFMUstate", st))
+        return fmi2Error;
     S->phase = st->phase;
     S->time = st->time;
     memcpy(S->model, st + 1, model_data_size());
@@ -451,62 +542,43 @@ fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *FMUstate) {
 fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate FMUstate, size_t *size) {
     BEGIN("fmi2SerializedFMUstateSize", PH_ANY);
     if (!FMUstate || !size) return fail(S, 0, "fmi2SerializedFMUstateSize: NULL argument");
-    *size = sizeof(SerialHeader) + state_size();
+    *size = state_size();
     return fmi2OK;
 }
 
 fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate FMUstate, fmi2Byte serializedState[], size_t size) {
-    SerialHeader h;
-    const FmuState *st = (const FmuState *)FMUstate;
     BEGIN("fmi2SerializeFMUstate", PH_ANY);
-    if (!st || !serializedState) return fail(S, 0, "fmi2SerializeFMUstate: NULL argument");
-    if (st->magic != STATE_MAGIC || st->model_size != model_data_size())
-        return fail(S, 0, "fmi2SerializeFMUstate: not a state of %s", MODEL_IDENTIFIER);
-    if (size < sizeof h + state_size())
+    if (!FMUstate || !serializedState) return fail(S, 0, "fmi2SerializeFMUstate: NULL argument");
+    if (bad_header(S, "fmi2SerializeFMUstate", (const unsigned char *)FMUstate, state_size())) return fmi2Error;
+    if (size < state_size())
         return fail(S, 0, "fmi2SerializeFMUstate: buffer of %u bytes, expected %u", (unsigned)size,
-                    (unsigned)(sizeof h + state_size()));
-    memset(&h, 0, sizeof h);
-    memcpy(h.magic, SERIAL_MAGIC, sizeof SERIAL_MAGIC);
-    strncpy(h.identifier, MODEL_IDENTIFIER, sizeof h.identifier - 1);
-    strncpy(h.guid, MODEL_GUID, sizeof h.guid - 1);
-    strncpy(h.version, MODEL_VERSION, sizeof h.version - 1);
-    h.layout = SERIAL_LAYOUT;
-    h.payload_size = (unsigned)state_size();
-    memcpy(serializedState, &h, sizeof h);
-    memcpy(serializedState + sizeof h, st, state_size());
+                    (unsigned)state_size());
+    memcpy(serializedState, FMUstate, state_size());
     return fmi2OK;
 }
 
 fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte serializedState[], size_t size,
                                    fmi2FMUstate *FMUstate) {
-    SerialHeader h;
     FmuState *st;
     BEGIN("fmi2DeSerializeFMUstate", PH_ANY);
     if (!serializedState || !FMUstate) return fail(S, 0, "fmi2DeSerializeFMUstate: NULL argument");
-    if (size < sizeof h) return fail(S, 0, "fmi2DeSerializeFMUstate: %u bytes are no serialised upfc-cosim state",
-                                     (unsigned)size);
-    memcpy(&h, serializedState, sizeof h);
-    h.identifier[sizeof h.identifier - 1] = h.guid[sizeof h.guid - 1] = h.version[sizeof h.version - 1] = '\0';
-    if (memcmp(h.magic, SERIAL_MAGIC, sizeof SERIAL_MAGIC) != 0)
-        return fail(S, 0, "fmi2DeSerializeFMUstate: not a serialised upfc-cosim state");
-    if (strcmp(h.identifier, MODEL_IDENTIFIER) != 0)
-        return fail(S, 0, "fmi2DeSerializeFMUstate: the state was serialised by FMU %s %s, not by %s", h.identifier,
-                    h.version, MODEL_IDENTIFIER);
-    if (strcmp(h.guid, MODEL_GUID) != 0 || h.layout != SERIAL_LAYOUT || h.payload_size != state_size()
-        || size != sizeof h + state_size())
-        return fail(S, 0, "fmi2DeSerializeFMUstate: the state was serialised by another build of %s (GUID %s, "
-                    "version %s; this one is %s, %s)", MODEL_IDENTIFIER, h.guid, h.version, MODEL_GUID, MODEL_VERSION);
-    st = (FmuState *)*FMUstate;
-    if (!st) {
-        st = (FmuState *)allocate(S, state_size());
-        if (!st) return fail(S, 0, "fmi2DeSerializeFMUstate: out of memory");
+    if (*FMUstate && bad_header(S, "fmi2DeSerializeFMUstate (the *FMUstate to overwrite)",
+                                (const unsigned char *)*FMUstate, state_size()))
+        return fmi2Error;
+    if (bad_header(S, "fmi2DeSerializeFMUstate", (const unsigned char *)serializedState, size)) return fmi2Error;
+    st = (FmuState *)allocate(S, state_size()); /* aligned for the model's content check */
+    if (!st) return fail(S, 0, "fmi2DeSerializeFMUstate: out of memory");
+    memcpy(st, serializedState, state_size());
+    if (bad_content(S, "fmi2DeSerializeFMUstate", st)) {
+        release(S, st);
+        return fmi2Error;
     }
-    memcpy(st, serializedState + sizeof h, state_size());
-    if (st->magic != STATE_MAGIC || st->model_size != model_data_size()) {
-        if (!*FMUstate) release(S, st);
-        return fail(S, 0, "fmi2DeSerializeFMUstate: corrupt state");
+    if (*FMUstate) { /* reuse the host's state: only now that the new one is known good */
+        memcpy(*FMUstate, st, state_size());
+        release(S, st);
+    } else {
+        *FMUstate = st;
     }
-    *FMUstate = st;
     return fmi2OK;
 }
 

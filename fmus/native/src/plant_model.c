@@ -990,3 +990,43 @@ UPFC_INTERNAL ModelStatus model_step(ModelData *m, double t, double h, const Mod
     m->cache_valid = 0;
     return MODEL_OK;
 }
+
+/* ---- a restored state (FMU state) -------------------------------------------------------------------------- */
+
+static int is_flag(int v) { return v == 0 || v == 1; }
+
+UPFC_INTERNAL ModelStatus model_check(const ModelData *m, int started, const ModelLogger *lg) {
+    static const char *const OPTION_NAMES[5] = {"topology", "series", "angle_reference", "pe2_location", "off_nominal"};
+    const char *const options[5] = {m->topology, m->series, m->angle_reference, m->pe2_location, m->off_nominal};
+    const double inputs[5] = {m->dmE, m->ddeltaE, m->dmB_kpe2, m->dmB_damping, m->ddeltaB};
+    int i;
+    for (i = 0; i < 5; i++) {
+        if (!memchr(options[i], '\0', OPTION_LEN))
+            return upfc_error(lg, "String parameter %s is not terminated within %d characters", OPTION_NAMES[i],
+                              OPTION_LEN);
+    }
+    if (!(is_flag(m->linear) && is_flag(m->configured) && is_flag(m->dirty) && is_flag(m->cache_valid)
+          && is_flag(m->from_bus) && is_flag(m->pe2_at_bus) && is_flag(m->fix_vb) && m->topo >= 0 && m->topo <= 2
+          && (m->s == 0.0 || m->s == 1.0 || m->s == -1.0) && m->n_events >= 0 && m->n_events <= 3))
+        return upfc_error(lg, "a flag, option index or event count is out of range (linear=%d, topology index %d, "
+                          "%d events)", m->linear, m->topo, m->n_events);
+    if (!(all_finite(inputs, 5) && all_finite(m->x, 5) && upfc_isfinite(m->time)))
+        return upfc_error(lg, "non-finite input, time or plant state");
+    if (started && !(m->configured && !m->dirty))
+        return upfc_error(lg, "the instance is past initialisation but its model is not built");
+    if (m->cache_valid && !m->configured) return upfc_error(lg, "outputs cached for a model that is not built");
+    if (!m->configured) return MODEL_OK; /* parameters not yet checked: they are when the model is built */
+    if (!m->dirty) { /* built from the parameters it holds: they must pass, and select what is stored */
+        Options o;
+        double ev[3];
+        int n;
+        if (validate(m, &o, lg) != MODEL_OK) return MODEL_ERROR;
+        if (o.topo != m->topo || o.s != m->s || o.from_bus != m->from_bus || o.pe2_at_bus != m->pe2_at_bus
+            || o.fix_vb != m->fix_vb)
+            return upfc_error(lg, "the stored option indices do not match the String parameters");
+        n = scenario_events(m, ev);
+        if (n != m->n_events || memcmp(ev, m->events, sizeof(double) * (size_t)n) != 0)
+            return upfc_error(lg, "the stored event instants do not match the scenario parameters");
+    }
+    return check_built(m, lg);
+}

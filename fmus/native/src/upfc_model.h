@@ -57,5 +57,10 @@ UPFC_INTERNAL ModelStatus model_configure(ModelData *m, double t0, const ModelLo
 UPFC_INTERNAL ModelStatus model_start(ModelData *m, double t0, const ModelLogger *lg);
 /* Advance from t to t + h (s) with the inputs held (zero-order hold); h > 0 checked by the caller. */
 UPFC_INTERNAL ModelStatus model_step(ModelData *m, double t, double h, const ModelLogger *lg);
+/* Check a data block that comes from outside (a restored FMU state) before it is used: every count, index, flag and
+ * option in range, every number the model relies on finite; started: the instance is past initialisation (its model
+ * must be built from valid parameters). Reads m only; MODEL_ERROR with the reason when the block is not one the
+ * model could have produced. */
+UPFC_INTERNAL ModelStatus model_check(const ModelData *m, int started, const ModelLogger *lg);
 
 #endif

@@ -39,6 +39,16 @@ UPFC_INTERNAL int upfc_isfinite(double x) {
     return (bits & exponent) != exponent;
 }
 
+UPFC_INTERNAL uint64_t upfc_fnv1a(const void *data, size_t n, uint64_t h) {
+    const unsigned char *p = (const unsigned char *)data;
+    size_t i;
+    for (i = 0; i < n; i++) {
+        h ^= p[i];
+        h *= UINT64_C(1099511628211);
+    }
+    return h;
+}
+
 UPFC_INTERNAL int upfc_lu_solve(double *a, double *b, int n, int nrhs) {
     int i, j, k, c;
     for (k = 0; k < n; k++) {

@@ -1,4 +1,5 @@
-/* Small helpers shared by the models and the FMI layer: formatted logging, a finiteness test, a dense LU solve. */
+/* Small helpers shared by the models and the FMI layer: formatted logging, a finiteness test, a checksum, a dense LU
+ * solve. */
 #ifndef UPFC_UTIL_H
 #define UPFC_UTIL_H
 
@@ -15,6 +16,9 @@ UPFC_INTERNAL ModelStatus upfc_error(const ModelLogger *lg, const char *fmt, ...
 /* 1 unless x is NaN or +-inf: a test of the IEEE 754 bits, so that -ffast-math, -ffinite-math-only or /fp:fast
  * (under which x - x == 0.0 and x == x fold to true) cannot remove it. */
 UPFC_INTERNAL int upfc_isfinite(double x);
+/* FNV-1a (64 bit) of n bytes, continuing from h (start with UPFC_FNV_BASIS). */
+#define UPFC_FNV_BASIS UINT64_C(14695981039346656037)
+UPFC_INTERNAL uint64_t upfc_fnv1a(const void *data, size_t n, uint64_t h);
 /* Solve a x = b in place for an n x n row-major matrix (partial pivoting); 0 when a is singular. */
 UPFC_INTERNAL int upfc_lu_solve(double *a, double *b, int n, int nrhs);
 
