@@ -1,8 +1,11 @@
 """Building the native FMUs: portable, warning-free C99; a binary that exports the fmi2 functions and nothing else;
 sources an importer can compile itself (FMPy's own build tooling); a build that skips what is up to date and says in
 one line what is wrong."""
+import os
 import shutil
 import subprocess
+import sys
+import tempfile
 import zipfile
 from pathlib import Path
 
@@ -11,7 +14,7 @@ import pytest
 
 from controllers.definitions import available_sets
 from fmus.native.build import build_native_fmus, extract_sources, native_components
-from fmus.native.compiler import CompileError, Compiler, host_compiler
+from fmus.native.compiler import CompileError, Compiler, host_compiler, host_platform
 from fmus_for_tests.native import native_dir
 from plant.errors import UserInputError
 
@@ -131,6 +134,50 @@ def test_builder_errors_are_one_line_user_errors(tmp_path, monkeypatch):
     monkeypatch.setattr(compiler, "host_compiler", lambda: None)  # a machine without cc, gcc or clang
     with pytest.raises(UserInputError, match="no C compiler"):
         build_native_fmus(tmp_path / "out3", sets=("pi",))
+
+
+@needs_cc
+@pytest.mark.skipif(not shutil.which("false"), reason="needs false(1)")
+def test_a_failing_compiler_is_a_one_line_user_error_and_leaves_no_temporary_folder(tmp_path, monkeypatch):
+    """CC=false (no output) and an unknown flag: a UserInputError whose one line names the compiler's first error
+    line; neither the stage nor the compilers' build folder stays in the temporary directory."""
+    tmp = tmp_path / "tmp"
+    tmp.mkdir()
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp))
+    plat, suffix = host_platform()
+    for command, words in ((("false",), ("false", "exit 1")),
+                           ((*host_compiler().command, "-Werror=nonexistent-flag"), ("nonexistent-flag", "error"))):
+        with pytest.raises(CompileError) as info:
+            build_native_fmus(tmp_path / "out", sets=("pi",), compiler=Compiler(command, plat, suffix),
+                              cross_check=False)
+        assert isinstance(info.value, UserInputError)
+        message = str(info.value)
+        assert "\n" not in message and all(w in message for w in words), message
+        assert list(tmp.iterdir()) == []
+    assert not list((tmp_path / "out").glob("*.fmu"))
+
+
+def test_a_set_but_unusable_cc_is_an_error_naming_it(tmp_path, monkeypatch):
+    monkeypatch.setenv("CC", "/nonexistent/cc")
+    with pytest.raises(UserInputError, match="/nonexistent/cc"):
+        host_compiler()
+    with pytest.raises(UserInputError, match="/nonexistent/cc"):
+        build_native_fmus(tmp_path, sets=("pi",))
+    monkeypatch.setenv("CC", " ")  # blank: as unset
+    assert host_compiler() is None or host_compiler().command[0] in ("cc", "gcc", "clang")
+
+
+@needs_cc
+@pytest.mark.skipif(not shutil.which("false"), reason="needs false(1)")
+def test_upfc_cosim_build_with_a_failing_compiler_says_so_in_one_line(tmp_path):
+    tmp = tmp_path / "tmp"
+    tmp.mkdir()
+    env = dict(os.environ, CC="false", TMPDIR=str(tmp))
+    proc = subprocess.run([str(Path(sys.executable).parent / "upfc-cosim"), "build", "--kind", "native", "--set", "pi",
+                           "--out", str(tmp_path / "out")], env=env, capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 2, proc.stderr
+    assert proc.stderr.count("\n") == 1 and "false" in proc.stderr, proc.stderr  # no traceback
+    assert list(tmp.iterdir()) == []
 
 
 @needs_cc

@@ -15,7 +15,6 @@ rebuilt. Each archive is written under a temporary name and renamed when complet
 from __future__ import annotations
 
 import json
-import shutil
 import tempfile
 import zipfile
 from concurrent.futures import ThreadPoolExecutor
@@ -85,7 +84,9 @@ def _write_fmu(component: NativeComponent, files: dict, guid: str, out_dir: Path
                version: str) -> str:
     files = dict(files)
     files["config.h"] = config_header(component.name, guid, version).encode()
-    with tempfile.TemporaryDirectory(prefix=f"{component.name}_") as tmp:
+    # the stage and the compilers' folder are temporary directories: removed also when a compile fails
+    with tempfile.TemporaryDirectory(prefix=f"{component.name}_") as tmp, \
+            tempfile.TemporaryDirectory(prefix=f"{component.name}_build_") as build:
         stage = Path(tmp)
         src = stage / "sources"
         src.mkdir()
@@ -93,11 +94,10 @@ def _write_fmu(component: NativeComponent, files: dict, guid: str, out_dir: Path
             (src / name).write_bytes(data)
         (stage / "modelDescription.xml").write_bytes(model_description(component.info, guid, version))
         for comp in compilers:  # compile beside the stage; only the library goes into binaries/ (no .pdb, .lib)
-            lib = comp.compile(src, "fmu.c", Path(tmp + "_build") / comp.platform / f"{component.name}{comp.suffix}")
+            lib = comp.compile(src, "fmu.c", Path(build) / comp.platform / f"{component.name}{comp.suffix}")
             target = stage / "binaries" / comp.platform / lib.name
             target.parent.mkdir(parents=True, exist_ok=True)
             lib.replace(target)
-        shutil.rmtree(tmp + "_build", ignore_errors=True)
         partial = out_dir / f"{component.name}.partial.fmu"
         with zipfile.ZipFile(partial, "w", zipfile.ZIP_DEFLATED) as zf:
             for path in sorted(stage.rglob("*")):
@@ -127,7 +127,8 @@ def build_native_fmus(out_dir: Path | str, sets=None, *, cross: bool = False, fo
     had to be (re)built are appended to.
 
     Raises :class:`UserInputError` when no C compiler is found, an unknown set is named or ``out_dir`` cannot be
-    written; :class:`fmus.native.compiler.CompileError` when compiling fails.
+    written; :class:`fmus.native.compiler.CompileError` (a UserInputError with the compiler's first error line) when
+    ``$CC`` names no compiler or compiling fails. No temporary folder is left behind either way.
     """
     from controllers.definitions import available_sets
 

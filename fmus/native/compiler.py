@@ -3,6 +3,10 @@ compiler (``python -m ziglang cc -target T``, the ``ziglang`` package) for the o
 
 The FMU's one translation unit ``fmu.c`` is compiled as portable C99 with every internal function static, and with
 ``-fvisibility=hidden`` so the shared library exports the ``fmi2`` functions and nothing else.
+
+A compiler that fails, or a ``$CC`` that names no usable compiler, is a :class:`CompileError`: a
+:class:`plant.errors.UserInputError` whose message is one line (the command and the compiler's first error line;
+its whole output is in ``output``), so ``upfc-cosim build`` reports it in one line.
 """
 from __future__ import annotations
 
@@ -14,6 +18,8 @@ import subprocess
 import sys
 from dataclasses import dataclass
 from pathlib import Path
+
+from plant.errors import UserInputError
 
 CFLAGS = ("-std=c99", "-O2", "-fPIC", "-shared", "-fvisibility=hidden", "-Wall", "-Wextra", "-pedantic")
 
@@ -29,8 +35,21 @@ CROSS_TARGETS = {
 }
 
 
-class CompileError(RuntimeError):
-    """The C compiler failed; the message holds its command and output."""
+class CompileError(UserInputError):
+    """The C compiler failed or cannot be used: a one-line message; the compiler's whole output in ``output``."""
+
+    def __init__(self, message: str, output: str = "") -> None:
+        super().__init__(message)
+        self.output = output
+
+
+def _first_error(output: str) -> str:
+    """The line of a compiler's output that says what went wrong: the first naming an error, else the first."""
+    lines = [line.strip() for line in output.splitlines() if line.strip()]
+    for line in lines:
+        if "error" in line.lower():
+            return line
+    return lines[0] if lines else "no output"
 
 
 @dataclass(frozen=True)
@@ -51,10 +70,13 @@ class Compiler:
             proc = subprocess.run(argv, capture_output=True, text=True)
         except OSError as exc:
             raise CompileError(f"C compiler {self.command[0]} cannot run: {exc.strerror}") from None
+        output = (proc.stderr + proc.stdout).strip()
         if proc.returncode != 0:
-            raise CompileError(f"{shlex.join(argv)} failed (exit {proc.returncode}):\n{proc.stderr.strip()}")
+            raise CompileError(f"C compiler {shlex.join(self.command)} failed on {unit} (exit {proc.returncode}): "
+                               f"{_first_error(output)}", output)
         if strict and proc.stderr.strip():
-            raise CompileError(f"{shlex.join(argv)} printed warnings:\n{proc.stderr.strip()}")
+            raise CompileError(f"C compiler {shlex.join(self.command)} warned on {unit}: "
+                               f"{_first_error(proc.stderr)}", output)
         return out
 
 
@@ -71,14 +93,22 @@ def host_platform() -> tuple[str, str]:
 
 
 def host_compiler() -> Compiler | None:
-    """The system C compiler (``$CC`` first), or None when there is none."""
+    """The system C compiler: ``$CC`` when it is set (a :class:`CompileError` when it names no program on PATH: a
+    user who set it meant that compiler), else the first of ``cc``, ``gcc``, ``clang``; None when there is none."""
     plat, suffix = host_platform()
-    candidates = [os.environ["CC"]] if os.environ.get("CC") else []
-    candidates += ["cc", "gcc", "clang"]
-    for cand in candidates:
-        argv = shlex.split(cand)
-        if argv and shutil.which(argv[0]):
-            return Compiler(tuple(argv), plat, suffix)
+    cc = os.environ.get("CC", "").strip()
+    if cc:
+        try:
+            argv = shlex.split(cc)
+        except ValueError as exc:
+            raise CompileError(f"$CC={cc!r} cannot be read as a command ({exc})") from None
+        if not argv or not shutil.which(argv[0]):
+            raise CompileError(f"$CC={cc!r}: no such compiler on PATH; set CC to a C compiler, or unset it to use "
+                               "cc, gcc or clang")
+        return Compiler(tuple(argv), plat, suffix)
+    for cand in ("cc", "gcc", "clang"):
+        if shutil.which(cand):
+            return Compiler((cand,), plat, suffix)
     return None
 
 
