@@ -24,8 +24,8 @@ from plant.errors import UserInputError
 CFLAGS = ("-std=c99", "-O2", "-fPIC", "-shared", "-fvisibility=hidden", "-Wall", "-Wextra", "-pedantic")
 
 #: Platform folder -> (zig target, shared-library suffix). Linux pinned to glibc 2.17. FMI 2.0 names only linux64,
-#: win64 and darwin64 (all x86_64 here); the aarch64 binaries go under FMI 3.0's platform tuples, which FMI 2.0
-#: importers that look for them (and FMI 3.0 tools) understand.
+#: win64 and darwin64 (all x86_64 here; darwin64 is no universal binary); the aarch64 binaries go under FMI 3.0's
+#: platform tuples, where FMI 2.0 importers (FMPy's FMI 2.0 loader included) do not look (docs/native.md).
 CROSS_TARGETS = {
     "linux64": ("x86_64-linux-gnu.2.17", ".so"),
     "aarch64-linux": ("aarch64-linux-gnu.2.17", ".so"),
@@ -81,7 +81,10 @@ class Compiler:
 
 
 def host_platform() -> tuple[str, str]:
-    """(FMI 2.0 platform folder, shared-library suffix) of this machine."""
+    """(FMI 2.0 platform folder, shared-library suffix) of this machine: operating system and word size, whatever
+    the processor. FMI 2.0 has no arm64 name, and FMI 2.0 importers on arm64 load these folders (FMPy:
+    ``binaries/linux64`` on aarch64 Linux, ``binaries/darwin64`` on Apple silicon), so an arm64 host's build goes
+    where they look; its binary runs on hosts like this one only."""
     bits = "64" if sys.maxsize > 2 ** 32 else "32"
     if sys.platform.startswith("linux"):
         return f"linux{bits}", ".so"
