@@ -127,11 +127,6 @@ def _string_constants(value: str) -> list[str]:
     return found
 
 
-STEP_NOT_YET_ONE = {"cosim/cli/run.py"}
-"""Its --controller-step check still writes the default step out (``else 1e-3``): fixed with run.py's other
-findings, in another branch; remove it from here then."""
-
-
 def _step_defaults() -> list[str]:
     """``file:line`` of every place in the package and the benchmarks that writes the 1 ms default step out as a
     literal: a module constant named ``*STEP*``, ``x or 1e-3``, ``x if c else 1e-3``, ``default=1e-3``, a
@@ -163,8 +158,7 @@ def _step_defaults() -> list[str]:
 
 def test_defaults_are_defined_once():
     """Issue 13, defect 6: the default algorithm, step and FMU folder live in one place each."""
-    assert {f.split(":")[0] for f in _step_defaults()} - STEP_NOT_YET_ONE == {"cosim/master/master.py"}, \
-        _step_defaults()
+    assert {f.split(":")[0] for f in _step_defaults()} == {"cosim/master/master.py"}, _step_defaults()
     from cosim.master.algorithms import ALGORITHMS as NAMES
 
     lists = [f"{path.relative_to(ROOT)}:{n.lineno}"
