@@ -18,7 +18,7 @@ from functools import lru_cache
 import numpy as np
 
 from . import newton
-from .errors import NoSteadyState, UserInputError
+from .errors import UserInputError
 from .model import PlantModel, converter_power, source_phasors
 from .network import NetworkCoefficients, solve_network
 from .params import LOADINGS, Loading, PlantParams, resolve_loading
@@ -182,9 +182,11 @@ def _continuation(p, loading, nominal, unknowns, fixed) -> OperatingPoint:
                      f"the way: none at {at(step)}" if last == start else
                      f"the solution branch from the nominal point ends between {at(last)}, the last loading solved, "
                      f"and {at(step)}")
-            raise NoSteadyState(f"loading P={loading.P}, Q={loading.Q}, Vt={loading.Vt}: no steady state ({where}); "
-                                "expected a loading the network can carry, e.g. inside 0.7<=P<=1.15, 0.1<=Q<=0.3",
-                                loading, last, step) from exc
+            error = UserInputError(f"loading P={loading.P}, Q={loading.Q}, Vt={loading.Vt}: no steady state "
+                                   f"({where}); expected a loading the network can carry, e.g. inside "
+                                   "0.7<=P<=1.15, 0.1<=Q<=0.3")
+            error.loading, error.last_solved, error.first_failed = loading, last, step
+            raise error from exc
         guess = [getattr(op, name) for name in unknowns]
         last = step
     return op

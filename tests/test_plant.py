@@ -273,9 +273,7 @@ def test_no_steady_state_names_where_the_branch_really_ends(far):
     """F16: the message named the first loading that failed as the branch's end (P=1e307 for P=1e308; for
     Vt=1e-9 a P, Q equal to the requested ones). The error carries the last loading solved, which has a steady
     state, and the next one on the way, which has none."""
-    from plant.errors import NoSteadyState
-
-    with pytest.raises(NoSteadyState) as info:
+    with pytest.raises(UserInputError) as info:
         operating_point(PlantParams(), load="nominal", **far)
     err = info.value
     assert len(str(err).splitlines()) == 1
