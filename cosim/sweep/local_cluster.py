@@ -70,7 +70,29 @@ def _forkserver_ignoring_sigint() -> bool:
 
     get_mp_context()        # Dask sets the server's preload (distributed, numpy, ...) before it starts
     with ignoring_sigint():  # inherited by the server, and by every process it forks
-        forkserver.ensure_running()
+        try:
+            forkserver.ensure_running()
+        except OSError:     # its socket under a long $TMPDIR exceeds AF_UNIX's ~107 bytes: a short folder instead
+            if not _short_socket_folder():
+                return False
+            try:
+                forkserver.ensure_running()
+            except OSError:
+                return False
+    return True
+
+
+def _short_socket_folder() -> bool:
+    """Point multiprocessing's temporary folder (where the fork server's socket goes) at a new folder in /tmp,
+    removed when the process exits, as multiprocessing does with its own; False where /tmp cannot be used."""
+    from multiprocessing import process, util
+
+    try:
+        short = tempfile.mkdtemp(prefix="pymp-", dir="/tmp")
+    except OSError:
+        return False
+    process.current_process()._config["tempdir"] = short
+    util.Finalize(None, shutil.rmtree, args=(short, True), exitpriority=-100)
     return True
 
 
