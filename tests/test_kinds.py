@@ -66,6 +66,8 @@ def test_run_defaults_to_native_and_equals_the_python_kind(layout, tmp_path):
     with zipfile.ZipFile(next(outs[None].glob("*.ssp"))) as ssp, ssp.open("resources/upfc_plant.fmu") as fmu:
         with zipfile.ZipFile(fmu) as plant:
             assert not any(n.startswith("resources/") for n in plant.namelist())
+    assert json.loads((outs[None] / "summary.json").read_text())["fmu_kind"] == "native"
+    assert json.loads((outs["python"] / "summary.json").read_text())["fmu_kind"] == "python"
     head_n, native = _csv(outs[None] / "results.csv")
     head_p, python = _csv(outs["python"] / "results.csv")
     assert head_n == head_p and native.shape == python.shape and native.shape[0] == 4001

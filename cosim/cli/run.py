@@ -289,7 +289,7 @@ def _run_cases(args, out: Path, plan: _Plan) -> _Outcome:
         runner = CosimRunner(args.fmu_dir, algorithm, args.step, steps, ssp_dir=out, say=say, built=True,
                              interrupt=getattr(args, "interrupt", None), kind=args.kind)
     say(f"{case.title}: {case.model} plant, {args.engine} engine"
-        + (f", {algorithm} at {args.step * 1e3:g} ms" if args.engine == "cosim" else ""))
+        + (f", {algorithm} at {args.step * 1e3:g} ms, {args.kind} FMUs" if args.engine == "cosim" else ""))
     parallel = {}
     if args.engine == "cosim" and len(specs) > 1 and (os.cpu_count() or 1) > 1:
         parallel = _cosim_in_parallel(args, algorithm, steps, case, specs, out, say)
@@ -341,6 +341,7 @@ def _run_cases(args, out: Path, plan: _Plan) -> _Outcome:
             runner.close()
     doc = summary_document(case, per_set, algorithm if args.engine == "cosim" else "monolithic", args.step)
     doc["engine"] = args.engine
+    doc["fmu_kind"] = args.kind if args.engine == "cosim" else None   # native or python (fmus.kinds)
     doc["model"] = case.model
     doc["wall_time_s"] = walls
     (out / "summary.json").write_text(json.dumps(doc, indent=1))
