@@ -30,10 +30,19 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Mapping
 
-import control
 import numpy as np
 
 from plant.errors import UserInputError
+
+
+def _control():
+    """python-control, imported when the first controller is built: the import takes about 2 s, which listing the
+    sets does not need and the native build spends compiling the plant (``controllers.definitions`` annotations
+    name ``control.StateSpace`` as strings only)."""
+    import control
+
+    return control
+
 
 #: Names of the controller sets, in the order the project reports them.
 CONTROLLER_SETS = ("published", "pi", "mu")
@@ -104,7 +113,7 @@ class Controller:
 
     @property
     def transfer_function(self) -> control.TransferFunction:
-        return control.tf(self.system)
+        return _control().tf(self.system)
 
     @property
     def matrices(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -145,7 +154,7 @@ def _section(num: list[float], den: list[float]) -> control.StateSpace:
     A[1:, :-1] += np.eye(n - 1) if n > 1 else 0.0
     B = np.zeros((n, 1))
     B[0, 0] = 1.0
-    return control.ss(A, B, np.array([r]), [[d]])
+    return _control().ss(A, B, np.array([r]), [[d]])
 
 
 def _cascade(sections, gain: float) -> control.StateSpace:
@@ -164,7 +173,7 @@ def _cascade(sections, gain: float) -> control.StateSpace:
         for p in poles:
             den = list(np.polymul(den, _poly(p)))
         part = _section(num, den)
-        sys = part if sys is None else control.series(sys, part)
+        sys = part if sys is None else _control().series(sys, part)
     A, B, C, D = (np.asarray(m, float) for m in (sys.A, sys.B, sys.C, sys.D))
     return _balanced(A, B, gain * C, gain * D)
 
@@ -176,7 +185,7 @@ def _balanced(A, B, C, D) -> control.StateSpace:
     if A.size:
         _, (scale, _perm) = matrix_balance(A, permute=False, separate=True)
         A, B, C = A * (1.0 / scale)[:, None] * scale[None, :], B / scale[:, None], C * scale[None, :]
-    return control.ss(A, B, C, D)
+    return _control().ss(A, B, C, D)
 
 
 def damping_system() -> control.StateSpace:
@@ -205,7 +214,7 @@ PI_GAINS = {"kpp": 0.5385, "kpi": 1.8259, "kdp": 0.398, "kdi": 0.5778}
 
 def pi_system(kp: float, ki: float) -> control.StateSpace:
     """PI(s) = kp + ki / s (one exact integrator)."""
-    return control.ss([[0.0]], [[1.0]], [[ki]], [[kp]])
+    return _control().ss([[0.0]], [[1.0]], [[ki]], [[kp]])
 
 
 _SIGN_KPE2 = ("K = -(printed Kpe2 or PI): dmB = Kpe2(s) (Pe2 - Pe2_ref), the stabilising sign since dPe2/dmB < 0 "
@@ -283,7 +292,7 @@ def mu_set(path: Path | str | None = None) -> dict[str, Controller]:
         if not all(np.all(np.isfinite(m)) for m in (A, B, C, D)):
             raise UserInputError(f"controller set 'mu': slot '{slot}' in {path} has non-finite entries")
         meta = {k: v for k, v in entry.items() if k not in "ABCD"}
-        ctrls[slot] = Controller("mu", slot, f"K{slot[1:]} (mu design, order {n})", control.ss(A, B, C, D), sign,
+        ctrls[slot] = Controller("mu", slot, f"K{slot[1:]} (mu design, order {n})", _control().ss(A, B, C, D), sign,
                                  f"this project's mu-synthesis ({path.name})", metadata=meta)
     ctrls["damping"] = damping_controller("mu")
     return ctrls

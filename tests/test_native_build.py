@@ -118,6 +118,34 @@ def test_second_build_skips_what_is_up_to_date(tmp_path):
     assert not list(tmp_path.glob("*.partial*"))
 
 
+@needs_cc
+def test_force_compiles_every_fmu_but_reuses_cross_check_data_whose_inputs_are_unchanged(tmp_path):
+    """The cross-check data is keyed on what it is computed from (fmus.native.build.cross_check_key): --force
+    recompiles, and recomputes the data only where that key changed or a file is missing."""
+    import json
+
+    from fmus.native.build import MANIFEST
+
+    first = build_native_fmus(tmp_path, sets=("pi",))
+    data = {p: p.stat().st_mtime_ns for p in tmp_path.glob("*_ref.csv")}
+    fmus = {n: p.stat().st_mtime_ns for n, p in first.items()}
+    built = []
+    build_native_fmus(tmp_path, sets=("pi",), force=True, built=built)
+    assert sorted(built) == sorted(first)
+    assert all(p.stat().st_mtime_ns != t for p, t in ((first[n], t) for n, t in fmus.items()))
+    assert {p: p.stat().st_mtime_ns for p in tmp_path.glob("*_ref.csv")} == data
+    manifest = json.loads((tmp_path / MANIFEST).read_text())
+    manifest["crosscheck:upfc_pi_kvdc"] = "another library"  # as if its inputs had changed
+    (tmp_path / MANIFEST).write_text(json.dumps(manifest))
+    (tmp_path / "upfc_plant_in.csv").unlink()
+    built = []
+    build_native_fmus(tmp_path, sets=("pi",), built=built)
+    assert sorted(built) == ["upfc_pi_kvdc", "upfc_plant"]  # the FMUs themselves were up to date
+    assert (tmp_path / "upfc_plant_in.csv").is_file()
+    changed = {p.name for p in tmp_path.glob("*_ref.csv") if p.stat().st_mtime_ns != data[p]}
+    assert changed == {"upfc_pi_kvdc_ref.csv", "upfc_plant_ref.csv"}
+
+
 def test_builder_errors_are_one_line_user_errors(tmp_path, monkeypatch):
     blocker = tmp_path / "file"
     blocker.write_text("")

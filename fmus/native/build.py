@@ -10,16 +10,23 @@ and the ``ziglang`` package, for every platform of :data:`fmus.native.compiler.C
     sources/   fmu.c and everything it includes (model, FMI 2.0 layer, FMPy's FMI 2.0 headers)
 
 An FMU whose GUID (a hash of every source and of its model description) is unchanged and whose file exists is not
-rebuilt. Each archive is written under a temporary name and renamed when complete.
+rebuilt (``force``: it is). Its cross-check data is computed again only when what it is computed from changed
+(:func:`cross_check_key`, also under ``force``). Each archive is written under a temporary name and renamed when
+complete. The FMUs are built side by side (:data:`BUILD_WORKERS` threads, a compiler process each), the plant first,
+while the controllers are made.
 """
 from __future__ import annotations
 
+import hashlib
 import json
+import os
 import tempfile
 import zipfile
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
+
+import numpy as np
 
 from plant.errors import UserInputError
 
@@ -29,6 +36,8 @@ from .model_description import model_description
 from .variables import ModelInfo, controller_model, controller_spec, plant_model
 
 MANIFEST = "native-manifest.json"
+#: Threads that generate, compile (a compiler process each) and zip FMUs side by side: one per core (at least two).
+BUILD_WORKERS = max(2, os.cpu_count() or 1)
 
 
 def _version() -> str:
@@ -56,20 +65,28 @@ class NativeComponent:
 
 def native_components(sets) -> dict[str, NativeComponent]:
     """Every native FMU the controller sets need (plant and damping once), by FMU name."""
+    from fmus.components import PLANT_FMU
+
+    return {PLANT_FMU: NativeComponent(plant_model(), "plant"), **dict(_controller_components(sets))}
+
+
+def _controller_components(sets):
+    """(FMU name, component) of each controller FMU of ``sets`` (damping once), one at a time: the builder starts
+    compiling each as soon as it is made."""
     from controllers.definitions import controller_set
 
-    from fmus.components import DAMPING_FMU, PLANT_FMU, controller_fmu_name
+    from fmus.components import DAMPING_FMU, controller_fmu_name
 
-    out = {PLANT_FMU: NativeComponent(plant_model(), "plant")}
+    damping_done = False
     for set_name in sets:
         ctrls = controller_set(set_name)
-        slots = [("kpe2", set_name), ("kvdc", set_name)] + ([("damping", "all")] if DAMPING_FMU not in out else [])
+        slots = [("kpe2", set_name), ("kvdc", set_name)] + ([] if damping_done else [("damping", "all")])
         for slot, label in slots:
             name = controller_fmu_name(set_name, slot)
+            damping_done = damping_done or name == DAMPING_FMU
             spec = controller_spec(name, ctrls[slot], label)
-            out[name] = NativeComponent(controller_model(spec), "controller",
+            yield name, NativeComponent(controller_model(spec), "controller",
                                         (spec["A"], spec["B"], spec["C"], spec["D"]), ctrls[slot])
-    return out
 
 
 def _sources_and_guid(component: NativeComponent, compilers: list[cc.Compiler], version: str):
@@ -107,6 +124,34 @@ def _write_fmu(component: NativeComponent, files: dict, guid: str, out_dir: Path
     return guid
 
 
+CROSS_CHECK_SUFFIXES = ("_in.csv", "_ref.csv", "_ref.opt")
+
+
+def cross_check_key(component: NativeComponent) -> str:
+    """A hash of everything a component's cross-check data is computed from: the sources of fmus/crosscheck.py and
+    of the plant package (plant) or the LTI kernel (controllers), a controller's matrices, and the versions of NumPy
+    and FMPy (which writes the CSV files). Equal keys give equal files, so a rebuild (``force`` too) reuses them."""
+    import fmpy
+
+    import controllers.expm
+    import controllers.lti_kernel
+    import fmus.crosscheck
+    import plant
+
+    h = hashlib.sha256(f"numpy {np.__version__} fmpy {fmpy.__version__}".encode())
+    sources = [Path(fmus.crosscheck.__file__)]
+    if component.kind == "plant":
+        sources += sorted(Path(plant.__file__).parent.glob("*.py"))
+    else:
+        sources += [Path(controllers.lti_kernel.__file__), Path(controllers.expm.__file__)]
+        for m in component.controller.matrices:
+            m = np.asarray(m, float)
+            h.update(repr(m.shape).encode() + m.tobytes())
+    for path in sources:
+        h.update(path.name.encode() + b"\0" + path.read_bytes())
+    return h.hexdigest()
+
+
 def write_cross_check_data(component: NativeComponent, out_dir: Path) -> None:
     """``<fmu>_in.csv``, ``<fmu>_ref.csv``, ``<fmu>_ref.opt`` beside the FMU (the Python kind's cross-check data,
     computed from the library: :mod:`fmus.crosscheck`), so ``fmus.validation.validate_dir`` checks it."""
@@ -122,15 +167,18 @@ def build_native_fmus(out_dir: Path | str, sets=None, *, cross: bool = False, fo
     """Build the native FMUs of ``sets`` (default: every available set) into ``out_dir``; returns name -> path.
 
     ``cross``: binaries for every platform of :data:`fmus.native.compiler.CROSS_TARGETS` from zig's compiler (the
-    ``ziglang`` package) instead of the host's; ``compiler``: a host compiler to use instead of the one found;
-    ``cross_check``: write each FMU's cross-check data beside it; ``built``: a list the names of the FMUs that
-    had to be (re)built are appended to.
+    ``ziglang`` package) instead of the host's; ``force``: compile every FMU even when it is up to date (the
+    cross-check data is still reused when its key is unchanged); ``compiler``: a host compiler to use instead of the
+    one found; ``cross_check``: write each FMU's cross-check data beside it; ``built``: a list the names of the
+    FMUs whose files had to be (re)written are appended to.
 
     Raises :class:`UserInputError` when no C compiler is found, an unknown set is named or ``out_dir`` cannot be
     written; :class:`fmus.native.compiler.CompileError` (a UserInputError with the compiler's first error line) when
     ``$CC`` names no compiler or compiling fails. No temporary folder is left behind either way.
     """
-    from controllers.definitions import available_sets
+    from controllers.definitions import available_sets, controller_set
+
+    from fmus.components import PLANT_FMU
 
     out_dir = Path(out_dir)
     try:
@@ -151,35 +199,51 @@ def build_native_fmus(out_dir: Path | str, sets=None, *, cross: bool = False, fo
             raise UserInputError("no C compiler found ($CC, cc, gcc or clang): the native FMUs cannot be built")
         compilers = [host]
     say = log or (lambda msg: None)
-    components = native_components(tuple(available_sets() if sets is None else sets))
+    sets = tuple(available_sets() if sets is None else sets)
+    for set_name in sets:  # an unknown or unavailable set is refused before anything is built
+        if set_name not in available_sets():
+            controller_set(set_name)
     version = _version()
     try:
-        manifest = {} if force else json.loads((out_dir / MANIFEST).read_text())
+        previous = json.loads((out_dir / MANIFEST).read_text())
     except (OSError, ValueError):
-        manifest = {}
+        previous = {}
+    previous = previous if isinstance(previous, dict) else {}
+    manifest = {} if force else dict(previous)
 
-    def one(component: NativeComponent) -> tuple[str, str, bool]:
+    def one(component: NativeComponent) -> tuple[dict, bool]:
+        """Build what is not up to date: the FMU (its GUID; always with ``force``), its cross-check data (its key,
+        also under ``force``: the same inputs give the same files). Returns (manifest entries, anything written)."""
+        name = component.name
         files, guid = _sources_and_guid(component, compilers, version)
-        ref = out_dir / f"{component.name}_ref.csv"
-        if manifest.get(component.name) == guid and (out_dir / f"{component.name}.fmu").is_file() \
-                and (ref.is_file() or not cross_check):
-            return component.name, guid, False
-        say(f"building native {component.name}.fmu")
-        guid = _write_fmu(component, files, guid, out_dir, compilers, version)
+        entries = {name: guid}
+        fmu_current = not force and previous.get(name) == guid and (out_dir / f"{name}.fmu").is_file()
+        data_current = True
         if cross_check:
+            entries[f"crosscheck:{name}"] = cross_check_key(component)
+            data_current = previous.get(f"crosscheck:{name}") == entries[f"crosscheck:{name}"] and \
+                all((out_dir / f"{name}{suffix}").is_file() for suffix in CROSS_CHECK_SUFFIXES)
+        if not fmu_current:
+            say(f"building native {name}.fmu")
+            _write_fmu(component, files, guid, out_dir, compilers, version)
+        if not data_current:
             write_cross_check_data(component, out_dir)
-        return component.name, guid, True
+        return entries, not (fmu_current and data_current)
 
-    with ThreadPoolExecutor(max_workers=2) as pool:
-        done = list(pool.map(one, components.values()))
-    results = {name: guid for name, guid, _ in done}
+    with ThreadPoolExecutor(max_workers=BUILD_WORKERS) as pool:
+        # the plant needs no controller: it compiles while the controllers are made (the first one imports
+        # python-control, about 2 s of the build)
+        futures = {PLANT_FMU: pool.submit(one, NativeComponent(plant_model(), "plant"))}
+        futures.update((name, pool.submit(one, c)) for name, c in _controller_components(sets))
+        done = {name: f.result() for name, f in futures.items()}
     if built is not None:
-        built += [name for name, _, rebuilt in done if rebuilt]
-    manifest.update(results)
+        built += [name for name, (_, written) in done.items() if written]
+    for entries, _ in done.values():
+        manifest.update(entries)
     tmp_manifest = out_dir / (MANIFEST + ".partial")
     tmp_manifest.write_text(json.dumps(manifest, indent=1, sort_keys=True))
     tmp_manifest.replace(out_dir / MANIFEST)
-    return {name: out_dir / f"{name}.fmu" for name in components}
+    return {name: out_dir / f"{name}.fmu" for name in futures}
 
 
 def extract_sources(fmu: Path | str, dest: Path | str) -> Path:
