@@ -118,6 +118,12 @@ def test_second_build_skips_what_is_up_to_date(tmp_path):
     assert not list(tmp_path.glob("*.partial*"))
 
 
+def test_listing_the_controller_sets_does_not_import_python_control():
+    """Its import takes about 2 s: the native build compiles the plant meanwhile, which needs the sets listed first."""
+    code = "import sys, controllers.definitions as d; d.available_sets(); assert 'control' not in sys.modules"
+    subprocess.run([sys.executable, "-c", code], check=True)
+
+
 @needs_cc
 def test_force_compiles_every_fmu_but_reuses_cross_check_data_whose_inputs_are_unchanged(tmp_path):
     """The cross-check data is keyed on what it is computed from (fmus.native.build.cross_check_key): --force

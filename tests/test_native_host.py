@@ -136,7 +136,8 @@ def test_error_and_state_paths_are_clean_under_valgrind(stress, name):
 @pytest.mark.parametrize("name", ["upfc_plant", "upfc_published_kvdc"])
 def test_a_fast_math_build_still_refuses_non_finite_values(stress, tmp_path, name):
     """An importer may compile sources/ with -ffast-math (x - x == 0.0 then folds to true): NaN and inf inputs and
-    h = NaN are refused all the same (the test reads the IEEE bits), and the state paths still restore bit-identically."""
+    h = NaN are refused all the same (the test reads the IEEE bits), and the state paths still restore
+    bit-identically."""
     from fmus.native.build import extract_sources
 
     cc = host_compiler()
