@@ -1,4 +1,4 @@
-"""The paper's decentralized controllers (spec §6) as python-control LTI objects with their metadata.
+"""The paper's decentralized controllers (spec §6) as state-space realisations with their metadata.
 
 Convention (docs/contracts.md): every controller maps the loop error ``e = r - u`` (reference minus the local
 measurement, a deviation) to the actuator deviation ``y = K(s) e``, **with the loop's sign inside K**, so one
@@ -21,7 +21,11 @@ Usage::
 
     from controllers.definitions import controller_set
     ctrls = controller_set("pi")          # {"kpe2": Controller, "kvdc": Controller, "damping": Controller}
-    ctrls["kpe2"].system                  # control.StateSpace, e (pu) -> y (pu)
+    ctrls["kpe2"].matrices                # (A, B, C, D) float arrays, e (pu) -> y (pu)
+    ctrls["kpe2"].system                  # the same as a control.StateSpace (imports python-control)
+
+Building a set imports no python-control (controllers/realisation.py): the run, report, sweep and build commands
+need only the matrices, and the import costs about 2 s per process.
 """
 from __future__ import annotations
 
@@ -34,11 +38,13 @@ import numpy as np
 
 from plant.errors import UserInputError
 
+from .realisation import Realisation
+
 
 def _control():
-    """python-control, imported when the first controller is built: the import takes about 2 s, which listing the
-    sets does not need and the native build spends compiling the plant (``controllers.definitions`` annotations
-    name ``control.StateSpace`` as strings only)."""
+    """python-control, imported only for the python-control views (``Controller.system``, transfer functions):
+    the import takes about 2 s (``controllers.definitions`` annotations name ``control.StateSpace`` as strings
+    only)."""
     import control
 
     return control
@@ -81,14 +87,14 @@ SLOT_INFO: Mapping[str, SlotInfo] = {
 class Controller:
     """One controller of a set: an LTI map from the loop error ``e = r - u`` to the actuator deviation ``y``.
 
-    ``system`` is the state-space realisation every consumer (the stepping kernel, the FMUs, the monolithic
-    reference) uses; ``transfer_function`` is the same map as a ratio of polynomials.
+    ``realisation`` is the state space every consumer (the stepping kernel, the FMUs, the monolithic reference)
+    uses, through ``matrices``; ``system`` and ``transfer_function`` are the same map as python-control objects.
     """
 
     set_name: str
     slot: str
     name: str
-    system: control.StateSpace
+    realisation: Realisation
     sign: str
     source: str
     notes: str = ""
@@ -112,23 +118,28 @@ class Controller:
         return self.info.input_unit, self.info.output_unit
 
     @property
+    def system(self) -> control.StateSpace:
+        """The realisation as a ``control.StateSpace`` (imports python-control)."""
+        return self.realisation.to_control()
+
+    @property
     def transfer_function(self) -> control.TransferFunction:
         return _control().tf(self.system)
 
     @property
     def matrices(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """(A, B, C, D) as float arrays (SISO: n x n, n x 1, 1 x n, 1 x 1)."""
-        s = self.system
-        return (np.asarray(s.A, float), np.asarray(s.B, float), np.asarray(s.C, float), np.asarray(s.D, float))
+        r = self.realisation
+        return r.A, r.B, r.C, r.D
 
     @property
     def order(self) -> int:
-        return self.system.nstates
+        return self.realisation.nstates
 
     @property
     def biproper(self) -> bool:
         """True when y depends on e algebraically (non-zero D): the FMU declares direct feed-through."""
-        return bool(np.any(np.asarray(self.system.D) != 0.0))
+        return bool(np.any(self.realisation.D != 0.0))
 
     def describe(self) -> str:
         return f"{self.name} [{self.set_name}/{self.slot}]: e = r - {self.input} -> {self.output}; {self.sign}"
@@ -143,7 +154,7 @@ def _poly(factor) -> list[float]:
     return [1.0, float(factor[0]), float(factor[1])] if isinstance(factor, tuple) else [1.0, -float(factor)]
 
 
-def _section(num: list[float], den: list[float]) -> control.StateSpace:
+def _section(num: list[float], den: list[float]) -> Realisation:
     """Controllable-canonical realisation of num(s)/den(s), deg num <= deg den <= 2, den monic (exact entries)."""
     n = len(den) - 1
     num = [0.0] * (len(den) - len(num)) + list(num)
@@ -154,10 +165,10 @@ def _section(num: list[float], den: list[float]) -> control.StateSpace:
     A[1:, :-1] += np.eye(n - 1) if n > 1 else 0.0
     B = np.zeros((n, 1))
     B[0, 0] = 1.0
-    return _control().ss(A, B, np.array([r]), [[d]])
+    return Realisation.of(A, B, np.array([r]), [[d]])
 
 
-def _cascade(sections, gain: float) -> control.StateSpace:
+def _cascade(sections, gain: float) -> Realisation:
     """gain * prod(zero factors / pole factors), realised section by section (exact integrators, no cancellation).
 
     ``sections`` is a list of (zero factors, pole factors) with at most two roots each side; the gain scales the
@@ -173,32 +184,32 @@ def _cascade(sections, gain: float) -> control.StateSpace:
         for p in poles:
             den = list(np.polymul(den, _poly(p)))
         part = _section(num, den)
-        sys = part if sys is None else _control().series(sys, part)
+        sys = part if sys is None else sys.then(part)
     A, B, C, D = (np.asarray(m, float) for m in (sys.A, sys.B, sys.C, sys.D))
     return _balanced(A, B, gain * C, gain * D)
 
 
-def _balanced(A, B, C, D) -> control.StateSpace:
+def _balanced(A, B, C, D) -> Realisation:
     """Diagonal similarity (powers of 2, exact) that balances A's row and column norms."""
     from scipy.linalg import matrix_balance
 
     if A.size:
         _, (scale, _perm) = matrix_balance(A, permute=False, separate=True)
         A, B, C = A * (1.0 / scale)[:, None] * scale[None, :], B / scale[:, None], C * scale[None, :]
-    return _control().ss(A, B, C, D)
+    return Realisation.of(A, B, C, D)
 
 
-def damping_system() -> control.StateSpace:
+def _damping() -> Realisation:
     """Kd(s) = 536.0145 s (s + 3.656) / ((s + 0.1)(s + 4.5)) (Fig. 6, phase compensation with washout)."""
     return _cascade([([0.0, -3.656], [-0.1, -4.5])], 536.0145)
 
 
-def kpe2_printed_system() -> control.StateSpace:
+def _kpe2_printed() -> Realisation:
     """Kpe2 = 0.011 (s+176.9)(s+2.316)(s+0.1244) / (s (s+2.579)(s+10000)), verbatim."""
     return _cascade([([-176.9], [0.0]), ([-2.316], [-2.579]), ([-0.1244], [-10000.0])], 0.011)
 
 
-def kvdc_printed_system() -> control.StateSpace:
+def _kvdc_printed() -> Realisation:
     """Kvdc = 30390 (s+2.88)(s+1.406)(s^2+0.9035s+3.203) / (s (s+30.31)(s+9.35)(s^2+0.8s+32.94)).
 
     The paper prints "(1.406)"; read as (s+1.406) (a constant factor would leave the numerator of lower order than
@@ -212,9 +223,29 @@ def kvdc_printed_system() -> control.StateSpace:
 PI_GAINS = {"kpp": 0.5385, "kpi": 1.8259, "kdp": 0.398, "kdi": 0.5778}
 
 
-def pi_system(kp: float, ki: float) -> control.StateSpace:
+def _pi(kp: float, ki: float) -> Realisation:
     """PI(s) = kp + ki / s (one exact integrator)."""
-    return _control().ss([[0.0]], [[1.0]], [[ki]], [[kp]])
+    return Realisation.of([[0.0]], [[1.0]], [[ki]], [[kp]])
+
+
+def damping_system() -> control.StateSpace:
+    """Kd(s) as a ``control.StateSpace`` (see ``_damping``)."""
+    return _damping().to_control()
+
+
+def kpe2_printed_system() -> control.StateSpace:
+    """The printed Kpe2 as a ``control.StateSpace`` (see ``_kpe2_printed``)."""
+    return _kpe2_printed().to_control()
+
+
+def kvdc_printed_system() -> control.StateSpace:
+    """The printed Kvdc as a ``control.StateSpace`` (see ``_kvdc_printed``)."""
+    return _kvdc_printed().to_control()
+
+
+def pi_system(kp: float, ki: float) -> control.StateSpace:
+    """PI(s) = kp + ki / s as a ``control.StateSpace``."""
+    return _pi(kp, ki).to_control()
 
 
 _SIGN_KPE2 = ("K = -(printed Kpe2 or PI): dmB = Kpe2(s) (Pe2 - Pe2_ref), the stabilising sign since dPe2/dmB < 0 "
@@ -228,18 +259,18 @@ _SIGN_DAMP = ("K = +Kd with e = 0 - dw, i.e. dmB = -Kd(s) dw, the damping sign s
 
 
 def damping_controller(set_name: str) -> Controller:
-    return Controller(set_name, "damping", "Kd (damping, phase compensation)", damping_system(), _SIGN_DAMP,
+    return Controller(set_name, "damping", "Kd (damping, phase compensation)", _damping(), _SIGN_DAMP,
                       f"{PAPER}, Fig. 6 and the damping-controller equation (zeta = 0.5 design)")
 
 
 def published_set() -> dict[str, Controller]:
     return {
         "kpe2": Controller("published", "kpe2", "Kpe2 (published mu, reduced 3rd order)",
-                           -kpe2_printed_system(), _SIGN_KPE2,
+                           -_kpe2_printed(), _SIGN_KPE2,
                            f"{PAPER}, reduced-order Kpe2 equation (verbatim)",
                            notes="as printed its gain is < 3e-4 over 0.1-30 rad/s: Pe2 cannot track (spec §6)"),
         "kvdc": Controller("published", "kvdc", "Kvdc (published mu, reduced 5th order)",
-                           -kvdc_printed_system(), _SIGN_KVDC,
+                           -_kvdc_printed(), _SIGN_KVDC,
                            f"{PAPER}, reduced-order Kvdc equation, printed '(1.406)' read as (s+1.406)"),
         "damping": damping_controller("published"),
     }
@@ -249,9 +280,9 @@ def pi_set() -> dict[str, Controller]:
     g = PI_GAINS
     return {
         "kpe2": Controller("pi", "kpe2", f"PI power-flow (kpp={g['kpp']}, kpi={g['kpi']})",
-                           -pi_system(g["kpp"], g["kpi"]), _SIGN_KPE2, f"{PAPER}, Fig. 11 (GA-tuned gains)"),
+                           -_pi(g["kpp"], g["kpi"]), _SIGN_KPE2, f"{PAPER}, Fig. 11 (GA-tuned gains)"),
         "kvdc": Controller("pi", "kvdc", f"PI DC-voltage (kdp={g['kdp']}, kdi={g['kdi']})",
-                           -pi_system(g["kdp"], g["kdi"]), _SIGN_KVDC, f"{PAPER}, Fig. 12 (GA-tuned gains)"),
+                           -_pi(g["kdp"], g["kdi"]), _SIGN_KVDC, f"{PAPER}, Fig. 12 (GA-tuned gains)"),
         "damping": damping_controller("pi"),
     }
 
@@ -292,7 +323,7 @@ def mu_set(path: Path | str | None = None) -> dict[str, Controller]:
         if not all(np.all(np.isfinite(m)) for m in (A, B, C, D)):
             raise UserInputError(f"controller set 'mu': slot '{slot}' in {path} has non-finite entries")
         meta = {k: v for k, v in entry.items() if k not in "ABCD"}
-        ctrls[slot] = Controller("mu", slot, f"K{slot[1:]} (mu design, order {n})", _control().ss(A, B, C, D), sign,
+        ctrls[slot] = Controller("mu", slot, f"K{slot[1:]} (mu design, order {n})", Realisation(A, B, C, D), sign,
                                  f"this project's mu-synthesis ({path.name})", metadata=meta)
     ctrls["damping"] = damping_controller("mu")
     return ctrls

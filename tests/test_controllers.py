@@ -117,3 +117,18 @@ def test_mu_set_rejects_malformed_file(tmp_path):
     path.write_text("{not json")
     with pytest.raises(UserInputError, match="cannot read"):
         d.mu_set(path)
+
+
+@pytest.mark.parametrize("n1, n2", [(2, 1), (0, 3), (3, 0), (4, 2)])
+def test_a_series_connection_equals_python_controls_bit_for_bit(n1, n2):
+    """controllers/realisation.py builds the sets without python-control; python-control's ``series`` and sign
+    change of the same two sections give the same matrices bit for bit (same state order, same products), so the
+    sets' matrices are the ones python-control gave before."""
+    from controllers.realisation import Realisation
+
+    rng = np.random.default_rng(n1 * 10 + n2)
+    a, b = (Realisation.of(rng.normal(size=(n, n)), rng.normal(size=(n, 1)), rng.normal(size=(1, n)),
+                           rng.normal(size=(1, 1))) for n in (n1, n2))
+    ours, theirs = -a.then(b), -control.series(a.to_control(), b.to_control())
+    for m in "ABCD":
+        assert np.array_equal(getattr(ours, m), np.asarray(getattr(theirs, m), float)), m

@@ -118,9 +118,13 @@ def test_second_build_skips_what_is_up_to_date(tmp_path):
     assert not list(tmp_path.glob("*.partial*"))
 
 
-def test_listing_the_controller_sets_does_not_import_python_control():
-    """Its import takes about 2 s: the native build compiles the plant meanwhile, which needs the sets listed first."""
-    code = "import sys, controllers.definitions as d; d.available_sets(); assert 'control' not in sys.modules"
+def test_building_every_controller_set_does_not_import_python_control():
+    """Its import takes about 2 s (scipy.signal) in every process that runs, builds, reports or sweeps: the sets'
+    matrices come from controllers/realisation.py instead."""
+    code = ("import sys, controllers.definitions as d\n"
+            "for name in d.available_sets():\n"
+            "    [c.matrices for c in d.controller_set(name).values()]\n"
+            "assert 'control' not in sys.modules and 'scipy.signal' not in sys.modules, sorted(sys.modules)")
     subprocess.run([sys.executable, "-c", code], check=True)
 
 
@@ -217,15 +221,15 @@ def test_upfc_cosim_build_with_a_failing_compiler_says_so_in_one_line(tmp_path):
 @needs_cc
 def test_a_pure_gain_design_builds_and_runs(tmp_path):
     """A design file may hold an order-0 controller (D only): it compiles and gives y = D (r - u)."""
-    import control
     from fmpy import simulate_fmu
     from fmpy.validation import validate_fmu
 
     from controllers.definitions import Controller
+    from controllers.realisation import Realisation
     from fmus.native.build import NativeComponent, _sources_and_guid, _write_fmu
     from fmus.native.variables import controller_model, controller_spec
 
-    gain = control.ss(np.zeros((0, 0)), np.zeros((0, 1)), np.zeros((1, 0)), [[2.0]])
+    gain = Realisation.of(np.zeros((0, 0)), np.zeros((0, 1)), np.zeros((1, 0)), [[2.0]])
     spec = controller_spec("upfc_gain_kpe2", Controller("gain", "kpe2", "K = 2", gain, "K = 2", "test"), "gain")
     comp = NativeComponent(controller_model(spec), "controller", (spec["A"], spec["B"], spec["C"], spec["D"]))
     files, guid = _sources_and_guid(comp, [host_compiler()], "test")
