@@ -16,6 +16,14 @@ from pathlib import Path
 
 import pytest
 
+# One BLAS thread per process: the suite runs one pytest-xdist worker per core and most tests start upfc-cosim
+# processes beside it, so OpenBLAS's default of one thread per core per process oversubscribes the machine; its
+# threads then spin-wait (a 166 x 333 SVD of the stability check took 2.7 s instead of 16 ms on a loaded 2-core
+# machine). Set before NumPy loads in this process; the commands the tests start inherit it.
+for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
+
+
 def _built_sets() -> tuple[str, ...]:
     from controllers.definitions import available_sets
 

@@ -78,6 +78,21 @@ def _command_module(name: str):
 
 
 
+BLAS_THREAD_VARIABLES = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
+
+
+def _one_blas_thread() -> None:
+    """One BLAS thread per process unless the user set one: every matrix the commands form is small (at most a few
+    hundred rows), the two sets of a run and a sweep's points already run in parallel processes, and OpenBLAS's
+    default thread per core then only spin-waits (the stability check's 166 x 333 SVD took 2.7 s instead of 16 ms
+    on a loaded 2-core machine). Must run before NumPy is imported; the commands' worker processes inherit it."""
+    import os
+
+    if "numpy" not in sys.modules:
+        for name in BLAS_THREAD_VARIABLES:
+            os.environ.setdefault(name, "1")
+
+
 def main(argv: list[str] | None = None) -> int:
     """Run the command ``argv`` (default: this program's arguments); returns the exit code.
 
@@ -87,6 +102,8 @@ def main(argv: list[str] | None = None) -> int:
     letting it exit 130.
     """
     as_program = argv is None
+    if as_program:
+        _one_blas_thread()
     argv = sys.argv[1:] if argv is None else argv
     first = next((a for a in argv if not a.startswith("-")), None)
     parser = _parser(first if first in COMMANDS else None)
