@@ -344,22 +344,24 @@ def test_every_python_fmu_runs_in_a_c_host_with_correct_numbers(built_fmus, run_
         _check_numbers(built_fmus, name, run)
 
 
-def _repeat(built_fmus, run_in_c_host, name):
+def _repeat(built_fmus, run_in_c_host, name, repeats=REPEATS):
     expected = _reference(built_fmus, name)
     codes = []
-    for _ in range(REPEATS):
+    for _ in range(repeats):
         run = run_in_c_host(name)
         codes.append(run.returncode)
         if run.returncode == 0:
             assert run.values == pytest.approx(expected, rel=1e-12, abs=1e-15), name
-    assert codes == [0] * REPEATS, (name, codes)  # 134 was SIGABRT: "free(): corrupted unsorted chunks"
+    assert codes == [0] * repeats, (name, codes)  # 134 was SIGABRT: "free(): corrupted unsorted chunks"
 
 
 @pytest.mark.parametrize("name", ["upfc_plant", "upfc_published_kpe2"])
-def test_a_c_host_exits_0_in_each_of_20_runs(built_fmus, run_in_c_host, name):
-    """One FMU of each slave class (PlantSlave; ControllerSlave, whose FMUs differ only in their matrices): 20
-    fresh host processes each. Every FMU 20 times is test_every_fmu_exits_0_in_each_of_20_runs (slow)."""
-    _repeat(built_fmus, run_in_c_host, name)
+def test_a_c_host_exits_0_in_each_of_5_runs(built_fmus, run_in_c_host, name):
+    """One FMU of each slave class (PlantSlave; ControllerSlave, whose FMUs differ only in their matrices): 5
+    fresh host processes each (the abort at exit this guards against came in 10 of 10 runs; with an abort rate
+    of even 1/2 five clean runs happen by chance 3 % of the time). Every FMU 20 times is
+    test_every_fmu_exits_0_in_each_of_20_runs (slow)."""
+    _repeat(built_fmus, run_in_c_host, name, repeats=5)
 
 
 @pytest.mark.slow

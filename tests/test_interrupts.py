@@ -224,16 +224,16 @@ def test_an_interrupted_rerun_leaves_the_complete_run_intact(built_fmus, tmp_pat
     assert not gone, "worker processes outlived the interrupted command"
 
 
-def _two_set_rerun(built_fmus, tmp_path, **popen):
-    """A complete two-set run in ``latest``, then a long rerun into it with both workers mid-run: (folder,
-    its complete results, the rerun, its two worker processes)."""
+def _two_set_rerun(fmus, tmp_path, stop="200", **popen):
+    """A complete two-set run in ``latest``, then a long rerun into it (``stop`` s of simulated time) with both
+    workers mid-run: (folder, its complete results, the rerun, its two worker processes)."""
     sets = ("pi", "published")
     out = tmp_path / "latest"
-    first = subprocess.run([COMMAND, *_run_args(built_fmus, out, sets, "1.5")], capture_output=True, text=True,
+    first = subprocess.run([COMMAND, *_run_args(fmus, out, sets, "1.5")], capture_output=True, text=True,
                            timeout=120)
     assert first.returncode == 0, first.stderr[-2000:]
     before = _snapshot(out)
-    cmd = Command(*_run_args(built_fmus, out, sets, "200"), **popen)
+    cmd = Command(*_run_args(fmus, out, sets, stop), **popen)
 
     def ready():
         children = psutil.Process(cmd.proc.pid).children()
@@ -242,14 +242,24 @@ def _two_set_rerun(built_fmus, tmp_path, **popen):
     return out, before, cmd, seen, psutil.Process(cmd.proc.pid).children()
 
 
-@pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM, signal.SIGKILL])
-def test_a_signal_to_one_sets_worker_loses_that_set_alone_and_keeps_the_earlier_run(built_fmus, tmp_path, signum):
+# The kind matters only for where the signal lands (in a Python FMU's code or in C); the other set then runs to
+# its end, so the long stop times are paid in full: the native FMUs step 60 s of simulated time in about 2 s (the
+# signal lands within 0.1 s of both workers' plants being loaded), the Python ones 200 s in about 40 s (-m slow).
+WORKER_SIGNAL_CASES = [pytest.param("native", "60", signum, id=f"native-{signum.name}")
+                       for signum in (signal.SIGINT, signal.SIGTERM, signal.SIGKILL)] + \
+                      [pytest.param("python", "200", signal.SIGINT, id="python-SIGINT", marks=pytest.mark.slow)]
+
+
+@pytest.mark.parametrize("kind, stop, signum", WORKER_SIGNAL_CASES)
+def test_a_signal_to_one_sets_worker_loses_that_set_alone_and_keeps_the_earlier_run(request, tmp_path, kind, stop,
+                                                                                     signum):
     """SIGINT/SIGTERM to one worker was a TypeError traceback (F13); SIGKILL lost both sets and the earlier run
     (F14). Now: exit 2, one error line naming the lost set, the earlier complete run as it was, and the other
     set's complete results in a dated sibling folder."""
-    out, before, cmd, seen, workers = _two_set_rerun(built_fmus, tmp_path)
+    fmus = request.getfixturevalue("native_fmus" if kind == "native" else "built_fmus")
+    out, before, cmd, seen, workers = _two_set_rerun(fmus, tmp_path, stop)
     os.kill(workers[0].pid, signum)
-    code = cmd.proc.wait(timeout=600)         # the other set runs to its end (200 s of simulated time)
+    code = cmd.proc.wait(timeout=600)         # the other set runs to its end
     cmd._reader.join(timeout=10)
     errors = [line for line in cmd.lines[seen:] if line.startswith("upfc-cosim run: error:")]
     assert code == 2 and len(errors) == 1, "".join(cmd.lines)[-3000:]
@@ -261,11 +271,11 @@ def test_a_signal_to_one_sets_worker_loses_that_set_alone_and_keeps_the_earlier_
     done = [label for label in ("pi", "published") if label in summary]
     assert len(done) == 1 and f"set {({'pi', 'published'} - set(done)).pop()}:" in errors[0]
     results = (kept[0] / f"results-{done[0]}.csv").read_text().splitlines()
-    assert float(results[-1].split(",")[0]) == 200.0                     # complete
+    assert float(results[-1].split(",")[0]) == float(stop)               # complete
 
 
-def test_a_rerun_whose_workers_all_die_leaves_the_earlier_run_and_nothing_else(built_fmus, tmp_path):
-    out, before, cmd, seen, workers = _two_set_rerun(built_fmus, tmp_path)
+def test_a_rerun_whose_workers_all_die_leaves_the_earlier_run_and_nothing_else(native_fmus, tmp_path):
+    out, before, cmd, seen, workers = _two_set_rerun(native_fmus, tmp_path)
     for worker in workers:
         os.kill(worker.pid, signal.SIGKILL)
     code = cmd.proc.wait(timeout=60)
