@@ -486,9 +486,17 @@ def _cosim_in_parallel(args, algorithm, steps, case, specs, out, say) -> dict:
 
 
 def _load_plotting() -> None:
+    """Import matplotlib and draw a throwaway figure of the same layout while the sets' processes run: the first
+    figure of a process pays for fonts, the mathtext parser and the layout engine (0.3-1 s), the real one after
+    the runs then only for its lines."""
     try:
-        import cosim.study.plots  # noqa: F401
-    except Exception:  # noqa: BLE001 - the real import, after the runs, reports any problem
+        import numpy as np
+
+        from cosim.study.plots import PAPER_SIGNALS, case_figure
+
+        t = np.array([0.0, 1.0])
+        case_figure({"warm-up": (t, {name: t * 1e-3 for name in PAPER_SIGNALS})}, "warm-up").canvas.draw()
+    except Exception:  # noqa: BLE001 - the real import and plot, after the runs, report any problem
         pass
 
 
