@@ -9,11 +9,19 @@ import math
 
 from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability, Integer, Real
 
+try:  # pythonfmu 0.7's exit-time use-after-free (docs/fmus.md) aborted test processes now and then after they
+    # passed; defused as the study's slaves do wherever the project is importable (the processes that load this)
+    from fmus.runtime.native_host import defuse_pythonfmu_exit_fault
+except ImportError:
+    defuse_pythonfmu_exit_fault = None
+
 
 class CosimTestLag(Fmi2Slave):
     description = "first-order lag with direct feed-through, for co-simulation master tests"
 
     def __init__(self, **kwargs):
+        if defuse_pythonfmu_exit_fault is not None:
+            defuse_pythonfmu_exit_fault(kwargs.get("resources"))
         super().__init__(**kwargs)
         self.T = 1.0
         self.K = 1.0

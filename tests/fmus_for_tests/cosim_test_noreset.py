@@ -9,12 +9,20 @@ import math
 
 from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability, Real
 
+try:  # pythonfmu 0.7's exit-time use-after-free (docs/fmus.md) aborted test processes now and then after they
+    # passed; defused as the study's slaves do wherever the project is importable (the processes that load this)
+    from fmus.runtime.native_host import defuse_pythonfmu_exit_fault
+except ImportError:
+    defuse_pythonfmu_exit_fault = None
+
 
 class CosimTestNoReset(Fmi2Slave):
     description = "first-order lag that refuses fmi2Reset, for co-simulation master tests"
     _constructions: dict = {}
 
     def __init__(self, **kwargs):
+        if defuse_pythonfmu_exit_fault is not None:
+            defuse_pythonfmu_exit_fault(kwargs.get("resources"))
         super().__init__(**kwargs)
         n = CosimTestNoReset._constructions.get(self.instance_name, 0) + 1
         CosimTestNoReset._constructions[self.instance_name] = n
