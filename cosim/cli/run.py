@@ -193,6 +193,8 @@ def run_file(args) -> int:
     path = out / "results.csv"
     if failure is not None:
         raise CosimError(f"{failure} (results up to the failure, t = {result.time[-1]:g} s, are in {path})")
+    if result.terminated:  # a component asked to end the run: not an error (exit 0), said in one line
+        _say(result.terminated)
     _say(f"{args.ssp}: {algorithm}, {len(result.time) - 1} steps to t = {result.time[-1]:g} s in "
          f"{time.perf_counter() - started:.2f} s")
     print(f"results in {path}")

@@ -41,3 +41,14 @@ class Interrupted(KeyboardInterrupt):
     def __init__(self, time: float | None = None, signum: int | None = None, detail: str | None = None):
         super().__init__(time)
         self.time, self.signum, self.detail = time, signum, detail
+
+
+class Terminated(CosimError):
+    """A component asked to end the simulation (FMI 2.0: ``fmi2DoStep`` returned discard and
+    ``fmi2GetBooleanStatus(fmi2Terminated)`` is true; FMI 3.0: ``fmi3DoStep`` set ``terminateSimulation``).
+
+    Not a failure: the execution ends the run cleanly at ``time`` (s, the last communication point every
+    component completed) and keeps this as :attr:`Execution.terminated <cosim.master.execution.Execution>`;
+    ``component`` names who asked. A CosimError only so that code which does not expect it still reports it in
+    one line.
+    """

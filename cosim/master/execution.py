@@ -24,11 +24,14 @@ from functools import partial
 from pathlib import Path
 from typing import Iterable, Mapping, Sequence
 
-from cosim.master.errors import CosimError, Interrupted
+from cosim.master.calls import BUS_OF, FMI2_TERMINATED, FMI3_ON_BUS, Fmi3Step, function_name, group_call, rebound
+from cosim.master.errors import CosimError, Interrupted, Terminated
 from cosim.master.interrupts import Interrupt
 from cosim.master.structure import System, coerce_value
 
 STATUS = ("OK", "warning", "discard", "error", "fatal", "pending")
+_FMI3_RENAMED = {"SetReal": "SetFloat64", "GetReal": "GetFloat64", "GetFMUstate": "GetFMUState",
+                 "SetFMUstate": "SetFMUState", "FreeFMUstate": "FreeFMUState"}
 _ERROR = 1  # statuses above fmi2Warning are failures
 
 
@@ -96,28 +99,32 @@ def _logger():
 
 
 class Simulator:
-    """One FMU instance (a slot): FMPy ``FMU2Slave`` for the life cycle plus raw entry points for the hot path.
+    """One FMU instance (a slot): FMPy ``FMU2Slave`` / ``FMU3Slave`` for the life cycle plus raw entry points for
+    the hot path (FMI 3.0's ``fmi3DoStep`` behind FMI 2.0's call shape, :class:`~cosim.master.calls.Fmi3Step`).
 
     Attributes set by :class:`Execution` for the algorithms: ``set_inputs()`` and ``get_outputs()`` (no-argument
     callables returning the FMI status), ``do_step(c, t, h, flag)`` with ``c = self.c``, ``pushes`` (the bus
     copies this simulator's outputs feed), ``inputs`` / ``outputs`` (bus index ranges).
     """
 
-    def __init__(self, name: str, system: System, before_instantiate=None):
+    def __init__(self, name: str, system: System, before_instantiate=None, terminations: list | None = None):
         from fmpy.fmi2 import FMU2Slave, fmi2CallbackFunctions, fmi2CallbackAllocateMemoryTYPE, \
             fmi2CallbackFreeMemoryTYPE
+        from fmpy.fmi3 import FMU3Slave
         from fmpy import calloc, free
 
         self.name = name
         self.system = system
         self.before_instantiate = before_instantiate
         self.interface = system.interfaces[name]
+        self.fmi3 = self.interface.fmi_version.startswith("3.")
         self.fmu_path = self.interface.path
         self.label = f"component '{name}' ({self.fmu_path.name})"
         unzip_dir = _unzip(self.fmu_path)
         try:
-            self.fmu = FMU2Slave(guid=self.interface.guid, unzipDirectory=str(unzip_dir),
-                                 modelIdentifier=self.interface.model_identifier, instanceName=name)
+            self.fmu = (FMU3Slave if self.fmi3 else FMU2Slave)(
+                guid=self.interface.guid, unzipDirectory=str(unzip_dir),
+                modelIdentifier=self.interface.model_identifier, instanceName=name)
         except Exception as exc:
             raise CosimError(f"{system.file}: {self.label}: cannot load the FMU: {' '.join(str(exc).split())}") \
                 from None
@@ -125,20 +132,31 @@ class Simulator:
         key = id(self.log)
         _SINKS[key] = self.log
         self._sink_key = key
-        callbacks = fmi2CallbackFunctions()
-        callbacks.logger = _logger()
-        callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
-        callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
-        callbacks.componentEnvironment = key
-        self._callbacks = callbacks
+        if self.fmi3:  # FMPy passes no instanceEnvironment: a callback of this instance's own (kept by the FMU3Slave)
+            self._callbacks = None
+            self._log3 = lambda env, status, category, message: self.log.add(status, message)
+        else:
+            callbacks = fmi2CallbackFunctions()
+            callbacks.logger = _logger()
+            callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+            callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+            callbacks.componentEnvironment = key
+            self._callbacks = callbacks
         # Fresh function objects without argtypes: ctypes then passes our preallocated objects unconverted.
         lib = ctypes.CDLL(self.fmu.dll._name, handle=self.fmu.dll._handle)  # same library, fresh function objects
         self._lib = lib
-        self._fn = {name: getattr(lib, name) for name in (
-            "fmi2SetReal", "fmi2GetReal", "fmi2SetInteger", "fmi2GetInteger", "fmi2SetBoolean", "fmi2GetBoolean",
-            "fmi2DoStep", "fmi2GetFMUstate", "fmi2SetFMUstate", "fmi2FreeFMUstate")}
-        self.do_step = self._fn["fmi2DoStep"]
+        self._fn = {}
+        v = "fmi3" if self.fmi3 else "fmi2"
+        state = ("GetFMUState", "SetFMUState", "FreeFMUState") if self.fmi3 else \
+            ("GetFMUstate", "SetFMUstate", "FreeFMUstate")
+        for role, fn in zip(("get_state", "set_state", "free_state", "do_step"), (*state, "DoStep")):
+            self._fn[role] = getattr(lib, v + fn, None)
+        if self.fmi3:
+            self.do_step = Fmi3Step(self, self._fn["do_step"], terminations if terminations is not None else [])
+        else:
+            self.do_step = self._fn["do_step"]
         self.c: ctypes.c_void_p | None = None
+        self._experiment = (0.0, None)
         self.state = "new"  # new, instantiated, initialized, running, terminated, failed, fatal
         self._instantiate()
 
@@ -147,9 +165,12 @@ class Simulator:
         if self.before_instantiate is not None:
             self.before_instantiate(self.interface, Path(self.fmu.unzipDirectory))
         try:
-            self.fmu.instantiate(callbacks=self._callbacks, loggingOn=True)
+            if self.fmi3:
+                self.fmu.instantiate(loggingOn=True, logMessage=self._log3)
+            else:
+                self.fmu.instantiate(callbacks=self._callbacks, loggingOn=True)
         except Exception as exc:
-            raise self._error("fmi2Instantiate", detail=str(exc)) from None
+            raise self._error(self.fmi("fmi2Instantiate"), detail=str(exc)) from None
         self.c = ctypes.c_void_p(self.fmu.component)
         self.state = "instantiated"
 
@@ -177,19 +198,42 @@ class Simulator:
         self._instantiate()
 
     def setup(self, start: float, stop: float) -> None:
+        if self.fmi3:  # FMI 3.0 takes the experiment in fmi3EnterInitializationMode
+            self._experiment = (start, stop)
+            return
         self._checked("fmi2SetupExperiment", lambda: self.fmu.setupExperiment(startTime=start, stopTime=stop))
 
     def enter_initialization(self) -> None:
+        if self.fmi3:
+            start, stop = self._experiment
+            self._checked("fmi3EnterInitializationMode",
+                          lambda: self.fmu.enterInitializationMode(startTime=start, stopTime=stop))
+            return
         self._checked("fmi2EnterInitializationMode", self.fmu.enterInitializationMode)
 
     def exit_initialization(self) -> None:
-        self._checked("fmi2ExitInitializationMode", self.fmu.exitInitializationMode)
+        self._checked(self.fmi("fmi2ExitInitializationMode"), self.fmu.exitInitializationMode)
         self.state = "running"
 
     def terminate(self) -> None:
         if self.state == "running":
-            self._checked("fmi2Terminate", self.fmu.terminate)
+            self._checked(self.fmi("fmi2Terminate"), self.fmu.terminate)
             self.state = "terminated"
+
+    def fmi(self, name: str) -> str:
+        """An FMI 2.0 function's name as this FMU's version spells it (``fmi2DoStep`` -> ``fmi3DoStep``)."""
+        if not self.fmi3:
+            return name
+        return "fmi3" + _FMI3_RENAMED.get(name[4:], name[4:])
+
+    def function(self, kind: str, fmi_type: str):
+        """The raw entry point ``fmi<v><kind><type>`` (``kind``: Set or Get), without argtypes."""
+        name = function_name(self.interface.fmi_version, kind, fmi_type)
+        try:
+            return getattr(self._lib, name)
+        except AttributeError:
+            raise CosimError(f"{self.system.file}: {self.label}: the FMU does not export {name}",
+                             file=self.system.file, component=self.name, fmi_function=name) from None
 
     def free(self) -> None:
         if self.state in ("new", "fatal"):
@@ -218,40 +262,38 @@ class Simulator:
         """Give ``variable`` a value (typed by the model description)."""
         v = self.system.variable(self.name, variable)
         value = coerce_value(value, v.type, where)
-        vr = [v.value_reference]
-        setter = {"Real": self.fmu.setReal, "Integer": self.fmu.setInteger, "Enumeration": self.fmu.setInteger,
-                  "Boolean": self.fmu.setBoolean, "String": self.fmu.setString}[v.type]
-        try:
-            setter(vr, [value.encode("utf-8") if v.type == "String" else value])
+        name = function_name(self.interface.fmi_version, "Set", v.declared)
+        try:  # FMPy's setters take Python values (a String as str: it encodes it itself)
+            getattr(self.fmu, "s" + name[5:])([v.value_reference], [value])
         except Exception as exc:
             self.state = "failed"
-            raise self._error(f"fmi2Set{v.type}", variable=variable, detail=str(exc)) from None
+            raise self._error(name, variable=variable, detail=str(exc)) from None
 
     def get_value(self, variable: str):
         v = self.system.variable(self.name, variable)
-        getter = {"Real": self.fmu.getReal, "Integer": self.fmu.getInteger, "Enumeration": self.fmu.getInteger,
-                  "Boolean": self.fmu.getBoolean, "String": self.fmu.getString}[v.type]
+        name = function_name(self.interface.fmi_version, "Get", v.declared)
         try:
-            return getter([v.value_reference])[0]
+            value = getattr(self.fmu, "g" + name[5:])([v.value_reference])[0]
         except Exception as exc:
-            raise self._error(f"fmi2Get{v.type}", variable=variable, detail=str(exc)) from None
+            raise self._error(name, variable=variable, detail=str(exc)) from None
+        return value.decode("utf-8", "replace") if isinstance(value, bytes) else value
 
     # ---- state (rollback) ------------------------------------------------------------------------------------
     def get_state(self) -> ctypes.c_void_p:
         state = ctypes.c_void_p()
-        status = self._fn["fmi2GetFMUstate"](self.c, ctypes.byref(state))
+        status = self._fn["get_state"](self.c, ctypes.byref(state))
         if status > _ERROR:
-            raise self._error("fmi2GetFMUstate", status)
+            raise self._error(self.fmi("fmi2GetFMUstate"), status)
         return state
 
     def set_state(self, state: ctypes.c_void_p) -> None:
-        status = self._fn["fmi2SetFMUstate"](self.c, state)
+        status = self._fn["set_state"](self.c, state)
         if status > _ERROR:
-            raise self._error("fmi2SetFMUstate", status)
+            raise self._error(self.fmi("fmi2SetFMUstate"), status)
 
     def free_state(self, state: ctypes.c_void_p) -> None:
         if state:
-            self._fn["fmi2FreeFMUstate"](self.c, ctypes.byref(state))
+            self._fn["free_state"](self.c, ctypes.byref(state))
 
     # ---- messages --------------------------------------------------------------------------------------------
     def _message(self, function: str, status: int | None = None, t: float | None = None,
@@ -278,9 +320,25 @@ class Simulator:
                           component=self.name, variable=variable, fmi_function=function, status=name, time=t)
 
     def failure(self, function: str, status: int, t: float, variable: str | None = None) -> CosimError:
-        """The CosimError for a failed hot-path call (and remember the instance needs a reset or more)."""
+        """The CosimError for a failed hot-path call (and remember the instance needs a reset or more); an FMI 2.0
+        ``fmi2DoStep`` discard with ``fmi2Terminated`` true is the FMU's request to stop: :class:`Terminated`."""
+        if function == "fmi2DoStep" and status == 2 and not self.fmi3 and self._terminated():
+            return Terminated(f"{self.system.file}: {self.label} asked to end the simulation at t = {t:.6g} s "
+                              f"(fmi2DoStep returned discard, fmi2Terminated is true); the run ends there",
+                              file=self.system.file, component=self.name, fmi_function=function, status="discard",
+                              time=t)
         self.state = "fatal" if status == 4 else "failed"
-        return self._error(function, status, t, variable)
+        return self._error(self.fmi(function), status, t, variable)
+
+    def _terminated(self) -> bool:
+        """fmi2GetBooleanStatus(fmi2Terminated), False where the FMU does not answer it, or where its last logged
+        message is an error: pythonfmu reports every failed ``do_step`` (one that returned False) as discard with
+        fmi2Terminated true, and such FMUs log their reason at status error first (the study's slaves do)."""
+        if self.log.messages and self.log.messages[-1][0] >= 3:
+            return False
+        fn = getattr(self._lib, "fmi2GetBooleanStatus", None)
+        value = ctypes.c_int(0)
+        return fn is not None and fn(self.c, FMI2_TERMINATED, ctypes.byref(value)) <= _ERROR and bool(value.value)
 
 
 MAX_TIME = (2 ** 63 - 1) / 1e9
@@ -332,7 +390,8 @@ def _nanoseconds(value: float, what: str, where: str) -> int:
 
 @dataclass(frozen=True)
 class Slot:
-    """Where one variable's current value lives: ``bus`` is ``"real"`` or ``"int"``, ``index`` into it."""
+    """Where one variable's current value lives: ``bus`` is ``"real"``, ``"int"`` (Integer, Boolean, Enumeration)
+    or ``"str"`` (String), ``index`` into it."""
 
     component: str
     variable: str
@@ -363,12 +422,14 @@ class Execution:
                  interrupt: Interrupt | None = None):
         self.system = system
         self.interrupt = interrupt if interrupt is not None else Interrupt(raises=False)  # never requested
+        self._requests: list = []  # FMI 3.0 terminateSimulation requests of the current step
+        self.terminated: Terminated | None = None  # the last run's end on a component's request, or None
         self.simulators: dict[str, Simulator] = {}
         try:
             with self.interrupt.deferred():
                 try:
                     for name in system.component_names:
-                        self.simulators[name] = Simulator(name, system, before_instantiate)
+                        self.simulators[name] = Simulator(name, system, before_instantiate, self._requests)
                 except CosimError:
                     self.interrupt.check()
                     raise
@@ -395,53 +456,45 @@ class Execution:
                 if v.name not in inputs[comp]:  # an unconnected input: read it back as an output-like value
                     wanted_outputs[comp].append(v.name)
             elif v.name not in wanted_outputs[comp]:
-                if v.type not in ("Real", "Integer", "Boolean", "Enumeration"):
-                    raise CosimError(f"{system.file}: cannot observe {q}: type {v.type} is not supported",
-                                     file=system.file, component=comp, variable=v.name)
                 wanted_outputs[comp].append(v.name)
 
         self.slots: dict[str, Slot] = {}
-        real_n = int_n = 0
+        sizes = {"real": 0, "int": 0, "str": 0}
         layout = {}
         for name, sim in self.simulators.items():
             groups = {}
             for role, names in (("out", wanted_outputs[name]), ("in", inputs[name])):
-                for var_name in names:
-                    v = system.variable(name, var_name)
-                    kind = "real" if v.type == "Real" else "int"
-                    if kind == "real":
-                        index, real_n = real_n, real_n + 1
-                    else:
-                        index, int_n = int_n, int_n + 1
-                    self.slots[f"{name}.{var_name}"] = Slot(name, var_name, v.type, kind, index, v.causality)
-                    groups.setdefault((role, v.type if v.type != "Enumeration" else "Integer"), []).append(
-                        (v.value_reference, index))
+                variables = [system.variable(name, n) for n in names]
+                # one group per FMI type, each contiguous on its bus: sorted by type
+                for v in sorted(variables, key=lambda v: (BUS_OF.get(v.type, ""), v.declared)):
+                    kind = BUS_OF.get(v.type)
+                    if kind is None or (sim.fmi3 and v.declared not in FMI3_ON_BUS):
+                        raise CosimError(f"{system.file}: {name}.{v.name}: variables of type {v.declared} cannot "
+                                         f"be connected or observed", file=system.file, component=name,
+                                         variable=v.name)
+                    index = sizes[kind]
+                    sizes[kind] += 1
+                    self.slots[f"{name}.{v.name}"] = Slot(name, v.name, v.type, kind, index, v.causality)
+                    groups.setdefault((role, v.declared, kind), []).append((v.value_reference, index))
             layout[name] = groups
-        self.bus = array.array("d", [0.0]) * max(real_n, 1)
-        self.ibus = array.array("i", [0]) * max(int_n, 1)
-        real_base = self.bus.buffer_info()[0]
-        int_base = self.ibus.buffer_info()[0]
+        self.bus = array.array("d", [0.0]) * max(sizes["real"], 1)
+        self.ibus = array.array("i", [0]) * max(sizes["int"], 1)
+        self.sbus = [""] * sizes["str"]
+        buses = {"real": self.bus, "int": self.ibus, "str": self.sbus}
 
         for name, sim in self.simulators.items():
             setters, getters = [], []
-            sim.outputs = range(0)
-            sim.inputs = range(0)
-            for (role, type_name), entries in layout[name].items():
+            real_out, real_in = [], []
+            for (role, fmi_type, kind), entries in layout[name].items():
                 indices = [i for _, i in entries]
                 assert indices == list(range(indices[0], indices[0] + len(indices)))  # contiguous by construction
                 vrs = (ctypes.c_uint * len(entries))(*[vr for vr, _ in entries])
-                if type_name == "Real":
-                    ptr = ctypes.c_void_p(real_base + 8 * indices[0])
-                    if role == "out":
-                        sim.outputs = range(indices[0], indices[0] + len(indices))
-                else:
-                    ptr = ctypes.c_void_p(int_base + 4 * indices[0])
-                fn = sim._fn[("fmi2Set" if role == "in" else "fmi2Get") + type_name]
-                call = partial(fn, sim.c, vrs, len(entries), ptr)
-                call.fmi_function = fn.__name__
-                (setters if role == "in" else getters).append(call)
-                if role == "in" and type_name == "Real":
-                    sim.inputs = range(indices[0], indices[0] + len(indices))
+                (setters if role == "in" else getters).append(group_call(sim, role, fmi_type, vrs, indices,
+                                                                         buses[kind]))
+                if kind == "real":
+                    (real_in if role == "in" else real_out).extend(indices)
+            sim.outputs = range(min(real_out), max(real_out) + 1) if real_out else range(0)
+            sim.inputs = range(min(real_in), max(real_in) + 1) if real_in else range(0)
             sim.setters, sim.getters = setters, getters
             sim.set_inputs = _combine(setters)
             sim.get_outputs = _combine(getters)
@@ -453,7 +506,7 @@ class Execution:
 
         # connections become bus copies, grouped by the simulator whose outputs feed them
         for sim in self.simulators.values():
-            sim.pushes, sim.int_pushes, sim.scaled_pushes = [], [], []
+            sim.pushes, sim.int_pushes, sim.scaled_pushes, sim.str_pushes = [], [], [], []
         self.consumers: dict[str, set[str]] = {n: set() for n in self.simulators}
         for conn in system.connections:
             src = self.slots[f"{conn.start_element}.{conn.start_connector}"]
@@ -462,19 +515,21 @@ class Execution:
             self.consumers[conn.start_element].add(conn.end_element)
             if src.bus == "int":
                 sim.int_pushes.append((dst.index, src.index))
+            elif src.bus == "str":
+                sim.str_pushes.append((dst.index, src.index))
             elif (conn.factor, conn.offset) == (1.0, 0.0):
                 sim.pushes.append((dst.index, src.index))
             else:
                 sim.scaled_pushes.append((dst.index, src.index, conn.factor, conn.offset))
         for sim in self.simulators.values():
             sim.pushes = tuple(sim.pushes)
-            sim.plain = not (sim.int_pushes or sim.scaled_pushes)  # its connections are all plain Real copies
+            sim.plain = not (sim.int_pushes or sim.scaled_pushes or sim.str_pushes)  # all plain Real copies
 
     def _rebind(self, sim: Simulator) -> None:
         """Re-create the hot-path partials after a simulator got a new instance handle."""
         for group in (sim.setters, sim.getters):
             for k, call in enumerate(group):
-                group[k] = partial(call.func, sim.c, *call.args[1:])
+                group[k] = rebound(call, sim.c)
         sim.set_inputs = _combine(sim.setters)
         sim.get_outputs = _combine(sim.getters)
 
@@ -490,7 +545,8 @@ class Execution:
     def value(self, qualified: str):
         """The current bus value of ``"instance.variable"``."""
         s = self.slot(qualified)
-        return self.bus[s.index] if s.bus == "real" else self.ibus[s.index]
+        value = {"real": self.bus, "int": self.ibus, "str": self.sbus}[s.bus][s.index]
+        return bool(value) if s.type == "Boolean" else value
 
     def push(self, sim: Simulator) -> None:
         """Copy ``sim``'s outputs into the inputs they are connected to (on the bus only)."""
@@ -502,6 +558,9 @@ class Execution:
         ibus = self.ibus
         for d, s in sim.int_pushes:
             ibus[d] = ibus[s]
+        sbus = self.sbus
+        for d, s in sim.str_pushes:
+            sbus[d] = sbus[s]
 
     def check_finite(self, sim: Simulator, t: float) -> None:
         """Raise a CosimError naming the variable if ``sim``'s outputs on the bus are not all finite."""
@@ -612,6 +671,9 @@ class Execution:
         error: BaseException | None = None
         n = 0
         started = []
+        requests = self._requests
+        requests.clear()
+        self.terminated = None
         try:
             algorithm.initialize()
             for obs in observers:
@@ -621,12 +683,25 @@ class Execution:
             step_fn = algorithm.step
             for n in range(clock.steps):
                 step_fn(n)
+                if requests:  # an FMI 3.0 component asked to end the simulation in this step
+                    end = self._requested_end(clock, n)
+                    if end > n:
+                        for f in notify:
+                            f(end)
+                    n = end
+                    break
                 for f in notify:
                     f(n + 1)
                 if flag.signum is not None:  # a stop request: end here, between FMI calls
                     n += 1
                     raise Interrupted(clock(n), flag.signum)
-            n = clock.steps
+            else:
+                n = clock.steps
+        except Terminated as exc:  # FMI 2.0: the step from t_n was refused, t_n is the last complete point
+            if flag.signum is not None:
+                error = Interrupted(clock(n), flag.signum)
+                raise error from None
+            self.terminated = exc
         except CosimError as exc:
             if flag.signum is None:
                 error = exc
@@ -643,6 +718,18 @@ class Execution:
                 obs.finish(n, error)
             if error is None:
                 self.terminate()
+
+    def _requested_end(self, clock: Clock, n: int) -> int:
+        """The step count the run ends at after FMI 3.0 ``terminateSimulation`` requests in the step from t_n:
+        n + 1 if every requester completed the step, else n; sets :attr:`terminated`."""
+        sim, reached, complete = self._requests[0]
+        end = n + 1 if all(done for _, _, done in self._requests) else n
+        self.terminated = Terminated(
+            f"{self.system.file}: {sim.label} asked to end the simulation at t = {reached:.6g} s (fmi3DoStep set "
+            f"terminateSimulation); the run ends at t = {clock(end):.6g} s", file=self.system.file,
+            component=sim.name, fmi_function="fmi3DoStep", time=clock(end))
+        self._requests.clear()
+        return end
 
     def terminate(self) -> None:
         for sim in self.simulators.values():

@@ -44,6 +44,9 @@ class CosimResult:
     parameters: dict = field(default_factory=dict)
     elapsed_s: float = 0.0
     error: str | None = None
+    terminated: str | None = None
+    """Set when a component asked to end the simulation: the one-line message naming it; ``series`` then ends at
+    that time (and is complete: not an error)."""
 
     @property
     def complete(self) -> bool:
@@ -51,9 +54,12 @@ class CosimResult:
 
 
 def default_record(system: System) -> list[str]:
-    """Every output of every component (``instance.variable``), in SSP and modelDescription order."""
+    """Every Real, Integer, Boolean and Enumeration output of every component (``instance.variable``), in SSP and
+    modelDescription order: a :class:`TimeSeries` holds numbers; String outputs are read with
+    :meth:`Execution.value <cosim.master.execution.Execution.value>` or an observer of their own."""
     return [f"{c}.{v.name}" for c in system.component_names
-            for v in system.interfaces[c].variables.values() if v.causality == "output"]
+            for v in system.interfaces[c].variables.values()
+            if v.causality == "output" and v.type in ("Real", "Integer", "Boolean", "Enumeration")]
 
 
 class Master:
@@ -98,8 +104,9 @@ class Master:
                                           time.perf_counter() - t0, str(exc))
                 raise
             error = str(exc)
+        ended = self.execution.terminated
         return CosimResult(recorder.series(), alg.name, step, stop, dict(parameters or {}),
-                           time.perf_counter() - t0, error)
+                           time.perf_counter() - t0, error, None if ended is None else str(ended))
 
     def close(self) -> None:
         self.execution.close()

@@ -1,6 +1,9 @@
 """The master's view of one FMU: its variables, capabilities and direct feed-through, read from modelDescription.xml.
 
 Only what the master needs, in plain frozen dataclasses, so the rest of ``cosim/`` never touches FMPy's XML model.
+FMI 2.0 and 3.0 co-simulation FMUs are read alike: each variable keeps its FMI type (``fmi_type``: ``Float64``,
+``Int32``, ...) and gets the master's type (``type``: Real, Integer, Boolean, String, Enumeration), which is what
+connections and SSP 1.0 bindings are checked against (SSP 1.0 knows only these five and Binary).
 """
 from __future__ import annotations
 
@@ -24,6 +27,14 @@ class FmuVariable:
     start: str | None = None
     unit: str | None = None
     description: str | None = None
+    fmi_type: str | None = None
+    """The type as the FMU declares it (``Real`` or ``Float64``, ``Integer`` or ``Int32``, ...); ``type`` if None."""
+    items: tuple[tuple[str, int], ...] | None = None
+    """An Enumeration's items (name, value) in declaration order; None for other types."""
+
+    @property
+    def declared(self) -> str:
+        return self.fmi_type or self.type
 
 
 @dataclass(frozen=True)
@@ -48,10 +59,17 @@ class FmuInterface:
     generation_tool: str | None = None
 
 
+MASTER_TYPES = {"Real": "Real", "Float64": "Real", "Float32": "Real",
+                "Integer": "Integer", "Int8": "Integer", "UInt8": "Integer", "Int16": "Integer", "UInt16": "Integer",
+                "Int32": "Integer", "UInt32": "Integer", "Int64": "Integer", "UInt64": "Integer",
+                "Boolean": "Boolean", "String": "String", "Enumeration": "Enumeration"}
+"""FMI 2.0 and 3.0 type names -> the master's (SSP 1.0's) type; others (Binary, Clock) keep their own name."""
+
+
 def read_interface(fmu_path: str | Path) -> FmuInterface:
     """Read an FMU's modelDescription.xml (from the .fmu archive or an extracted folder).
 
-    Raises :class:`CosimError` naming the file if it is not an FMI 2.0 co-simulation FMU.
+    Raises :class:`CosimError` naming the file if it is not an FMI 2.0 or 3.0 co-simulation FMU.
     """
     from fmpy import read_model_description
 
@@ -62,22 +80,34 @@ def read_interface(fmu_path: str | Path) -> FmuInterface:
         md = read_model_description(str(path), validate=False)
     except Exception as exc:  # FMPy raises plain exceptions for unreadable archives and XML
         raise CosimError(f"{path}: cannot read modelDescription.xml: {_one_line(exc)}") from None
-    if not str(md.fmiVersion).startswith("2."):
-        raise CosimError(f"{path}: FMI version {md.fmiVersion} is not supported (FMI 2.0 only)")
+    version = str(md.fmiVersion)
+    if not version.startswith(("2.", "3.")):
+        raise CosimError(f"{path}: FMI version {version} is not supported (FMI 2.0 and 3.0)")
     cs = md.coSimulation
     if cs is None:
-        raise CosimError(f"{path}: the FMU does not support co-simulation")
+        offers = [kind for kind, present in (("Model Exchange", md.modelExchange),
+                                             ("Scheduled Execution", getattr(md, "scheduledExecution", None)))
+                  if present is not None]
+        raise CosimError(f"{path}: the FMU (FMI {version}) does not support co-simulation (it offers "
+                         f"{' and '.join(offers) or 'no interface'}); the co-simulation master needs a "
+                         f"<CoSimulation> element")
     variables = {}
     for v in md.modelVariables:
+        declared = v.declaredType
+        items = None
+        if v.type == "Enumeration" and declared is not None:
+            items = tuple((it.name, int(it.value)) for it in declared.items)
         variables[v.name] = FmuVariable(
             name=v.name,
-            type=v.type,
+            type=MASTER_TYPES.get(v.type, v.type),
             causality=v.causality or "local",
             variability=v.variability or "continuous",
             value_reference=int(v.valueReference),
             start=None if v.start is None else str(v.start),
             unit=v.unit or (v.declaredType.unit if v.declaredType is not None else None),
             description=v.description,
+            fmi_type=v.type,
+            items=items,
         )
     inputs = frozenset(name for name, v in variables.items() if v.causality == "input")
     feedthrough = {name: inputs for name, v in variables.items() if v.causality == "output"}
@@ -91,7 +121,7 @@ def read_interface(fmu_path: str | Path) -> FmuInterface:
         path=path,
         model_identifier=cs.modelIdentifier,
         guid=md.guid,
-        fmi_version=str(md.fmiVersion),
+        fmi_version=version,
         variables=MappingProxyType(variables),
         can_get_and_set_state=bool(cs.canGetAndSetFMUstate),
         can_handle_variable_step=bool(cs.canHandleVariableCommunicationStepSize),

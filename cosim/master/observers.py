@@ -107,7 +107,7 @@ class TimeSeriesRecorder(Observer):
     def start(self, execution, clock) -> None:
         self._execution = execution
         self._clock = clock
-        slots = [execution.slot(v) for v in self.variables]
+        slots = _numeric_slots(execution, self.variables)
         self._real_cols = [(k, s.index) for k, s in enumerate(slots) if s.bus == "real"]
         self._int_cols = [(k, s.index) for k, s in enumerate(slots) if s.bus == "int"]
         self._bus, self._ibus = execution.bus, execution.ibus
@@ -151,6 +151,17 @@ class TimeSeriesRecorder(Observer):
             values[:, [c for c, _ in self._int_cols]] = ints[:, [i for _, i in self._int_cols]]
         time = np.array([self._clock(int(s)) for s in self._steps])
         return TimeSeries(time, self.variables, values, self._complete, self._error)
+
+
+def _numeric_slots(execution, variables):
+    """The bus slots of ``variables``; a String among them is refused in one line (records hold numbers)."""
+    slots = [execution.slot(v) for v in variables]
+    for v, s in zip(variables, slots):
+        if s.bus == "str":
+            raise CosimError(f"{execution.system.file}: cannot record {v}: it is a String and records hold numbers "
+                             f"(read it with Execution.value or an observer of your own)",
+                             file=execution.system.file, component=s.component, variable=s.variable)
+    return slots
 
 
 def write_csv(series: TimeSeries, path: str | Path) -> Path:
@@ -198,7 +209,7 @@ class CsvWriter(Observer):
 
     def start(self, execution, clock) -> None:
         self._clock = clock
-        slots = [execution.slot(v) for v in self.variables]
+        slots = _numeric_slots(execution, self.variables)
         self._getters = [(execution.bus if s.bus == "real" else execution.ibus, s.index) for s in slots]
         self._output = ExitStack()
         try:

@@ -328,7 +328,7 @@ def _parameter(parameter, prefix: str, origin: str, owner: str) -> ParameterValu
             if raw not in ("true", "false", "1", "0"):
                 raise CosimError(f"{where}: '{raw}' is not a Boolean")
             value = raw in ("true", "1")
-        elif t == "String":
+        elif t in ("String", "Enumeration"):  # an Enumeration is bound by its item's name
             value = raw
         else:
             raise CosimError(f"{where}: parameters of type {t} are not supported")

@@ -143,9 +143,13 @@ class System:
             raise CosimError(f"{where}: cannot be given a value (causality {v.causality}, variability "
                              f"{v.variability}; only parameters and inputs can)", **facts)
         try:
-            return coerce_value(value, v.type, where)
+            typed = coerce_value(value, v.type, where)
         except CosimError as exc:
             raise exc.fill(**facts)
+        if v.items is not None and typed not in {value for _, value in v.items}:
+            items = ", ".join(f"{n}={k}" for n, k in v.items)
+            raise CosimError(f"{where}: {value!r} is not an item of the Enumeration (items: {items})", **facts)
+        return typed
 
 
 def coerce_value(value, type_name: str, where: str):
@@ -174,7 +178,7 @@ def coerce_value(value, type_name: str, where: str):
 def validate(structure: SystemStructure, interfaces: Mapping[str, FmuInterface] | None = None) -> System:
     """Check ``structure`` against its FMUs and return the :class:`System` to run.
 
-    Checks: component names unique; every FMU readable and FMI 2.0 co-simulation; declared connectors exist with
+    Checks: component names unique; every FMU readable and FMI 2.0 or 3.0 co-simulation; declared connectors exist with
     matching kind and type; every connection joins an existing output to an existing input of the same type, and
     no input is driven twice; every parameter binding names a parameter or input of matching type; every input is
     connected or given a value. ``interfaces`` (by component name) may be passed to avoid re-reading FMUs.
@@ -242,11 +246,15 @@ def _validate(structure: SystemStructure, interfaces) -> System:
             raise CosimError(f"{where}: {conn.end_element}.{conn.end_connector} has causality {dst.causality}, "
                              f"a connection must end at an input", component=conn.end_element,
                              variable=conn.end_connector)
-        if src.type != dst.type:
-            raise CosimError(f"{where}: type mismatch, {conn.start_element}.{conn.start_connector} is {src.type} "
-                             f"but {conn.end_element}.{conn.end_connector} is {dst.type}")
-        if src.type not in ("Real", "Integer", "Boolean"):
-            raise CosimError(f"{where}: connections of type {src.type} are not supported")
+        if src.type != dst.type or src.items != dst.items:
+            what = "items" if src.type == dst.type else "type"
+            raise CosimError(f"{where}: {what} mismatch, {conn.start_element}.{conn.start_connector} is "
+                             f"{_described(src, read[conn.start_element])} but {conn.end_element}."
+                             f"{conn.end_connector} is {_described(dst, read[conn.end_element])}",
+                             component=conn.end_element, variable=conn.end_connector)
+        if src.type not in CONNECTABLE:
+            raise CosimError(f"{where}: connections of type {src.declared} are not supported",
+                             component=conn.start_element, variable=conn.start_connector)
         if (conn.factor, conn.offset) != (1.0, 0.0) and src.type != "Real":
             raise CosimError(f"{where}: a linear transformation needs Real variables, not {src.type}")
         key = (conn.end_element, conn.end_connector)
@@ -265,8 +273,16 @@ def _validate(structure: SystemStructure, interfaces) -> System:
                                  f"{read[c.name].path.name} does not have", component=c.name, variable=p.variable)
             if v.type != p.type and not (v.type == "Enumeration" and p.type == "Integer"):
                 raise CosimError(f"{where}: parameter '{p.variable}' is bound as {p.type} but the FMU declares "
-                                 f"it {v.type}", component=c.name, variable=p.variable)
-            start_values[c.name][p.variable] = system.check_settable(c.name, p.variable, p.value, p.origin)
+                                 f"it {_described(v, read[c.name])}", component=c.name, variable=p.variable)
+            value = p.value
+            if p.type == "Enumeration":  # SSP 1.0 names the item
+                named = dict(v.items or ())
+                if value not in named:
+                    raise CosimError(f"{where}: parameter '{p.variable}': {value!r} is not an item of its "
+                                     f"Enumeration (items: {', '.join(named) or 'none declared'})",
+                                     component=c.name, variable=p.variable)
+                value = named[value]
+            start_values[c.name][p.variable] = system.check_settable(c.name, p.variable, value, p.origin)
 
     for c in structure.components:
         for v in read[c.name].variables.values():
@@ -276,6 +292,15 @@ def _validate(structure: SystemStructure, interfaces) -> System:
 
     return System(structure, MappingProxyType(read),
                   MappingProxyType({k: MappingProxyType(v) for k, v in start_values.items()}))
+
+
+CONNECTABLE = ("Real", "Integer", "Boolean", "String", "Enumeration")
+"""The master's types a connection may carry (ssc:LinearTransformation: Real only)."""
+
+
+def _described(v, interface: FmuInterface) -> str:
+    """``Real`` or ``Int32 (FMI 3.0)``: a variable's declared type, with the FMU's FMI version when it is 3.0."""
+    return v.declared if interface.fmi_version.startswith("2.") else f"{v.declared} (FMI {interface.fmi_version})"
 
 
 _KIND_FOR_CAUSALITY = {"input": "input", "output": "output", "parameter": "parameter",
@@ -295,4 +320,4 @@ def _check_connectors(system: System, component: Component) -> None:
             raise CosimError(f"{where}: declared {conn.kind} but the FMU's variable has causality {v.causality}",
                              **facts)
         if conn.type is not None and conn.type != v.type:
-            raise CosimError(f"{where}: declared {conn.type} but the FMU's variable is {v.type}", **facts)
+            raise CosimError(f"{where}: declared {conn.type} but the FMU's variable is {v.declared}", **facts)

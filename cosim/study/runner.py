@@ -150,6 +150,8 @@ class CaseRun:
     wall_s: float
     complete: bool = True
     error: str | None = None
+    terminated: str | None = None
+    """A component's request to end the simulation (the one-line message naming it); ``time`` ends there."""
 
 
 class CosimRunner:
@@ -260,18 +262,21 @@ def run_recorded(execution, algorithm, columns, *, step: float, stop: float, sta
     except CosimError as exc:
         error = exc
     series = recorder.series()
+    ended = getattr(execution, "terminated", None)
     run = CaseRun(series.time, {c: series[c] for c in columns}, Path(ssp or execution.system.file),
-                  _time.perf_counter() - started, series.complete, None if error is None else str(error))
+                  _time.perf_counter() - started, series.complete, None if error is None else str(error),
+                  None if ended is None or error is not None else str(ended))
     if error is not None:
         raise RunFailed(str(error), run, error)
     return run
 
 
 def ssp_outputs(system) -> list[str]:
-    """Every Real, Integer and Boolean output of every component (``instance.variable``), in file order."""
-    return [f"{name}.{v.name}" for name in system.component_names
-            for v in system.interfaces[name].variables.values()
-            if v.causality == "output" and v.type in ("Real", "Integer", "Boolean")]
+    """Every Real, Integer, Boolean and Enumeration output of every component (``instance.variable``), in file
+    order (Strings are not recorded: docs/master.md, "results.csv")."""
+    from cosim.master.master import default_record
+
+    return default_record(system)
 
 
 def run_ssp(path: Path | str, algorithm: str = DEFAULT_ALGORITHM, step: float | None = None,

@@ -1,0 +1,263 @@
+"""The master on FMUs that are not the study's: FMI 2.0 and 3.0, every variable type, terminate and error requests.
+
+The FMUs are the C test model ``tests/typed_fmus`` (built once per session with the system C compiler). Its
+outputs after k steps at time t are closed forms of its parameters and inputs (src/typed_model.h), so a connected
+component's outputs tell exactly what it received; unconnected, each FMU must equal FMPy's own ``simulate_fmu``.
+"""
+from __future__ import annotations
+
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from cosim.cli import main
+from cosim.master import CosimError, Master
+from cosim.master.execution import Execution
+from cosim.master.master import default_record
+from cosim.master.observers import Observer, read_csv
+from cosim.master.ssp import read_system
+from fmus_for_tests.support import ssd_text, write_ssp
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(Path(__file__).parent / "typed_fmus"))
+import build as typed_build  # noqa: E402  (tests/typed_fmus/build.py)
+
+pytestmark = pytest.mark.skipif(shutil.which("cc") is None, reason="needs a C compiler (cc)")
+
+EPS = np.finfo(float).eps
+TYPES = ("real", "int", "bool", "string", "enum")
+STEP, STOP = 0.1, 1.0
+PARAMS = {"p_real": 1.25, "p_int": 4, "p_bool": True, "p_string": "über", "p_enum": "green"}
+INPUTS = {"u_real": -0.5, "u_int": 7, "u_bool": False, "u_string": "in", "u_enum": 3}
+INPUTS3 = {**INPUTS, "u_f32": 0.375}
+"""FMI 3.0's typed3 has a Float32 input too."""
+
+
+@pytest.fixture(scope="session")
+def typed(tmp_path_factory) -> Path:
+    """typed2.fmu, typed3.fmu (co-simulation) and typed2me.fmu, typed3me.fmu (Model Exchange only)."""
+    out = tmp_path_factory.mktemp("typed_fmus")
+    for version in (2, 3):
+        typed_build.build_fmu(out, version)
+        typed_build.build_fmu(out, version, name=f"typed{version}me", interface="ModelExchange")
+    return out
+
+
+def _write(typed, path, components, connections=(), parameters=None, enums=(), stop=STOP):
+    """An SSP file; ``enums`` names (instance, variable) bound by Enumeration item name (ssv:Enumeration)."""
+    ssd = ssd_text({k: f"{v}.fmu" for k, v in components.items()}, connections, parameters or {}, stop=stop,
+                   step=STEP)
+    for inst, var in enums:
+        value = parameters[inst][var]
+        ssd = ssd.replace(f'<ssv:Parameter name="{var}"><ssv:String value="{value}"/>',
+                          f'<ssv:Parameter name="{var}"><ssv:Enumeration value="{value}"/>')
+    fmus = {f"{f}.fmu": typed / f"{f}.fmu" for f in set(components.values())}
+    return write_ssp(path, ssd, fmus)
+
+
+def _cli(capsys, *argv):
+    code = main(["run", *map(str, argv)])
+    return code, capsys.readouterr().err.strip().splitlines()
+
+
+def _item(name: str) -> int:
+    return dict(typed_build.COLORS)[name]
+
+
+def _model(k, t, p, u):
+    """The model's outputs after k steps at t (src/typed_model.h), from parameters p and inputs u."""
+    return {"y_real": p["p_real"] * t + u["u_real"], "y_int": p["p_int"] * k + u["u_int"],
+            "y_bool": (k % 2 == 1) != (bool(p["p_bool"]) != bool(u["u_bool"])),
+            "y_enum": 1 + (p["p_enum"] + u["u_enum"] + k) % 3, "y_string": f"{p['p_string']}/{k}/{u['u_string']}"}
+
+
+# ---- one FMU alone: the master equals FMPy's simulate_fmu ---------------------------------------------------------
+@pytest.mark.parametrize("version", [2, 3])
+def test_alone_equals_fmpy(typed, tmp_path, capsys, version):
+    """Every type bound in the SSP (a String parameter, an Enumeration by item name, Booleans, Integers) and
+    every input given a value: the recorded outputs equal FMPy's simulate_fmu of the same FMU with the same values
+    (Integer, Boolean, Enumeration exactly; Real to the rounding of FMPy's accumulated time, bounded below)."""
+    from fmpy import simulate_fmu
+
+    inputs = INPUTS3 if version == 3 else INPUTS
+    params = {"a": {**PARAMS, **inputs}}
+    ssp = _write(typed, tmp_path / "alone.ssp", {"a": f"typed{version}"}, parameters=params, enums=[("a", "p_enum")])
+    with Master(ssp) as master:
+        series = master.run().series
+    start = {**PARAMS, **inputs, "p_enum": _item(PARAMS["p_enum"])}
+    ref = simulate_fmu(str(typed / f"typed{version}.fmu"), stop_time=STOP, output_interval=STEP,
+                       start_values=start)
+    assert len(ref) == len(series.time) == round(STOP / STEP) + 1
+    assert np.max(np.abs(ref["time"] - series.time)) <= 11 * EPS * STOP
+    for var in ("y_int", "y_bool", "y_enum") + (("y_f32",) if version == 3 else ()):
+        assert np.array_equal(series[f"a.{var}"], ref[var].astype(float)), var
+    # y_real = p_real * t + u_real: FMPy's t carries at most n roundings of its time sum (n <= 10 steps)
+    bound = abs(PARAMS["p_real"]) * 11 * EPS * STOP + 2 * EPS * (abs(PARAMS["p_real"]) * STOP + 0.5)
+    assert np.max(np.abs(series["a.y_real"] - ref["y_real"])) <= bound
+    # and it is the model's closed form, every step (independent of FMPy)
+    for k, t in enumerate(series.time):
+        m = _model(k, t, start, start)
+        assert series["a.y_int"][k] == m["y_int"] and series["a.y_bool"][k] == m["y_bool"]
+        assert series["a.y_enum"][k] == m["y_enum"]
+    # the command writes the same numbers; Strings are not in results.csv (docs/master.md)
+    code, lines = _cli(capsys, "--ssp", ssp, "--out", tmp_path / "out")
+    assert code == 0, lines
+    res = read_csv(tmp_path / "out" / "results.csv")
+    assert "a.y_string" not in res.columns
+    for c in series.columns:
+        assert np.array_equal(res[c], series[c]), c
+
+
+# ---- FMI 2.0 -> FMI 3.0 -> FMI 2.0, every type connected ----------------------------------------------------------
+class _Strings(Observer):
+    """The String outputs at every macro step (a TimeSeries holds numbers only)."""
+
+    def __init__(self, names):
+        self.variables, self.rows = tuple(names), []
+
+    def start(self, execution, clock):
+        self.ex = execution
+        self.step_complete(0)
+
+    def step_complete(self, n):
+        self.rows.append([self.ex.value(v) for v in self.variables])
+
+
+def _chain(typed, path):
+    conns = [(a, f"y_{k}", b, f"u_{k}") for a, b in (("a", "b"), ("b", "c")) for k in TYPES]
+    params = {"a": {**PARAMS, **INPUTS}, "b": {"p_real": -2.0, "p_int": -3, "p_string": "b", "u_f32": 0.375},
+              "c": {"p_bool": True, "p_enum": 2, "p_string": ""}}
+    return _write(typed, path, {"a": "typed2", "b": "typed3", "c": "typed2"}, conns, params,
+                  enums=[("a", "p_enum")]), params
+
+
+def test_mixed_versions_pass_every_type_through(typed, tmp_path, capsys):
+    """a (FMI 2.0) -> b (FMI 3.0) -> c (FMI 2.0), Real/Integer/Boolean/String/Enumeration connected: under
+    Gauss-Seidel (a, b, c) each FMU's outputs at t_n are its closed form of the outputs it was given at t_n, so
+    b's and c's outputs show that every value arrived unchanged (Strings included, through b's own output)."""
+    ssp, params = _chain(typed, tmp_path / "chain.ssp")
+    system = read_system(ssp)
+    strings = _Strings(["a.y_string", "b.y_string", "c.y_string"])
+    with Execution(system, observe=default_record(system) + list(strings.variables)) as ex:
+        from cosim.master.algorithms import make_algorithm
+        from cosim.master.observers import TimeSeriesRecorder
+
+        rec = TimeSeriesRecorder(default_record(system))
+        ex.run(make_algorithm("gauss-seidel"), step=STEP, stop=STOP, observers=[rec, strings])
+    s = rec.series()
+    pa = {**PARAMS, "p_enum": _item(PARAMS["p_enum"])}
+    defaults = {"p_real": 1.5, "p_int": 3, "p_bool": False, "p_string": "hello", "p_enum": 1}
+    pb = {**defaults, "p_real": -2.0, "p_int": -3, "p_string": "b"}
+    pc = {**defaults, "p_bool": True, "p_enum": 2, "p_string": ""}
+    assert pa["p_enum"] == 2
+    for k, t in enumerate(s.time):
+        ya = {f"u_{x}": s[f"a.y_{x}"][k] for x in TYPES if x != "string"}
+        ya["u_string"] = strings.rows[k][0]
+        yb = {f"u_{x}": s[f"b.y_{x}"][k] for x in TYPES if x != "string"}
+        yb["u_string"] = strings.rows[k][1]
+        mb, mc = _model(k, t, pb, ya), _model(k, t, pc, yb)
+        assert strings.rows[k][1] == mb["y_string"] and strings.rows[k][2] == mc["y_string"]
+        for x in ("int", "bool", "enum"):
+            assert s[f"b.y_{x}"][k] == mb[f"y_{x}"] and s[f"c.y_{x}"][k] == mc[f"y_{x}"], (k, x)
+        # Real: one multiply-add in C, the same in Python: equal to the rounding of each
+        for name, m in (("b", mb), ("c", mc)):
+            assert abs(s[f"{name}.y_real"][k] - m["y_real"]) <= 2 * EPS * (abs(m["y_real"]) + 2.0)
+        assert s["b.y_f32"][k] == 2 * 0.375   # FMI 3.0 Float32: input given in the SSP, output 2 u_f32
+    assert strings.rows[-1][2] == "/10/b/10/über/10/in"
+    # the command runs the same file to the same numbers
+    code, lines = _cli(capsys, "--ssp", ssp, "--out", tmp_path / "out")
+    assert code == 0, lines
+    res = read_csv(tmp_path / "out" / "results.csv")
+    for c in s.columns:
+        assert np.array_equal(res[c], s[c]), c
+
+
+# ---- a component asks to terminate; a component fails -------------------------------------------------------------
+def _subprocess(*argv, cwd):
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")]))
+    return subprocess.run([sys.executable, "-m", "cosim.cli", "run", *map(str, argv)], cwd=cwd, env=env,
+                          capture_output=True, text=True, timeout=120)
+
+
+@pytest.mark.parametrize("who", ["a", "b"])   # a: FMI 2.0 (discard + fmi2Terminated), b: FMI 3.0 (terminateSimulation)
+def test_terminate_request_ends_the_run_cleanly(typed, tmp_path, who):
+    """terminate_time = 0.3 s: the run ends at 0.3 s with exit 0, the record up to there, one line naming the
+    component; the Python API says who and when in attributes."""
+    ssp, params = _chain(typed, tmp_path / "chain.ssp")
+    params[who]["terminate_time"] = 0.3
+    ssp = _write(typed, tmp_path / "term.ssp", {"a": "typed2", "b": "typed3", "c": "typed2"},
+                 [(a, f"y_{k}", b, f"u_{k}") for a, b in (("a", "b"), ("b", "c")) for k in TYPES], params,
+                 enums=[("a", "p_enum")])
+    with Master(ssp) as master:
+        result = master.run()
+        ended = master.execution.terminated
+    assert (ended.component, ended.time) == (who, 0.3) and result.terminated == str(ended)
+    assert result.series.time[-1] == 0.3 and len(result.series.time) == 4
+    proc = _subprocess("--ssp", ssp, "--out", tmp_path / "out", cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    assert "Traceback" not in proc.stderr
+    said = [line for line in proc.stderr.splitlines() if f"component '{who}'" in line]
+    assert len(said) == 1, proc.stderr
+    res = read_csv(tmp_path / "out" / "results.csv")
+    assert res.time[-1] == 0.3 and np.array_equal(res["a.y_int"], result.series["a.y_int"])
+
+
+@pytest.mark.parametrize("who, function", [("a", "fmi2DoStep"), ("b", "fmi3DoStep")])
+def test_error_stays_an_error(typed, tmp_path, who, function):
+    """error_time = 0.3 s: the step from 0.3 s fails; exit 2, one error line, the record up to 0.3 s."""
+    ssp, params = _chain(typed, tmp_path / "chain.ssp")
+    params[who]["error_time"] = 0.3
+    ssp = _write(typed, tmp_path / "err.ssp", {"a": "typed2", "b": "typed3", "c": "typed2"},
+                 [(a, f"y_{k}", b, f"u_{k}") for a, b in (("a", "b"), ("b", "c")) for k in TYPES], params,
+                 enums=[("a", "p_enum")])
+    with Master(ssp) as master, pytest.raises(CosimError) as info:
+        master.run()
+    e = info.value
+    assert (e.component, e.fmi_function, e.status, e.time) == (who, function, "error", 0.3)
+    assert e.partial.series.time[-1] == 0.3
+    proc = _subprocess("--ssp", ssp, "--out", tmp_path / "out", cwd=tmp_path)
+    assert proc.returncode == 2 and "Traceback" not in proc.stderr
+    assert proc.stderr.strip().splitlines()[-1].startswith("upfc-cosim run: error: ")
+    assert read_csv(tmp_path / "out" / "results.csv").time[-1] == 0.3
+
+
+# ---- bad input: one line, exit 2, before any step -----------------------------------------------------------------
+def _bad(typed, tmp_path, name, components, connections=(), parameters=None, enums=()):
+    return _write(typed, tmp_path / f"{name}.ssp", components, connections, parameters or {}, enums=enums)
+
+
+BAD = {   # name: (components, connections, parameters, enums), (component, variable) the error names
+    "fmi2-real-to-fmi3-int32": (({"a": "typed2", "b": "typed3"}, [("a", "y_real", "b", "u_int")], None, ()),
+                                ("b", "u_int")),
+    "string-to-real": (({"a": "typed3", "b": "typed2"}, [("a", "y_string", "b", "u_real")], None, ()),
+                       ("b", "u_real")),
+    "enum-integer-outside": (({"a": "typed2"}, (), {"a": {"p_enum": 7}}, ()), ("a", "p_enum")),
+    "enum-name-outside": (({"a": "typed3"}, (), {"a": {"p_enum": "purple"}}, [("a", "p_enum")]), ("a", "p_enum")),
+    "fmi3-without-cosimulation": (({"a": "typed3me"}, (), None, ()), ("a", None)),
+    "model-exchange-only": (({"a": "typed2me"}, (), None, ()), ("a", None)),
+}
+
+
+@pytest.mark.parametrize("name", list(BAD))
+def test_bad_input_is_one_line_before_any_step(typed, tmp_path, capsys, name):
+    (components, connections, parameters, enums), (component, variable) = BAD[name]
+    connected = {(b, y) for _, _, b, y in connections}
+    given = {k: {var: v for var, v in (INPUTS3 if f.startswith("typed3") else INPUTS).items()
+                 if (k, var) not in connected} for k, f in components.items()}
+    for k, extra in (parameters or {}).items():
+        given[k].update(extra)
+    ssp = _bad(typed, tmp_path, name, components, connections, given, enums)
+    with pytest.raises(CosimError) as info:
+        read_system(ssp)
+    e = info.value
+    assert (e.file, e.component) == (str(ssp), component) and e.time is None
+    if variable is not None:
+        assert e.variable == variable
+    code, lines = _cli(capsys, "--ssp", ssp, "--out", tmp_path / "out")
+    assert code == 2 and len(lines) == 1 and lines[0].startswith("upfc-cosim run: error: "), lines
+    assert not (tmp_path / "out").exists()   # refused before any step: nothing written
