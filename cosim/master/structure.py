@@ -211,8 +211,9 @@ def _validate(structure: SystemStructure, interfaces) -> System:
                                  component=c.name)
             try:
                 by_path[c.fmu_path] = read_interface(c.fmu_path)
-            except CosimError as exc:
-                raise CosimError(f"{file}: component '{c.name}': {exc}", component=c.name) from None
+            except CosimError as exc:  # named by the file's own source, not the unzip cache's path
+                text = str(exc).removeprefix(f"{c.fmu_path}: ")
+                raise CosimError(f"{file}: component '{c.name}' ({c.source}): {text}", component=c.name) from None
         read[c.name] = by_path[c.fmu_path]
     for c in structure.components:
         if read[c.name].can_be_instantiated_only_once and sum(
