@@ -261,3 +261,18 @@ def test_bad_input_is_one_line_before_any_step(typed, tmp_path, capsys, name):
     code, lines = _cli(capsys, "--ssp", ssp, "--out", tmp_path / "out")
     assert code == 2 and len(lines) == 1 and lines[0].startswith("upfc-cosim run: error: "), lines
     assert not (tmp_path / "out").exists()   # refused before any step: nothing written
+
+
+def test_enumeration_override_by_name_or_value(typed, tmp_path):
+    """``parameters={"a.p_enum": "blue"}`` gives the item's value (y_enum follows it); a name or value outside
+    the items is refused before the run, naming the variable."""
+    params = {"a": {**PARAMS, **INPUTS3}}
+    ssp = _write(typed, tmp_path / "e.ssp", {"a": "typed3"}, parameters=params, enums=[("a", "p_enum")])
+    with Master(ssp) as master:
+        for value in ("blue", 3):
+            s = master.run(parameters={"a.p_enum": value}).series
+            assert s["a.y_enum"][4] == _model(4, 0.4, {**PARAMS, "p_enum": 3}, INPUTS3)["y_enum"]
+        for bad in ("purple", 4):
+            with pytest.raises(CosimError) as info:
+                master.run(parameters={"a.p_enum": bad})
+            assert (info.value.component, info.value.variable, info.value.time) == ("a", "p_enum", None)

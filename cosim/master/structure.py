@@ -142,6 +142,12 @@ class System:
         if v.causality not in SETTABLE_CAUSALITIES or v.variability == "constant":
             raise CosimError(f"{where}: cannot be given a value (causality {v.causality}, variability "
                              f"{v.variability}; only parameters and inputs can)", **facts)
+        if v.items is not None and isinstance(value, str):  # an Enumeration given by item name
+            named = dict(v.items)
+            if value not in named:
+                raise CosimError(f"{where}: {value!r} is not an item of the Enumeration (items: "
+                                 f"{', '.join(named)})", **facts)
+            value = named[value]
         try:
             typed = coerce_value(value, v.type, where)
         except CosimError as exc:
