@@ -1,14 +1,17 @@
-"""The execution: owns one FMU instance per component (FMPy ``FMU2Slave``), the signal bus and the clock.
+"""The execution: owns one FMU instance per component (FMPy ``FMU2Slave`` or ``FMU3Slave``), the signal bus and
+the clock.
 
 Each component is instantiated once per :class:`Execution` and reused across runs through ``fmi2Reset`` (or, if
-an FMU refuses to reset, freed and instantiated again). Life-cycle calls go through FMPy's ``FMU2Slave``; the
+an FMU refuses to reset, freed and instantiated again). Life-cycle calls go through FMPy's slave classes; the
 per-step calls (``fmi2SetReal``, ``fmi2DoStep``, ``fmi2GetReal``) go straight to the FMU's C entry points with
 value references resolved once and every value kept in one preallocated :mod:`array` (the *bus*), whose memory
 the FMU reads and writes directly: no Python list is built on the hot path.
 
 Bus layout: per simulator, a contiguous block of the outputs the master reads (connected or observed) followed
 by a contiguous block of its connected inputs; a connection is a copy ``bus[input] = factor*bus[output]+offset``.
-Real values live in ``bus`` (``array('d')``); Integer and Boolean values in ``ibus`` (``array('i')``).
+Real values live in ``bus`` (``array('d')``); Integer, Boolean and Enumeration values in ``ibus`` (``array('i')``);
+Strings in ``sbus`` (a list of ``str``). FMI 3.0 and the types that are not the bus's own C type go through
+:mod:`cosim.master.calls`. A component's request to terminate ends a run cleanly (:attr:`Execution.terminated`).
 
 How a macro step is taken is the algorithm's business (:mod:`cosim.master.algorithms`); what is recorded is the
 observers' (:mod:`cosim.master.observers`); values injected before the start are parameter overrides
@@ -20,7 +23,6 @@ import array
 import ctypes
 import math
 from dataclasses import dataclass
-from functools import partial
 from pathlib import Path
 from typing import Iterable, Mapping, Sequence
 
