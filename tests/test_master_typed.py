@@ -276,3 +276,23 @@ def test_enumeration_override_by_name_or_value(typed, tmp_path):
             with pytest.raises(CosimError) as info:
                 master.run(parameters={"a.p_enum": bad})
             assert (info.value.component, info.value.variable, info.value.time) == ("a", "p_enum", None)
+
+
+def test_iterative_rolls_back_fmi2_and_fmi3_alike(typed, tmp_path):
+    """The iterative algorithm saves and restores every FMU's state (fmi2GetFMUstate, fmi3GetFMUState) around
+    each repeated step. On the open chain a -> b -> c it must find what Gauss-Seidel gets without iterating: the
+    Real outputs of t_(n+1) feeding the inputs of t_(n+1); the Real outputs agree to its tolerance (1e-10
+    relative). A restore that failed to rewind b (FMI 3.0) would count its steps twice: y_int = p_int * k shows k."""
+    ssp, _ = _chain(typed, tmp_path / "chain.ssp")
+    with Master(ssp) as master:
+        gs = master.run(algorithm="gauss-seidel").series
+        it = master.run(algorithm="iterative").series
+    for c in ("a.y_real", "b.y_real", "c.y_real"):
+        assert np.max(np.abs(it[c] - gs[c]) / (1 + np.abs(gs[c]))) <= 1e-10, c
+    assert np.array_equal(it["a.y_int"], gs["a.y_int"])   # a has no inputs connected
+    # b.y_int = -3 k + (the y_int of a it was given): k counted once per step, whatever the rollbacks. Which
+    # value of a it was given depends on the step's evaluations: discrete values are not iterated, each
+    # evaluation passes them after every FMU stepped (t_n's after one evaluation, t_(n+1)'s after more)
+    k = np.arange(1, len(it.time))
+    given = it["b.y_int"][1:] + 3 * k
+    assert np.all((given == it["a.y_int"][1:]) | (given == it["a.y_int"][:-1])), given

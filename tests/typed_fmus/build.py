@@ -130,12 +130,12 @@ def model_description(version: int, name: str, interface: str = "CoSimulation") 
     if version == 2:
         lines.append(f'<fmiModelDescription fmiVersion="2.0" modelName="{name}" guid="{guid}" '
                      'variableNamingConvention="flat" numberOfEventIndicators="0">')
-        lines.append(_interface(interface, name))
+        lines.append(_interface(interface, name, version))
         lines.append(f'<TypeDefinitions><SimpleType name="Color"><Enumeration>{enum_type}</Enumeration>'
                      "</SimpleType></TypeDefinitions>")
     else:
         lines.append(f'<fmiModelDescription fmiVersion="3.0" modelName="{name}" instantiationToken="{guid}">')
-        lines.append(_interface(interface, name))
+        lines.append(_interface(interface, name, version))
         lines.append(f'<TypeDefinitions><EnumerationType name="Color">{enum_type}</EnumerationType>'
                      "</TypeDefinitions>")
     lines.append('<DefaultExperiment startTime="0" stopTime="1" stepSize="0.1"/>')
@@ -160,9 +160,10 @@ def model_description(version: int, name: str, interface: str = "CoSimulation") 
     return "\n".join(lines) + "\n"
 
 
-def _interface(interface: str, name: str) -> str:
+def _interface(interface: str, name: str, version: int) -> str:
+    state = f' canGetAndSetFMU{"state" if version == 2 else "State"}="true"'
     extra = ' canHandleVariableCommunicationStepSize="true"' if interface == "CoSimulation" else ""
-    return f'<{interface} modelIdentifier="{name}"{extra}/>'
+    return f'<{interface} modelIdentifier="{name}"{extra}{state}/>'
 
 
 def _start(value) -> str:

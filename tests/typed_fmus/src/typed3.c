@@ -147,3 +147,16 @@ fmi3Status fmi3DoStep(fmi3Instance c, fmi3Float64 t, fmi3Float64 h, fmi3Boolean 
     }
     return fmi3OK;
 }
+
+fmi3Status fmi3GetFMUState(fmi3Instance c, fmi3FMUState *state) {
+    return typed_get_state(&((Instance *)c)->m, state) ? fmi3Error : fmi3OK;
+}
+fmi3Status fmi3SetFMUState(fmi3Instance c, fmi3FMUState state) {
+    return typed_set_state(&((Instance *)c)->m, state) ? fmi3Error : fmi3OK;
+}
+fmi3Status fmi3FreeFMUState(fmi3Instance c, fmi3FMUState *state) {
+    (void)c;
+    free(*state);
+    *state = NULL;
+    return fmi3OK;
+}

@@ -65,4 +65,18 @@ static int typed_step(TypedModel *m, double t, double h) {
     return end >= m->terminate_time - eps ? 1 : 0;
 }
 
+/* FMU state (rollback): a copy of the whole model; *state is reused when it holds one already */
+static int typed_get_state(const TypedModel *m, void **state) {
+    if (!*state) *state = malloc(sizeof(TypedModel));
+    if (!*state) return -1;
+    memcpy(*state, m, sizeof *m);
+    return 0;
+}
+
+static int typed_set_state(TypedModel *m, const void *state) {
+    if (!state) return -1;
+    memcpy(m, state, sizeof *m);
+    return 0;
+}
+
 #endif
