@@ -13,7 +13,8 @@ from plant.errors import UserInputError
 
 
 def fmu_identity(fmu: Path | str) -> tuple[str | None, str | None]:
-    """``(modelIdentifier of its co-simulation interface, guid)`` of an FMU archive (None where absent); a one-line
+    """``(modelIdentifier of its co-simulation interface, guid)`` of an FMU archive (None where absent; FMI 3.0's
+    instantiationToken is its guid); a one-line
     :class:`~plant.errors.UserInputError` naming the file when it is not an FMU archive."""
     try:
         with zipfile.ZipFile(fmu) as zf:
@@ -22,16 +23,19 @@ def fmu_identity(fmu: Path | str) -> tuple[str | None, str | None]:
         raise UserInputError(f"{fmu}: cannot read its modelDescription.xml ({' '.join(str(exc).split())}); "
                              "expected an FMU archive") from None
     cosim = root.find("CoSimulation")
-    return (None if cosim is None else cosim.get("modelIdentifier")), root.get("guid")
+    return (None if cosim is None else cosim.get("modelIdentifier")), root.get("guid", root.get("instantiationToken"))
 
 
 def check_built_fmu(fmu: Path | str, name: str) -> str | None:
     """Check an FMU the builder wrote (``fmu`` may be its temporary name): its modelIdentifier is ``name`` and it
     holds a binary for this platform; returns its GUID. A one-line :class:`~plant.errors.UserInputError` naming the
     file otherwise (such an FMU is never recorded as built)."""
-    from fmpy import platform, sharedLibraryExtension
+    from fmpy import platform, platform_tuple, sharedLibraryExtension
 
     identifier, guid = fmu_identity(fmu)
+    with zipfile.ZipFile(fmu) as zf:
+        fmi3 = ElementTree.fromstring(zf.read("modelDescription.xml")).get("fmiVersion", "").startswith("3")
+    platform = platform_tuple if fmi3 else platform
     if identifier != name:
         raise UserInputError(f"{fmu}: the builder wrote an FMU whose modelIdentifier is {identifier!r}; "
                              f"expected {name!r}")

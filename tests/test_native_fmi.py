@@ -74,8 +74,15 @@ def test_model_description_matches_the_python_kind(built_fmus):
             start = float(v.start) if v.type == "Real" and v.start is not None else v.start
             return v.name, v.valueReference, v.type, v.causality, v.variability, v.unit, start, v.description
 
-        assert [key(v) for v in native.modelVariables] == [key(v) for v in python.modelVariables]
-        deps = lambda md: [(u.variable.name, sorted(d.name for d in u.dependencies)) for u in md.outputs]  # noqa
+        # the Python kind's variables, then only Model Exchange's locals (der(...), a controller's states x[i])
+        n = len(python.modelVariables)
+        assert [key(v) for v in native.modelVariables[:n]] == [key(v) for v in python.modelVariables]
+        assert all(v.causality == "local" for v in native.modelVariables[n:])
+        states = {v.name for v in native.modelVariables if v.derivative is not None} | \
+            {v.derivative.name for v in native.modelVariables if v.derivative is not None}
+        # the same feed-through; under Model Exchange the outputs also name the states they are computed from
+        deps = lambda md: [(u.variable.name, sorted(d.name for d in u.dependencies if d.name not in states  # noqa
+                                                    or d.causality == "input")) for u in md.outputs]
         assert deps(native) == deps(python)
 
 
@@ -241,11 +248,13 @@ def _instantiate_raw(name, guid=None, fmu_type=1):
     return component, messages
 
 
-def test_wrong_guid_and_model_exchange_are_refused():
+def test_wrong_guid_and_unknown_fmu_type_are_refused():
     component, messages = _instantiate_raw("upfc_pi_kvdc", guid="{00000000-0000-0000-0000-000000000000}")
     assert component is None and messages[-1][0] == ERROR and "GUID" in messages[-1][1]
-    component, messages = _instantiate_raw("upfc_plant", fmu_type=0)  # fmi2ModelExchange
-    assert component is None and messages[-1][0] == ERROR and "Model Exchange" in messages[-1][1]
+    component, messages = _instantiate_raw("upfc_plant", fmu_type=2)  # neither ME (0) nor CS (1)
+    assert component is None and messages[-1][0] == ERROR and "fmuType=2" in messages[-1][1]
+    component, messages = _instantiate_raw("upfc_plant", fmu_type=0)  # fmi2ModelExchange: provided now
+    assert component is not None and not messages
     component, messages = _instantiate_raw("upfc_plant")
     assert component is not None and messages == []
 

@@ -7,7 +7,10 @@ and the ``ziglang`` package, for every platform of :data:`fmus.native.compiler.C
 
     modelDescription.xml
     binaries/<platform>/<fmu>.so|.dll|.dylib
-    sources/   fmu.c and everything it includes (model, FMI 2.0 layer, FMPy's FMI 2.0 headers)
+    sources/   fmu.c and everything it includes (model, FMI layer, FMPy's FMI headers); FMI 3.0: buildDescription.xml
+
+``fmi_version="3.0"`` builds the FMI 3.0 twins (the ``native-fmi3`` kind): the same model code under the FMI 3.0
+layer, its modelDescription, binaries under FMI 3.0's platform tuples (``binaries/x86_64-linux`` ...).
 
 An FMU whose GUID (a hash of every source and of its model description) is unchanged and whose file exists is not
 rebuilt (``force``: it is). Its cross-check data is computed again only when what it is computed from changed
@@ -33,8 +36,8 @@ from plant.errors import UserInputError
 from ..identity import check_built_fmu, is_built
 from . import compiler as cc
 from .generate import config_header, guid_for, source_files
-from .model_description import model_description
-from .variables import ModelInfo, controller_model, controller_spec, plant_model
+from .model_description import build_description, model_description, model_description3
+from .variables import ModelInfo, controller_model, controller_spec, plant_model, with_time
 
 MANIFEST = "native-manifest.json"
 #: Threads that generate, compile (a compiler process each) and zip FMUs side by side: one per core (at least two).
@@ -90,16 +93,33 @@ def _controller_components(sets):
                                         (spec["A"], spec["B"], spec["C"], spec["D"]), ctrls[slot])
 
 
-def _sources_and_guid(component: NativeComponent, compilers: list[cc.Compiler], version: str):
+def _info(component: NativeComponent, fmi_version: str) -> ModelInfo:
+    return with_time(component.info) if fmi_version == "3.0" else component.info
+
+
+def _description(component: NativeComponent, guid: str, version: str, fmi_version: str) -> bytes:
+    if fmi_version == "3.0":
+        return model_description3(_info(component, fmi_version), guid, version)
+    return model_description(component.info, guid, version)
+
+
+def _platform_folder(compiler: cc.Compiler, fmi_version: str) -> str:
+    return cc.fmi3_platform(compiler) if fmi_version == "3.0" else compiler.platform
+
+
+def _sources_and_guid(component: NativeComponent, compilers: list[cc.Compiler], version: str,
+                      fmi_version: str = "2.0"):
     """The FMU's generated and static sources, and its GUID (sources, model description, target platforms)."""
-    files = source_files(component.info, component.kind, component.matrices)
-    md_probe = model_description(component.info, "", version)
+    files = source_files(_info(component, fmi_version), component.kind, component.matrices, fmi_version)
+    if fmi_version == "3.0":
+        files["buildDescription.xml"] = build_description(component.info)
+    md_probe = _description(component, "", version, fmi_version)
     targets = json.dumps([[c.command[-1], c.platform] for c in compilers])
     return files, guid_for(files, md_probe.decode() + targets)
 
 
 def _write_fmu(component: NativeComponent, files: dict, guid: str, out_dir: Path, compilers: list[cc.Compiler],
-               version: str) -> str:
+               version: str, fmi_version: str = "2.0") -> str:
     files = dict(files)
     files["config.h"] = config_header(component.name, guid, version).encode()
     # the stage and the compilers' folder are temporary directories: removed also when a compile fails
@@ -110,10 +130,10 @@ def _write_fmu(component: NativeComponent, files: dict, guid: str, out_dir: Path
         src.mkdir()
         for name, data in files.items():
             (src / name).write_bytes(data)
-        (stage / "modelDescription.xml").write_bytes(model_description(component.info, guid, version))
+        (stage / "modelDescription.xml").write_bytes(_description(component, guid, version, fmi_version))
         for comp in compilers:  # compile beside the stage; only the library goes into binaries/ (no .pdb, .lib)
             lib = comp.compile(src, "fmu.c", Path(build) / comp.platform / f"{component.name}{comp.suffix}")
-            target = stage / "binaries" / comp.platform / lib.name
+            target = stage / "binaries" / _platform_folder(comp, fmi_version) / lib.name
             target.parent.mkdir(parents=True, exist_ok=True)
             lib.replace(target)
         partial = out_dir / f"{component.name}.partial.fmu"
@@ -168,14 +188,15 @@ def write_cross_check_data(component: NativeComponent, out_dir: Path) -> None:
 
 def build_native_fmus(out_dir: Path | str, sets=None, *, cross: bool = False, force: bool = False,
                       compiler: cc.Compiler | None = None, cross_check: bool = True, log=None,
-                      built: list | None = None) -> dict[str, Path]:
+                      built: list | None = None, fmi_version: str = "2.0") -> dict[str, Path]:
     """Build the native FMUs of ``sets`` (default: every available set) into ``out_dir``; returns name -> path.
 
     ``cross``: binaries for every platform of :data:`fmus.native.compiler.CROSS_TARGETS` from zig's compiler (the
     ``ziglang`` package) instead of the host's; ``force``: compile every FMU even when it is up to date (the
     cross-check data is still reused when its key is unchanged); ``compiler``: a host compiler to use instead of the
     one found; ``cross_check``: write each FMU's cross-check data beside it; ``built``: a list the names of the
-    FMUs whose files had to be (re)written are appended to.
+    FMUs whose files had to be (re)written are appended to; ``fmi_version``: "2.0" (the native kind) or "3.0"
+    (native-fmi3: the same FMU names, the FMI 3.0 layer and modelDescription).
 
     Raises :class:`UserInputError` when no C compiler is found, an unknown set is named or ``out_dir`` cannot be
     written; :class:`fmus.native.compiler.CompileError` (a UserInputError with the compiler's first error line) when
@@ -220,7 +241,7 @@ def build_native_fmus(out_dir: Path | str, sets=None, *, cross: bool = False, fo
         """Build what is not up to date: the FMU (its GUID; always with ``force``), its cross-check data (its key,
         also under ``force``: the same inputs give the same files). Returns (manifest entries, anything written)."""
         name = component.name
-        files, guid = _sources_and_guid(component, compilers, version)
+        files, guid = _sources_and_guid(component, compilers, version, fmi_version)
         entries = {name: guid}
         fmu_current = not force and previous.get(name) == guid and is_built(out_dir / f"{name}.fmu", name, guid)
         data_current = True
@@ -229,8 +250,8 @@ def build_native_fmus(out_dir: Path | str, sets=None, *, cross: bool = False, fo
             data_current = previous.get(f"crosscheck:{name}") == entries[f"crosscheck:{name}"] and \
                 all((out_dir / f"{name}{suffix}").is_file() for suffix in CROSS_CHECK_SUFFIXES)
         if not fmu_current:
-            say(f"building native {name}.fmu")
-            entries[name] = _write_fmu(component, files, guid, out_dir, compilers, version)
+            say(f"building native {name}.fmu" + (" (FMI 3.0)" if fmi_version == "3.0" else ""))
+            entries[name] = _write_fmu(component, files, guid, out_dir, compilers, version, fmi_version)
         if not data_current:
             write_cross_check_data(component, out_dir)
         return entries, not (fmu_current and data_current)

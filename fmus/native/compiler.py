@@ -35,6 +35,24 @@ CROSS_TARGETS = {
 }
 
 
+#: FMI 3.0's platform tuple of each cross target's folder (FMI 2.0 name -> <arch>-<os>).
+FMI3_CROSS_PLATFORMS = {"linux64": "x86_64-linux", "aarch64-linux": "aarch64-linux", "win64": "x86_64-windows",
+                        "darwin64": "x86_64-darwin", "aarch64-darwin": "aarch64-darwin"}
+
+
+def fmi3_platform(compiler: "Compiler") -> str:
+    """The FMI 3.0 platform tuple (``binaries/<arch>-<os>``) of a compiler's output: a cross target's from
+    :data:`FMI3_CROSS_PLATFORMS`; the host compiler's from this machine's processor and operating system (FMI 3.0,
+    unlike 2.0, names arm64: an arm64 host's build goes into ``aarch64-linux`` / ``aarch64-darwin``)."""
+    if len(compiler.command) > 2 and compiler.command[1:3] == ("-m", "ziglang"):
+        return FMI3_CROSS_PLATFORMS[compiler.platform]
+    machine = platform.machine().lower()
+    arch = {"amd64": "x86_64", "x64": "x86_64", "arm64": "aarch64", "i386": "x86", "i686": "x86"}.get(machine, machine)
+    system = {"linux": "linux", "darwin": "darwin", "win": "windows"}
+    os_name = next((v for k, v in system.items() if sys.platform.startswith(k)), sys.platform)
+    return f"{arch}-{os_name}"
+
+
 class CompileError(UserInputError):
     """The C compiler failed or cannot be used: a one-line message; the compiler's whole output in ``output``."""
 

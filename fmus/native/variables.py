@@ -1,5 +1,7 @@
 """The variables of each native FMU: the same names, types, units, descriptions, start values and value references
-as the Python kind (``fmus/runtime``), read from the Python FMUs' own definitions rather than written twice.
+as the Python kind (``fmus/runtime``), read from the Python FMUs' own definitions rather than written twice. After them come the Model Exchange locals the
+Python kind does not have (:func:`with_model_exchange`): each continuous state's derivative ``der(<state>)`` and, for a
+controller, its states ``x[1]`` .. ``x[n]`` (the plant's states are its outputs delta, dw, Eqp, Efd, Vdc).
 
 The plant's table is read from ``fmus/runtime/plant_slave.py`` (its ``PlantSlave.__init__`` declarations, in order,
 with ``PARAMETER_DOCS``, ``INPUTS`` and the defaults of :class:`plant.params.PlantParams`); a controller's from the
@@ -29,6 +31,8 @@ class Variable:
     description: str
     depends: tuple[str, ...] | None = None
     initial_depends: tuple[str, ...] | None = None
+    state_depends: tuple[str, ...] = ()   # the continuous states an output depends on (Model Exchange)
+    derivative: str | None = None         # a derivative's state (its name)
 
     @property
     def variability(self) -> str:
@@ -43,6 +47,36 @@ class ModelInfo:
     description: str
     stop_time: float
     variables: tuple[Variable, ...]
+    states: tuple[str, ...] = ()          # the continuous states, in the model's order (Model Exchange)
+
+    def index(self, name: str) -> int:
+        """The value reference of variable ``name`` (its position in the table)."""
+        return next(i for i, v in enumerate(self.variables) if v.name == name)
+
+
+PLANT_STATES = ("delta", "dw", "Eqp", "Efd", "Vdc")
+#: Unit of each plant state's derivative (rad/s for delta, pu/s for the others).
+PLANT_DERIVATIVE_UNITS = {"delta": "rad/s"}
+#: The plant states each output is computed from (the network solve uses delta, E'q and Vdc).
+PLANT_OUTPUT_STATES = {"Pe2": ("delta", "Eqp", "Vdc"), "Pe": ("delta", "Eqp", "Vdc"), "Vt": ("delta", "Eqp", "Vdc"),
+                       "dPe2": ("delta", "Eqp", "Vdc"), "Qe": ("delta", "Eqp", "Vdc"), "dVdc": ("Vdc",),
+                       "Pm": ()}
+
+
+def with_model_exchange(info: ModelInfo, local_states: tuple[str, ...], states: tuple[str, ...],
+                        output_states: dict[str, tuple[str, ...]], derivative_unit) -> ModelInfo:
+    """``info`` with Model Exchange's variables appended (value references after every existing one): the local
+    states ``local_states`` (start 0) and ``der(s)`` for each state s of ``states``; each output's ``state_depends``
+    from ``output_states`` (a state that is an output depends on itself)."""
+    out = []
+    for v in info.variables:
+        if v.causality == "output":
+            v = dataclasses.replace(v, state_depends=(v.name,) if v.name in states else output_states.get(v.name, ()))
+        out.append(v)
+    out += [Variable(n, "Real", "local", 0.0, None, f"controller state {n} (Model Exchange)") for n in local_states]
+    out += [Variable(f"der({n})", "Real", "local", None, derivative_unit(n),
+                     f"time derivative of the state {n} (Model Exchange)", derivative=n) for n in states]
+    return dataclasses.replace(info, variables=tuple(out), states=states)
 
 
 def _type_of(value) -> str:
@@ -118,7 +152,10 @@ def plant_model() -> ModelInfo:
         if isinstance(node, ast.Assign) and isinstance(node.targets[0], ast.Name) \
                 and node.targets[0].id == "default_experiment":
             stop_time = float(next(k.value.value for k in node.value.keywords if k.arg == "stop_time"))
-    return ModelInfo("upfc_plant", description, stop_time, tuple(out))
+    info = ModelInfo("upfc_plant", description, stop_time, tuple(out))
+    units = {v.name: v.unit for v in out}
+    return with_model_exchange(info, (), PLANT_STATES, PLANT_OUTPUT_STATES,
+                               lambda n: PLANT_DERIVATIVE_UNITS.get(n, f"{units[n]}/s"))
 
 
 def controller_spec(name: str, ctrl, set_label: str) -> dict:
@@ -153,4 +190,14 @@ def controller_model(spec: dict) -> ModelInfo:
         Variable("r", "Real", "output", None, unit_in, f"reference r(t) ({unit_in})", (), refs),
         Variable("e", "Real", "output", None, unit_in, f"loop error r - u ({unit_in})", ("u",), ("u",) + refs),
     )
-    return ModelInfo(spec["model_name"], spec["description"], 5.0, variables)
+    n = np.atleast_2d(np.asarray(spec["A"], float)).shape[0] if np.asarray(spec["A"]).size else 0
+    states = tuple(f"x[{i}]" for i in range(1, n + 1))
+    info = ModelInfo(spec["model_name"], spec["description"], 5.0, variables)
+    return with_model_exchange(info, states, states, {"y": states if np.any(np.asarray(spec["C"], float) != 0.0)
+                                                      else ()}, lambda _: None)
+
+
+def with_time(info: ModelInfo) -> ModelInfo:
+    """``info`` with FMI 3.0's independent variable ``time`` (s) appended after every other variable."""
+    time = Variable("time", "Real", "independent", None, "s", "simulation time (s)")
+    return dataclasses.replace(info, variables=info.variables + (time,))

@@ -48,7 +48,15 @@ int main(int argc, char **argv) {
         LOAD(fmi2Terminate) LOAD(fmi2GetFMUstate) LOAD(fmi2SetFMUstate) LOAD(fmi2FreeFMUstate)
         LOAD(fmi2SerializedFMUstateSize) LOAD(fmi2SerializeFMUstate) LOAD(fmi2DeSerializeFMUstate)
         if (fmi2Instantiate("x", fmi2CoSimulation, "{not-the-guid}", "", &cb, fmi2False, fmi2True) != NULL) return 3;
-        if (fmi2Instantiate("x", fmi2ModelExchange, argv[2], "", &cb, fmi2False, fmi2True) != NULL) return 3;
+        {   /* Model Exchange is provided: an ME instance refuses Co-Simulation's fmi2DoStep */
+            fmi2Component me = fmi2Instantiate("x", fmi2ModelExchange, argv[2], "", &cb, fmi2False, fmi2True);
+            if (!me) return 3;
+            EXPECT(fmi2SetupExperiment(me, fmi2False, 0.0, 0.0, fmi2False, 0.0), fmi2OK);
+            EXPECT(fmi2EnterInitializationMode(me), fmi2OK);
+            EXPECT(fmi2ExitInitializationMode(me), fmi2OK);
+            EXPECT(fmi2DoStep(me, 0.0, 1e-3, fmi2True), fmi2Error);    /* not allowed in event mode */
+            fmi2FreeInstance(me);
+        }
         a = fmi2Instantiate("a", fmi2CoSimulation, argv[2], "", &cb, fmi2False, fmi2True);
         b = fmi2Instantiate("b", fmi2CoSimulation, argv[2], "", &cb, fmi2False, fmi2True);
         if (!a || !b) return 3;

@@ -9,6 +9,8 @@
  * max(1, ceil(n (b - a)/h - 1e-9)) classical RK4 steps, n = max(substeps, ceil(h / max_internal_step - 1e-9)).
  * Bounds (so that no parameter makes a step run for hours): substeps <= MAX_SUBSTEPS and max_internal_step >=
  * MIN_INTERNAL_STEP, checked at initialisation; n < MAX_STEP_SUBSTEPS per communication step, checked per step.
+ * Model Exchange: the importer integrates dx/dt (the same right-hand side as RK4's), the Pm step and the fault
+ * instants are time events at which pm_event and faulted_event switch.
  */
 #include <math.h>
 #include <stdio.h>
@@ -77,6 +79,9 @@ struct ModelData {
     /* outputs of the current state and inputs */
     int cache_valid;
     double o_Pe, o_Pe2, o_Vt, o_Qe;
+    /* Model Exchange: Pm (pu) and the fault (0/1) since the last event */
+    double pm_event;
+    int faulted_event, reserved_event;
 };
 
 static const char *const TOPOLOGIES[] = {"terminal", "bus-e", "single"};
@@ -1010,8 +1015,9 @@ UPFC_INTERNAL ModelStatus model_check(const ModelData *m, int started, const Mod
           && (m->s == 0.0 || m->s == 1.0 || m->s == -1.0) && m->n_events >= 0 && m->n_events <= 3))
         return upfc_error(lg, "a flag, option index or event count is out of range (linear=%d, topology index %d, "
                           "%d events)", m->linear, m->topo, m->n_events);
-    if (!(all_finite(inputs, 5) && all_finite(m->x, 5) && upfc_isfinite(m->time)))
-        return upfc_error(lg, "non-finite input, time or plant state");
+    if (!(all_finite(inputs, 5) && all_finite(m->x, 5) && upfc_isfinite(m->time) && upfc_isfinite(m->pm_event)
+          && is_flag(m->faulted_event) && m->reserved_event == 0))
+        return upfc_error(lg, "non-finite input, time, plant state or Pm, or a fault flag out of range");
     if (started && !(m->configured && !m->dirty))
         return upfc_error(lg, "the instance is past initialisation but its model is not built");
     if (m->cache_valid && !m->configured) return upfc_error(lg, "outputs cached for a model that is not built");
@@ -1029,4 +1035,58 @@ UPFC_INTERNAL ModelStatus model_check(const ModelData *m, int started, const Mod
             return upfc_error(lg, "the stored event instants do not match the scenario parameters");
     }
     return check_built(m, lg);
+}
+
+/* ---- Model Exchange ---------------------------------------------------------------------------------------- */
+
+UPFC_INTERNAL size_t model_n_states(void) { return 5; }
+
+UPFC_INTERNAL void model_get_states(const ModelData *m, double *x) { memcpy(x, m->x, sizeof m->x); }
+
+UPFC_INTERNAL ModelStatus model_set_states(ModelData *m, const double *x, const ModelLogger *lg) {
+    int i;
+    for (i = 0; i < 5; i++)
+        if (!upfc_isfinite(x[i]))
+            return upfc_error(lg, "plant state %d = %g is not finite (delta, dw, Eqp, Efd, Vdc)", i + 1, x[i]);
+    memcpy(m->x, x, sizeof m->x);
+    m->cache_valid = 0;
+    return MODEL_OK;
+}
+
+UPFC_INTERNAL void model_set_time(ModelData *m, double t) {
+    m->time = t;
+    m->cache_valid = 0;
+}
+
+UPFC_INTERNAL ModelStatus model_derivatives(ModelData *m, double *dx, const ModelLogger *lg) {
+    double u[4];
+    int i;
+    if (!m->configured) return upfc_error(lg, "derivatives asked for before the model was configured");
+    held_input(m, u);
+    if (m->linear) {
+        linear_derivatives(m, m->x, u, m->pm_event, dx);
+    } else {
+        HeldInput in;
+        in.mE = u[0]; in.mB = u[2];
+        in.cE = cos(u[1]); in.sE = sin(u[1]); in.cB = cos(u[3]); in.sB = sin(u[3]);
+        in.Pm = m->pm_event;
+        in.faulted = m->faulted_event;
+        derivatives(m, m->x, &in, dx);
+    }
+    for (i = 0; i < 5; i++)
+        if (!upfc_isfinite(dx[i]))
+            return upfc_error(lg, "the plant's derivatives became non-finite at t=%.17g s: (%g, %g, %g, %g, %g)",
+                              m->time, dx[0], dx[1], dx[2], dx[3], dx[4]);
+    return MODEL_OK;
+}
+
+UPFC_INTERNAL int model_event_update(ModelData *m, double t, double *next) {
+    int k;
+    m->pm_event = pm_at(m, t + EVENT_TOLERANCE);
+    m->faulted_event = faulted_at(m, t + EVENT_TOLERANCE);
+    m->cache_valid = 0;
+    for (k = 0; k < m->n_events; k++) {
+        if (m->events[k] > t + EVENT_TOLERANCE) { *next = m->events[k]; return 1; }
+    }
+    return 0;
 }

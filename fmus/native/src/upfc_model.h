@@ -1,5 +1,10 @@
-/* The model API of the upfc-cosim native FMUs: free of FMI types, so an FMI 2.0 layer (fmi2_cs.c) and later an
- * FMI 3.0 layer can sit side by side over one model (plant_model.c or controller_model.c).
+/* The model API of the upfc-cosim native FMUs: free of FMI types, so the FMI 2.0 layer (fmi2.c) and the FMI 3.0
+ * layer (fmi3.c) sit side by side over one model (plant_model.c or controller_model.c).
+ *
+ * Two ways to advance a model: model_step integrates over a communication step itself (Co-Simulation: the plant's
+ * RK4 sub-steps, the controller's exact ZOH); under Model Exchange the importer integrates the continuous states
+ * from model_derivatives, and the model's time events (the plant's Pm step and fault instants, the controller's
+ * reference step) switch its discrete values in model_event_update.
  *
  * A model keeps every piece of its state in one ModelData block without pointers: the FMI layer copies that block
  * for get/set FMU state and serialises its bytes, so a restore is bit-identical, also in another instance.
@@ -16,7 +21,7 @@
 
 typedef enum { MODEL_OK = 0, MODEL_WARNING = 1, MODEL_ERROR = 3 } ModelStatus;
 typedef enum { VT_REAL, VT_INTEGER, VT_BOOLEAN, VT_STRING } ModelVarType;
-typedef enum { CA_PARAMETER, CA_INPUT, CA_OUTPUT } ModelCausality;
+typedef enum { CA_PARAMETER, CA_INPUT, CA_OUTPUT, CA_LOCAL } ModelCausality; /* CA_LOCAL: Model Exchange's */
 
 /* One variable of the model; its value reference is its index in the table (model_vars.h, generated). */
 typedef struct {
@@ -62,5 +67,21 @@ UPFC_INTERNAL ModelStatus model_step(ModelData *m, double t, double h, const Mod
  * must be built from valid parameters). Reads m only; MODEL_ERROR with the reason when the block is not one the
  * model could have produced. */
 UPFC_INTERNAL ModelStatus model_check(const ModelData *m, int started, const ModelLogger *lg);
+
+/* ---- Model Exchange ---------------------------------------------------------------------------------------- */
+/* Number of continuous states (the plant: delta rad, dw pu, E'q pu, Efd pu, Vdc pu; a controller: its K's n). */
+UPFC_INTERNAL size_t model_n_states(void);
+/* The continuous states, in the order above. */
+UPFC_INTERNAL void model_get_states(const ModelData *m, double *x);
+/* Set the continuous states (refused when one is not finite). */
+UPFC_INTERNAL ModelStatus model_set_states(ModelData *m, const double *x, const ModelLogger *lg);
+/* Set the model's time (s); the discrete values keep what the last event set. */
+UPFC_INTERNAL void model_set_time(ModelData *m, double t);
+/* dx/dt (state units per s) at the current time, states and inputs, with the discrete values of the last event. */
+UPFC_INTERNAL ModelStatus model_derivatives(ModelData *m, double *dx, const ModelLogger *lg);
+/* An event at t (s), also at the end of initialisation: the discrete values (plant: Pm and the fault; controller:
+ * the reference) take their values for times after t. Returns 1 and the next time event (s, > t) in *next when
+ * there is one, else 0. */
+UPFC_INTERNAL int model_event_update(ModelData *m, double t, double *next);
 
 #endif

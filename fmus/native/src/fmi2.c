@@ -1,4 +1,5 @@
-/* The FMI 2.0 Co-Simulation layer of the upfc-cosim native FMUs: a thin face over the model API (upfc_model.h).
+/* The FMI 2.0 layer (Co-Simulation and Model Exchange) of the upfc-cosim native FMUs: a thin face over the model
+ * API (upfc_model.h), beside the FMI 3.0 one (fmi3.c).
  *
  * State machine (FMI 2.0.4, section 4.2.4): each function names the instance states it is allowed in and refuses a
  * call in any other with fmi2Error and a logged reason, leaving the state unchanged. A failure of the model (bad
@@ -6,6 +7,11 @@
  * continue the last one) is fmi2Error with the reason logged, and moves the instance to the error state, where only
  * getters, FMU-state functions, fmi2Terminate, fmi2Reset and fmi2FreeInstance are allowed. Nothing here is global or mutable:
  * several instances live side by side in one process.
+ *
+ * Model Exchange (section 3.2.3): instantiated -> initialization mode -> event mode <-> continuous-time mode ->
+ * terminated; the importer integrates the continuous states (model_derivatives); the model's time events (the
+ * plant's Pm step and fault instants, a controller's reference step) are announced by fmi2NewDiscreteStates'
+ * nextEventTime; there are no state events (numberOfEventIndicators="0").
  *
  * FMU state: one block, in memory and serialised alike: a header naming the FMU (model identifier, GUID, version),
  * the instance's phase and time, then the model's pointer-free data block; a checksum over the whole block. A state
@@ -22,13 +28,18 @@
 #include "fmi2Functions.h"
 #include "upfc_util.h"
 #include "config.h"
+#include "upfc_state.c"
+#include "upfc_me.c"
 
 enum {
-    PH_INSTANTIATED = 1, PH_INIT = 2, PH_STEP_COMPLETE = 4, PH_STEP_FAILED = 8, PH_TERMINATED = 16, PH_ERROR = 32
+    PH_INSTANTIATED = 1, PH_INIT = 2, PH_STEP_COMPLETE = 4, PH_STEP_FAILED = 8, PH_TERMINATED = 16, PH_ERROR = 32,
+    PH_EVENT = 64, PH_CONT = 128 /* Model Exchange's event and continuous-time modes */
 };
-#define PH_ANY (PH_INSTANTIATED | PH_INIT | PH_STEP_COMPLETE | PH_STEP_FAILED | PH_TERMINATED | PH_ERROR)
-#define PH_GET (PH_INIT | PH_STEP_COMPLETE | PH_STEP_FAILED | PH_TERMINATED | PH_ERROR)
-#define PH_SET (PH_INSTANTIATED | PH_INIT | PH_STEP_COMPLETE)
+#define PH_ANY (PH_INSTANTIATED | PH_INIT | PH_STEP_COMPLETE | PH_STEP_FAILED | PH_TERMINATED | PH_ERROR | PH_EVENT \
+                | PH_CONT)
+#define PH_GET (PH_INIT | PH_STEP_COMPLETE | PH_STEP_FAILED | PH_TERMINATED | PH_ERROR | PH_EVENT | PH_CONT)
+#define PH_SET (PH_INSTANTIATED | PH_INIT | PH_STEP_COMPLETE | PH_EVENT | PH_CONT)
+#define PH_ME_GET (PH_INIT | PH_EVENT | PH_CONT | PH_TERMINATED | PH_ERROR)
 
 enum { CAT_EVENTS = 1, CAT_WARNING = 2, CAT_ERROR = 4, CAT_ALL = 7 };
 static const char *const CATEGORIES[] = {"logEvents", "logStatusWarning", "logStatusError", "logAll"};
@@ -37,7 +48,6 @@ static const unsigned CATEGORY_BITS[] = {CAT_EVENTS, CAT_WARNING, CAT_ERROR, CAT
 #define STATE_MAGIC "UPFCST2"
 #define TIME_TOL_STEPS 1e-6 /* a communication point continues the last one within this fraction of h ... */
 #define TIME_TOL_ULPS 4.0   /* ... plus this many DBL_EPSILON of |t| */
-#define STATE_LAYOUT 2u
 
 typedef struct {
     fmi2CallbackLogger logger;
@@ -46,27 +56,13 @@ typedef struct {
     fmi2ComponentEnvironment env;
     char *name;
     int phase;
+    int model_exchange;     /* 1: instantiated as fmi2ModelExchange, 0: fmi2CoSimulation */
     unsigned categories;
     double time;
     ModelLogger lg;
     ModelData *model;
 } Instance;
 
-/* An FMU state, in memory and serialised (the same bytes; the layout is the binary's own, so a serialised state
- * moves between instances and processes of one build, not between platforms). 184 bytes, then the model data. */
-typedef struct {
-    char magic[8];              /* STATE_MAGIC */
-    uint64_t checksum;          /* FNV-1a (64 bit) of the whole block, these 8 bytes counted as zero */
-    char identifier[64];        /* MODEL_IDENTIFIER */
-    char guid[48];              /* MODEL_GUID */
-    char version[32];           /* MODEL_VERSION */
-    unsigned layout;            /* STATE_LAYOUT */
-    unsigned model_size;        /* model_data_size() */
-    int phase;                  /* the instance's phase (one PH_ bit) */
-    int reserved;               /* zero */
-    double time;                /* the last communication point (s) */
-    /* followed by model_size bytes of model data */
-} FmuState;
 
 /* ---- logging ----------------------------------------------------------------------------------------------- */
 
@@ -101,6 +97,8 @@ static const char *phase_name(int phase) {
     case PH_STEP_COMPLETE: return "step complete";
     case PH_STEP_FAILED: return "step failed";
     case PH_TERMINATED: return "terminated";
+    case PH_EVENT: return "event mode";
+    case PH_CONT: return "continuous-time mode";
     default: return "error";
     }
 }
@@ -179,8 +177,9 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
         fail(&tmp, 0, "fmi2Instantiate: the instance name is missing: expected a non-empty string");
         return NULL;
     }
-    if (fmuType != fmi2CoSimulation) {
-        fail(&tmp, 0, "fmi2Instantiate: %s supports Co-Simulation only, not Model Exchange", MODEL_IDENTIFIER);
+    if (fmuType != fmi2CoSimulation && fmuType != fmi2ModelExchange) {
+        fail(&tmp, 0, "fmi2Instantiate: fmuType=%d: expected fmi2ModelExchange (0) or fmi2CoSimulation (1)",
+             (int)fmuType);
         return NULL;
     }
     if (!fmuGUID || strcmp(fmuGUID, MODEL_GUID) != 0) {
@@ -206,6 +205,7 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     memcpy(S->name, instanceName, n + 1);
     model_reset(S->model);
     S->phase = PH_INSTANTIATED;
+    S->model_exchange = fmuType == fmi2ModelExchange;
     S->time = 0.0;
     return S;
 }
@@ -240,15 +240,18 @@ fmi2Status fmi2EnterInitializationMode(fmi2Component c) {
 
 fmi2Status fmi2ExitInitializationMode(fmi2Component c) {
     fmi2Status st;
+    double next;
     BEGIN("fmi2ExitInitializationMode", PH_INIT);
     st = model_result(S, model_start(S->model, S->time, &S->lg));
-    if (st != fmi2Error) S->phase = PH_STEP_COMPLETE;
+    if (st == fmi2Error) return st;
+    model_event_update(S->model, S->time, &next); /* the discrete values from the start time on */
+    S->phase = S->model_exchange ? PH_EVENT : PH_STEP_COMPLETE;
     return st;
 }
 
 fmi2Status fmi2Terminate(fmi2Component c) {
     /* also after an error: masters such as libcosim terminate every instance on the way out */
-    BEGIN("fmi2Terminate", PH_STEP_COMPLETE | PH_STEP_FAILED | PH_ERROR);
+    BEGIN("fmi2Terminate", PH_STEP_COMPLETE | PH_STEP_FAILED | PH_ERROR | PH_EVENT | PH_CONT);
     S->phase = PH_TERMINATED;
     return fmi2OK;
 }
@@ -280,8 +283,9 @@ static int bad_variable(Instance *S, const char *function, fmi2ValueReference vr
 }
 
 static int not_settable(Instance *S, const char *function, const ModelVariable *var) {
-    if (var->causality == CA_OUTPUT) {
-        fail(S, 0, "%s: %s is an output and cannot be set", function, var->name);
+    if (var->causality == CA_OUTPUT || var->causality == CA_LOCAL) {
+        fail(S, 0, "%s: %s is an %s and cannot be set", function, var->name,
+             var->causality == CA_OUTPUT ? "output" : "internal (local) variable");
         return 1;
     }
     if (var->causality == CA_PARAMETER && !(S->phase & (PH_INSTANTIATED | PH_INIT))) {
@@ -307,8 +311,9 @@ fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nv
     CHECK_ARRAYS("fmi2GetReal");
     for (i = 0; i < nvr; i++) {
         if (bad_variable(S, "fmi2GetReal", vr[i], VT_REAL, &var)) return fmi2Error;
-        if (var->causality == CA_OUTPUT && ready_for_outputs(S) == fmi2Error) return fmi2Error;
-        if (model_get_real(S->model, vr[i], &value[i], &S->lg) != MODEL_OK) return model_result(S, MODEL_ERROR);
+        if ((var->causality == CA_OUTPUT || var->causality == CA_LOCAL) && ready_for_outputs(S) == fmi2Error)
+            return fmi2Error;
+        if (upfc_get_real(S->model, vr[i], &value[i], &S->lg) != MODEL_OK) return model_result(S, MODEL_ERROR);
     }
     return fmi2OK;
 }
@@ -409,16 +414,6 @@ fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t 
 
 /* ---- FMU state --------------------------------------------------------------------------------------------- */
 
-static size_t state_size(void) { return sizeof(FmuState) + model_data_size(); }
-
-static uint64_t state_checksum(const unsigned char *block, size_t size) {
-    static const unsigned char zero[sizeof(uint64_t)] = {0};
-    const size_t at = offsetof(FmuState, checksum), after = at + sizeof(uint64_t);
-    uint64_t h = upfc_fnv1a(block, at, UPFC_FNV_BASIS);
-    h = upfc_fnv1a(zero, sizeof zero, h);
-    return upfc_fnv1a(block + after, size - after, h);
-}
-
 /* Where the checks of a state send their messages: prefixed with "<function>: state refused by <FMU>: ". */
 typedef struct {
     Instance *S;
@@ -434,7 +429,7 @@ static void state_check_log(void *env, ModelStatus status, const char *category,
 
 static int valid_phase(int phase) {
     return phase == PH_INSTANTIATED || phase == PH_INIT || phase == PH_STEP_COMPLETE || phase == PH_STEP_FAILED
-        || phase == PH_TERMINATED || phase == PH_ERROR;
+        || phase == PH_TERMINATED || phase == PH_ERROR || phase == PH_EVENT || phase == PH_CONT;
 }
 
 /* 0 when the size bytes at block (any alignment) are a state of this FMU as far as its header tells: identity,
@@ -442,38 +437,9 @@ static int valid_phase(int phase) {
 static int bad_header(Instance *S, const char *function, const unsigned char *block, size_t size) {
     StateCheck c;
     ModelLogger lg;
-    FmuState h;
     c.S = S; c.function = function;
     lg.fn = state_check_log; lg.env = &c;
-    if (size < sizeof h) {
-        upfc_error(&lg, "%u bytes are no upfc-cosim FMU state (expected %u)", (unsigned)size, (unsigned)state_size());
-        return 1;
-    }
-    memcpy(&h, block, sizeof h);
-    h.identifier[sizeof h.identifier - 1] = h.guid[sizeof h.guid - 1] = h.version[sizeof h.version - 1] = '\0';
-    if (memcmp(h.magic, STATE_MAGIC, sizeof STATE_MAGIC) != 0) {
-        upfc_error(&lg, "not an upfc-cosim FMU state (no header)");
-        return 1;
-    }
-    if (strcmp(h.identifier, MODEL_IDENTIFIER) != 0) {
-        upfc_error(&lg, "it is a state of FMU %s %s, not of %s", h.identifier, h.version, MODEL_IDENTIFIER);
-        return 1;
-    }
-    if (strcmp(h.guid, MODEL_GUID) != 0 || h.layout != STATE_LAYOUT || h.model_size != model_data_size()) {
-        upfc_error(&lg, "it is a state of another build of %s (GUID %s, version %s, layout %u, %u bytes of model "
-                   "data; this one is %s, %s, layout %u, %u bytes)", MODEL_IDENTIFIER, h.guid, h.version, h.layout,
-                   h.model_size, MODEL_GUID, MODEL_VERSION, STATE_LAYOUT, (unsigned)model_data_size());
-        return 1;
-    }
-    if (size != state_size()) {
-        upfc_error(&lg, "%u bytes, expected %u (truncated or extended)", (unsigned)size, (unsigned)state_size());
-        return 1;
-    }
-    if (state_checksum(block, size) != h.checksum) {
-        upfc_error(&lg, "corrupt: its checksum does not match its content");
-        return 1;
-    }
-    return 0;
+    return state_bad_header(&lg, STATE_MAGIC, block, size);
 }
 
 /* 0 when the content of a state whose header passed (aligned: one of ours) is one the instance could have been in. */
@@ -482,12 +448,11 @@ static int bad_content(Instance *S, const char *function, const FmuState *st) {
     ModelLogger lg;
     c.S = S; c.function = function;
     lg.fn = state_check_log; lg.env = &c;
-    if (!valid_phase(st->phase) || st->reserved != 0 || !upfc_isfinite(st->time)) {
-        upfc_error(&lg, "phase %d or time %g out of range", st->phase, st->time);
-        return 1;
-    }
-    return model_check((const ModelData *)(const void *)(st + 1),
-                       (st->phase & (PH_STEP_COMPLETE | PH_STEP_FAILED)) != 0, &lg) != MODEL_OK;
+    /* a Co-Simulation instance is never in an ME mode, and a Model Exchange one never in a step state */
+    int phase_ok = valid_phase(st->phase)
+        && !(st->phase & (S->model_exchange ? PH_STEP_COMPLETE | PH_STEP_FAILED : PH_EVENT | PH_CONT));
+    return state_bad_content(&lg, st, phase_ok,
+                             (st->phase & (PH_STEP_COMPLETE | PH_STEP_FAILED | PH_EVENT | PH_CONT)) != 0);
 }
 
 fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *FMUstate) {
@@ -502,17 +467,7 @@ fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *FMUstate) {
                           state_size())) {
         return fmi2Error;
     }
-    memset(st, 0, sizeof *st);
-    memcpy(st->magic, STATE_MAGIC, sizeof STATE_MAGIC);
-    strncpy(st->identifier, MODEL_IDENTIFIER, sizeof st->identifier - 1);
-    strncpy(st->guid, MODEL_GUID, sizeof st->guid - 1);
-    strncpy(st->version, MODEL_VERSION, sizeof st->version - 1);
-    st->layout = STATE_LAYOUT;
-    st->model_size = (unsigned)model_data_size();
-    st->phase = S->phase;
-    st->time = S->time;
-    memcpy(st + 1, S->model, model_data_size());
-    st->checksum = state_checksum((const unsigned char *)st, state_size());
+    state_write(st, STATE_MAGIC, S->phase, S->time, S->model);
     *FMUstate = st;
     return fmi2OK;
 }
@@ -622,7 +577,11 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint, fmi2R
         return fail(S, 1, "fmi2DoStep: currentCommunicationPoint=%.17g s does not continue the last communication "
                     "point %.17g s (tolerance %g h + %g ulp)", t, S->time, TIME_TOL_STEPS, TIME_TOL_ULPS);
     st = model_result(S, model_step(S->model, t, h, &S->lg));
-    if (st != fmi2Error) S->time = t + h;
+    if (st != fmi2Error) {
+        double next;
+        S->time = t + h;
+        model_event_update(S->model, S->time, &next); /* discrete values (read through der(...)) from t + h on */
+    }
     return st;
 }
 
@@ -664,56 +623,116 @@ fmi2Status fmi2GetStringStatus(fmi2Component c, const fmi2StatusKind s, fmi2Stri
     return fail(S, 0, "fmi2GetStringStatus: no string status is defined");
 }
 
-/* ---- Model Exchange: not supported (exported so that every fmi2 symbol resolves) --------------------------- */
+/* ---- Model Exchange ---------------------------------------------------------------------------------------- */
 
-static fmi2Status no_model_exchange(fmi2Component c, const char *function) {
-    if (!c) return fmi2Error;
-    return fail((Instance *)c, 0, "%s: %s is a Co-Simulation FMU (no Model Exchange)", function, MODEL_IDENTIFIER);
+/* A Model Exchange function called on a Co-Simulation instance. */
+static int not_model_exchange(Instance *S, const char *function) {
+    if (S->model_exchange) return 0;
+    fail(S, 0, "%s: a Model Exchange function, but this instance was instantiated for Co-Simulation", function);
+    return 1;
 }
 
-fmi2Status fmi2EnterEventMode(fmi2Component c) { return no_model_exchange(c, "fmi2EnterEventMode"); }
+#define BEGIN_ME(F, ALLOWED) \
+    Instance *S = (Instance *)c; \
+    if (!S) return fmi2Error; \
+    if (not_model_exchange(S, F) || refused(S, ALLOWED, F)) return fmi2Error
 
-fmi2Status fmi2NewDiscreteStates(fmi2Component c, fmi2EventInfo *fmi2eventInfo) {
-    (void)fmi2eventInfo;
-    return no_model_exchange(c, "fmi2NewDiscreteStates");
+fmi2Status fmi2EnterEventMode(fmi2Component c) {
+    BEGIN_ME("fmi2EnterEventMode", PH_CONT);
+    S->phase = PH_EVENT;
+    return fmi2OK;
+}
+
+fmi2Status fmi2NewDiscreteStates(fmi2Component c, fmi2EventInfo *eventInfo) {
+    double next = 0.0;
+    int defined;
+    BEGIN_ME("fmi2NewDiscreteStates", PH_EVENT);
+    if (!eventInfo) return fail(S, 0, "fmi2NewDiscreteStates: eventInfo is NULL");
+    defined = model_event_update(S->model, S->time, &next);
+    upfc_log(&S->lg, MODEL_OK, "logEvents", "event at t=%.17g s; next time event %s%.17g s", S->time,
+             defined ? "at " : "none, ", defined ? next : 0.0);
+    eventInfo->newDiscreteStatesNeeded = fmi2False;
+    eventInfo->terminateSimulation = fmi2False;
+    eventInfo->nominalsOfContinuousStatesChanged = fmi2False;
+    eventInfo->valuesOfContinuousStatesChanged = fmi2False;
+    eventInfo->nextEventTimeDefined = defined ? fmi2True : fmi2False;
+    eventInfo->nextEventTime = defined ? next : 0.0;
+    return fmi2OK;
 }
 
 fmi2Status fmi2EnterContinuousTimeMode(fmi2Component c) {
-    return no_model_exchange(c, "fmi2EnterContinuousTimeMode");
+    BEGIN_ME("fmi2EnterContinuousTimeMode", PH_EVENT);
+    S->phase = PH_CONT;
+    return fmi2OK;
 }
 
 fmi2Status fmi2CompletedIntegratorStep(fmi2Component c, fmi2Boolean noSetFMUStatePriorToCurrentPoint,
                                        fmi2Boolean *enterEventMode, fmi2Boolean *terminateSimulation) {
-    (void)noSetFMUStatePriorToCurrentPoint; (void)enterEventMode; (void)terminateSimulation;
-    return no_model_exchange(c, "fmi2CompletedIntegratorStep");
+    BEGIN_ME("fmi2CompletedIntegratorStep", PH_CONT);
+    (void)noSetFMUStatePriorToCurrentPoint;
+    if (!enterEventMode || !terminateSimulation) return fail(S, 0, "fmi2CompletedIntegratorStep: NULL argument");
+    *enterEventMode = fmi2False; /* no state events: every event is a time event */
+    *terminateSimulation = fmi2False;
+    return fmi2OK;
 }
 
 fmi2Status fmi2SetTime(fmi2Component c, fmi2Real time) {
-    (void)time;
-    return no_model_exchange(c, "fmi2SetTime");
+    BEGIN_ME("fmi2SetTime", PH_EVENT | PH_CONT);
+    if (!upfc_isfinite(time)) return fail(S, 0, "fmi2SetTime: time=%g s is not finite", time);
+    S->time = time;
+    model_set_time(S->model, time);
+    return fmi2OK;
+}
+
+static int bad_state_count(Instance *S, const char *function, const void *array, size_t n) {
+    if (n != model_n_states()) {
+        fail(S, 0, "%s: nx=%u, but %s has %u continuous states", function, (unsigned)n, MODEL_IDENTIFIER,
+             (unsigned)model_n_states());
+        return 1;
+    }
+    if (n > 0 && !array) {
+        fail(S, 0, "%s: NULL array", function);
+        return 1;
+    }
+    return 0;
 }
 
 fmi2Status fmi2SetContinuousStates(fmi2Component c, const fmi2Real x[], size_t nx) {
-    (void)x; (void)nx;
-    return no_model_exchange(c, "fmi2SetContinuousStates");
+    BEGIN_ME("fmi2SetContinuousStates", PH_CONT);
+    if (bad_state_count(S, "fmi2SetContinuousStates", x, nx)) return fmi2Error;
+    /* a non-finite state is refused and leaves the instance as it was: the integrator may retry a smaller step */
+    return model_set_states(S->model, x, &S->lg) == MODEL_OK ? fmi2OK : fmi2Error;
 }
 
 fmi2Status fmi2GetDerivatives(fmi2Component c, fmi2Real derivatives[], size_t nx) {
-    (void)derivatives; (void)nx;
-    return no_model_exchange(c, "fmi2GetDerivatives");
+    BEGIN_ME("fmi2GetDerivatives", PH_ME_GET);
+    if (bad_state_count(S, "fmi2GetDerivatives", derivatives, nx)) return fmi2Error;
+    if (ready_for_outputs(S) == fmi2Error) return fmi2Error;
+    if (nx == 0) return fmi2OK;
+    return model_result(S, model_derivatives(S->model, derivatives, &S->lg));
 }
 
 fmi2Status fmi2GetEventIndicators(fmi2Component c, fmi2Real eventIndicators[], size_t ni) {
-    (void)eventIndicators; (void)ni;
-    return no_model_exchange(c, "fmi2GetEventIndicators");
+    BEGIN_ME("fmi2GetEventIndicators", PH_ME_GET);
+    (void)eventIndicators;
+    if (ni != 0)
+        return fail(S, 0, "fmi2GetEventIndicators: ni=%u, but %s has no event indicators (only time events)",
+                    (unsigned)ni, MODEL_IDENTIFIER);
+    return fmi2OK;
 }
 
 fmi2Status fmi2GetContinuousStates(fmi2Component c, fmi2Real x[], size_t nx) {
-    (void)x; (void)nx;
-    return no_model_exchange(c, "fmi2GetContinuousStates");
+    BEGIN_ME("fmi2GetContinuousStates", PH_ME_GET);
+    if (bad_state_count(S, "fmi2GetContinuousStates", x, nx)) return fmi2Error;
+    if (ready_for_outputs(S) == fmi2Error) return fmi2Error;
+    if (nx > 0) model_get_states(S->model, x);
+    return fmi2OK;
 }
 
 fmi2Status fmi2GetNominalsOfContinuousStates(fmi2Component c, fmi2Real x_nominal[], size_t nx) {
-    (void)x_nominal; (void)nx;
-    return no_model_exchange(c, "fmi2GetNominalsOfContinuousStates");
+    size_t i;
+    BEGIN_ME("fmi2GetNominalsOfContinuousStates", PH_ANY);
+    if (bad_state_count(S, "fmi2GetNominalsOfContinuousStates", x_nominal, nx)) return fmi2Error;
+    for (i = 0; i < nx; i++) x_nominal[i] = 1.0; /* pu and rad: order 1 */
+    return fmi2OK;
 }
