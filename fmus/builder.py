@@ -29,7 +29,7 @@ from cosim.master.outputs import atomic_file, write_text
 
 from . import components as comp
 from .identity import check_built_fmu, fmu_identity, is_built
-from .kinds import KINDS, MANIFEST
+from .kinds import KINDS, MANIFEST, NATIVE_KINDS
 from .ssp import DEFAULT_SCENARIO, SspScenario, system_structure, write_ssp
 
 #: Bump when the builder's output format changes (invalidates every fingerprint).
@@ -209,11 +209,12 @@ def build(out_dir: Path | str, sets=None, force: bool = False, scenario: SspScen
         manifest = {}                       # another kind's build: its fingerprints say nothing about this one
     manifest["kind"] = kind
     result = BuildResult(out_dir)
-    if kind == "native":
+    if kind in NATIVE_KINDS:
         from .native.build import build_native_fmus
 
         built: list[str] = []
-        result.fmus = build_native_fmus(out_dir, sets, cross=cross, force=force, log=say, built=built)
+        result.fmus = build_native_fmus(out_dir, sets, cross=cross, force=force, log=say, built=built,
+                                        fmi_version=NATIVE_KINDS[kind])
         result.built += built
         result.skipped += [n for n in result.fmus if n not in built]
     else:

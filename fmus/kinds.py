@@ -3,7 +3,10 @@
 ``upfc-cosim build --out build/fmus`` writes one folder per kind, each complete on its own (FMUs, their
 cross-check data, one SSP file per controller set, ``build-manifest.json`` naming the kind)::
 
-    build/fmus/native/   C FMUs: binaries for this platform (all five with --cross) and sources/; no Python needed
+    build/fmus/native/       C FMUs, FMI 2.0 (Co-Simulation and Model Exchange): binaries for this platform (all
+                             five with --cross) and sources/; no Python needed
+    build/fmus/native-fmi3/  the same C FMUs under FMI 3.0 (Co-Simulation and Model Exchange), binaries under
+                             FMI 3.0's platform tuples (x86_64-linux ...), sources/ with buildDescription.xml
     build/fmus/python/   pythonfmu FMUs: the host needs CPython with NumPy (docs/fmus.md)
 
 The FMU and SSP file names are the same in both folders, so an SSP file of one kind runs the other's FMUs when
@@ -17,7 +20,9 @@ from pathlib import Path
 
 from plant.errors import UserInputError
 
-KINDS = ("native", "python")
+KINDS = ("native", "native-fmi3", "python")
+#: The kinds compiled from C (they need a C compiler), and the FMI version of each.
+NATIVE_KINDS = {"native": "2.0", "native-fmi3": "3.0"}
 MANIFEST = "build-manifest.json"
 BUILD_FILES = ("*.fmu", "*_in.csv", "*_ref.csv", "*_ref.opt", "*.ssp", MANIFEST, "native-manifest.json*", "cases",
                ".*")

@@ -129,19 +129,36 @@ def check_fmi(fmu: Path) -> tuple[bool, str]:
     return not problems, "; ".join(problems)
 
 
+def _fmi_version(zf: zipfile.ZipFile) -> str:
+    from xml.etree import ElementTree
+
+    return ElementTree.fromstring(zf.read("modelDescription.xml")).get("fmiVersion", "")
+
+
+def fmi_version_of(fmu: Path) -> str:
+    """The ``fmiVersion`` of an FMU archive's modelDescription.xml ("2.0", "3.0"); "" for a file that is none."""
+    try:
+        with zipfile.ZipFile(fmu) as zf:
+            return _fmi_version(zf)
+    except Exception:  # noqa: BLE001 - an unreadable file: its own checks report why
+        return ""
+
+
 def check_binaries(fmu: Path) -> tuple[bool, str, dict]:
     """Which platforms the FMU holds binaries for, the newest glibc symbol version each Linux binary needs (read
     from the ELF file: the oldest glibc it loads on) and whether it carries ``sources/``; fails when this machine's
     platform has no binary. Data: ``{"platforms": [...], "glibc": {platform: "2.17"}, "sources": bool}``."""
     import tempfile
 
-    from fmpy import platform as host_platform
+    from fmpy import platform, platform_tuple
 
     from fmus.native.binaries import glibc_versions
 
     glibc: dict[str, str] = {}
     with zipfile.ZipFile(fmu) as zf:
         names = zf.namelist()
+        # FMI 3.0 names its platform folders <arch>-<os> (x86_64-linux), FMI 2.0 <os><bits> (linux64)
+        host_platform = platform_tuple if _fmi_version(zf) == "3.0" else platform
         platforms = sorted({n.split("/")[1] for n in names
                             if n.startswith("binaries/") and n.count("/") >= 2 and not n.endswith("/")})
         for plat in platforms:
@@ -163,12 +180,13 @@ def check_binaries(fmu: Path) -> tuple[bool, str, dict]:
     return True, detail, data
 
 
-def run_cross_check(fmu: Path) -> tuple[np.ndarray, np.ndarray, dict]:
-    """(result, reference, options) of a fresh FMPy run of ``fmu`` against its cross-check files."""
+def run_cross_check(fmu: Path, data: Path | None = None) -> tuple[np.ndarray, np.ndarray, dict]:
+    """(result, reference, options) of a fresh FMPy run of ``fmu`` against its cross-check files (those of the FMU
+    ``data`` instead: an FMI 3.0 twin run on its FMI 2.0 twin's inputs)."""
     from fmpy import simulate_fmu
     from fmpy.util import read_csv, read_ref_opt_file
 
-    stem = fmu.with_suffix("")
+    stem = Path(data or fmu).with_suffix("")
     opts = read_ref_opt_file(f"{stem}_ref.opt")
     reference = read_csv(f"{stem}_ref.csv")
     in_path = Path(f"{stem}_in.csv")
@@ -413,7 +431,11 @@ def validate_dir(folder: Path | str, libcosim: bool = True, log=None) -> Report:
         schema = report.add(ssp.name, "ssp-schema", False, problem) if problem else \
             report.add(ssp.name, "ssp-schema", *_guarded(check_ssp, ssp))
         say(schema)
-        if libcosim and schema.ok:
+        fmi3 = schema.ok and any(fmi_version_of(f).startswith("3") for f in fmus)
+        if libcosim and fmi3:   # libcosim (0.0.6) imports FMI 2.0 only
+            say(report.add(ssp.name, "libcosim", False, "not run: libcosim imports FMI 2.0 FMUs only, these are "
+                           "FMI 3.0", skipped=True))
+        elif libcosim and schema.ok:
             say(report.add(ssp.name, "libcosim", *_guarded(check_libcosim, ssp)))
         elif libcosim:  # libcosim is not given a file that failed the checks above (it may crash on it)
             say(report.add(ssp.name, "libcosim", False, "not run: the file failed ssp-schema", skipped=True))
