@@ -91,20 +91,20 @@ class FmuInstance:
         self.time = 0.0
         self._freed = False
 
+    #: The FMPy method that sets / gets each variable type (FMI 2.0 names; an FMI 3.0 driver has its own).
+    SETTERS = {"Real": "setReal", "Integer": "setInteger", "Boolean": "setBoolean", "String": "setString"}
+    GETTERS = {"Real": "getReal", "Integer": "getInteger", "Boolean": "getBoolean"}
+
     def set(self, **values):
         for name, value in values.items():
             v = self.vars[name]
-            setter = {"Real": self.fmu.setReal, "Integer": self.fmu.setInteger, "Boolean": self.fmu.setBoolean,
-                      "String": self.fmu.setString}[v.type]
-            setter([v.valueReference], [value])
+            getattr(self.fmu, self.SETTERS[v.type])([v.valueReference], [value])
 
     def get(self, *names):
         out = []
         for name in names:
             v = self.vars[name]
-            getter = {"Real": self.fmu.getReal, "Integer": self.fmu.getInteger,
-                      "Boolean": self.fmu.getBoolean}[v.type]
-            out.append(getter([v.valueReference])[0])
+            out.append(getattr(self.fmu, self.GETTERS[v.type])([v.valueReference])[0])
         return out if len(out) != 1 else out[0]
 
     def initialize(self, start_time=0.0, **parameters):

@@ -14,25 +14,27 @@ import numpy as np
 
 
 @lru_cache(maxsize=None)
-def native_dir() -> Path:
-    """Folder with the native FMUs of every available set (``UPFC_NATIVE_FMU_DIR`` to reuse a fixed folder)."""
+def native_dir(fmi_version: str = "2.0") -> Path:
+    """Folder with the native FMUs of every available set: FMI 2.0 (``UPFC_NATIVE_FMU_DIR`` to reuse a fixed
+    folder) or, ``fmi_version="3.0"``, their FMI 3.0 twins (the native-fmi3 kind; no cross-check data: the FMI 2.0
+    folder's serves both)."""
     from controllers.definitions import available_sets
     from fmus.native.build import build_native_fmus
 
-    fixed = os.environ.get("UPFC_NATIVE_FMU_DIR")
-    out = Path(fixed) if fixed else Path(tempfile.mkdtemp(prefix="native_fmus_"))
+    fixed = os.environ.get("UPFC_NATIVE_FMU_DIR") if fmi_version == "2.0" else None
+    out = Path(fixed) if fixed else Path(tempfile.mkdtemp(prefix=f"native_fmus_{fmi_version}_"))
     if not fixed:
         atexit.register(shutil.rmtree, out, True)
-    build_native_fmus(out, sets=available_sets())
+    build_native_fmus(out, sets=available_sets(), fmi_version=fmi_version, cross_check=fmi_version == "2.0")
     return out
 
 
 @lru_cache(maxsize=None)
-def extracted(name: str):
+def extracted(name: str, fmi_version: str = "2.0"):
     """(model description, unzip folder) of the native FMU ``name``."""
     from fmpy import extract, read_model_description
 
-    path = native_dir() / f"{name}.fmu"
+    path = native_dir(fmi_version) / f"{name}.fmu"
     unzip = extract(str(path))
     atexit.register(shutil.rmtree, unzip, True)
     return read_model_description(str(path)), unzip
@@ -44,6 +46,49 @@ def open_native(name: str, instance: str | None = None):
 
     md, unzip = extracted(name)
     return FmuInstance(md, unzip, instance or name)
+
+
+def _fmu_instance_class():
+    from conftest import FmuInstance
+
+    return FmuInstance
+
+
+class Fmu3Instance(_fmu_instance_class()):
+    """One FMI 3.0 co-simulation instance of a native-fmi3 FMU (FMPy's FMU3Slave) with name-based access and
+    captured log messages: tests/conftest.py's FmuInstance over FMI 3.0."""
+
+    SETTERS = {"Float64": "setFloat64", "Int32": "setInt32", "Boolean": "setBoolean", "String": "setString"}
+    GETTERS = {"Float64": "getFloat64", "Int32": "getInt32", "Boolean": "getBoolean"}
+
+    def __init__(self, name: str, instance: str | None = None):  # noqa: D107 - FMI 3.0's instantiation
+        from fmpy.fmi3 import FMU3Slave
+
+        self.md, unzip = extracted(name, "3.0")
+        self.vars = {v.name: v for v in self.md.modelVariables}
+        self.messages: list[tuple[int, str]] = []
+
+        def log(env, status, category, message):
+            self.messages.append((status, message.decode(errors="replace") if message else ""))
+
+        self.fmu = FMU3Slave(guid=self.md.guid, unzipDirectory=unzip,
+                             modelIdentifier=self.md.coSimulation.modelIdentifier, instanceName=instance or name)
+        self.fmu.instantiate(loggingOn=True, logMessage=log)
+        self.time = 0.0
+        self._freed = False
+
+    def initialize(self, start_time=0.0, **parameters):
+        self.set(**parameters)
+        self.fmu.enterInitializationMode(startTime=start_time)
+        self.fmu.exitInitializationMode()
+        self.time = start_time
+
+    def step(self, h):
+        """One fmi3DoStep from the current time; returns (eventHandlingNeeded, terminateSimulation, earlyReturn,
+        lastSuccessfulTime)."""
+        flags = self.fmu.doStep(currentCommunicationPoint=self.time, communicationStepSize=h)
+        self.time += h
+        return flags
 
 
 def plant_inputs(t: float) -> dict:

@@ -1,0 +1,117 @@
+"""Model Exchange of the native FMUs, FMI 2.0 and FMI 3.0: FMPy's simulate_fmu(fmi_type="ModelExchange") with
+CVode integrates the plant alone (Pm step, then a fault) and each controller alone (reference step), the FMU
+announcing each step and fault instant as a time event, and the results equal independent references:
+
+* the plant: plant/'s own right-hand side (plant.PlantModel.derivatives) integrated by SciPy's DOP853 at rtol
+  1e-12, piece by piece between the events (nothing of the C code in it);
+* a controller: the closed form of its step response, x(t) = int_0^(t-ts) exp(A s) ds B r, y = C x + D r, from the
+  matrix exponential of [[A, B], [0, 0]] (t - ts) (SciPy's expm) and controllers/' matrices.
+
+Tolerance from the solver's: FMPy gives CVode rtol and atol = rtol * nominal (nominals 1), so each step's local
+error is below rtol (|x| + 1) per state; on these damped (stable) systems the global error stays within a small
+multiple of that, so a state may differ by GLOBAL_FACTOR * rtol * (1 + max|x|), an output by that times the sum of
+|C| (controllers). A missed or misplaced event (a 10 ms fault stepped over, the Pm step at the wrong time) differs
+by 1e-4 and more.
+"""
+import numpy as np
+import pytest
+
+from controllers.definitions import available_sets
+from fmus.native.build import native_components
+from fmus_for_tests.native import native_dir
+
+RTOL = 1e-9
+GLOBAL_FACTOR = 100.0
+VERSIONS = ("2.0", "3.0")
+CONTROLLERS = sorted(n for n in native_components(available_sets()) if n != "upfc_plant")
+PLANT_EVENTS = {"pm_step_time": 0.5, "pm_step_size": 0.05, "fault_start": 1.0, "fault_duration": 0.01}
+STATES = ("delta", "dw", "Eqp", "Efd", "Vdc")
+
+
+def _me_run(fmi_version, name, stop, start_values, outputs):
+    from fmpy import simulate_fmu
+
+    return simulate_fmu(str(native_dir(fmi_version) / f"{name}.fmu"), fmi_type="ModelExchange", solver="CVode",
+                        relative_tolerance=RTOL, stop_time=stop, output_interval=1e-2, start_values=start_values,
+                        output=list(outputs))
+
+
+def plant_reference(times, events: dict):
+    """(states, Pe2) of plant/ at ``times`` (s): the nominal operating point, inputs held there, Pm step and fault
+    from ``events``; SciPy DOP853 (rtol 1e-12, atol 1e-14) between the event instants."""
+    from scipy.integrate import solve_ivp
+
+    from plant import PlantModel, PlantParams, operating_point
+    from plant.stepper import Scenario
+
+    pp = PlantParams()
+    op = operating_point(pp, load="nominal")
+    model, sc = PlantModel(pp, op), Scenario(**events)
+    u = op.u0
+    cuts = [0.0, *sc.events(), float(times[-1])]
+    x = np.array(op.x0, float)
+    states = np.empty((len(times), 5))
+    pe2 = np.empty(len(times))
+    for a, b in zip(cuts[:-1], cuts[1:]):
+        mid = 0.5 * (a + b)
+        Pm, faulted = sc.Pm(mid, op.Pm), sc.faulted(mid)
+        sol = solve_ivp(lambda t, y: model.derivatives(tuple(y), u, Pm, faulted), (a, b), x, method="DOP853",
+                        rtol=1e-12, atol=1e-14, dense_output=True)
+        assert sol.success, sol.message
+        inside = (times >= a) & (times <= b)
+        for i in np.flatnonzero(inside):
+            states[i] = sol.sol(times[i])
+            pe2[i] = model.outputs(tuple(states[i]), u, faulted).Pe2
+        x = sol.y[:, -1]
+    return states, pe2
+
+
+@pytest.mark.parametrize("fmi_version", VERSIONS)
+def test_plant_under_model_exchange_equals_the_plant_package(fmi_version):
+    res = _me_run(fmi_version, "upfc_plant", 2.0, PLANT_EVENTS, STATES + ("Pe2",))
+    t = res["time"]
+    for instant in (0.5, 1.0, 1.01):     # each event instant is a row: CVode stopped there
+        assert np.any(np.abs(t - instant) < 1e-12), instant
+    ref, ref_pe2 = plant_reference(t, PLANT_EVENTS)
+    for k, name in enumerate(STATES):
+        tol = GLOBAL_FACTOR * RTOL * (1.0 + np.max(np.abs(ref[:, k])))
+        assert np.max(np.abs(res[name] - ref[:, k])) <= tol, name
+    # Pe2 jumps at the fault instants: compare away from them (the rows at an event are its left and right limits)
+    away = np.min(np.abs(t[:, None] - np.array([1.0, 1.01])[None, :]), axis=1) > 1e-9
+    assert np.max(np.abs(res["Pe2"] - ref_pe2)[away]) <= GLOBAL_FACTOR * RTOL * 10.0
+    assert np.ptp(res["dw"]) > 1e-4        # the events did move the rotor
+
+
+def controller_step_response(ctrl, times, ts: float, size: float):
+    """(x, y) of K's closed form for r = size from ts on, u = 0: x(t) = int_0^(t-ts) exp(A s) ds B size."""
+    from scipy.linalg import expm
+
+    A, B, C, D = (np.atleast_2d(np.asarray(m, float)) for m in ctrl.matrices)
+    n = A.shape[0]
+    aug = np.zeros((n + 1, n + 1))
+    aug[:n, :n], aug[:n, n:] = A, B
+    x = np.zeros((len(times), n))
+    for i, t in enumerate(times):
+        if t >= ts:
+            x[i] = expm(aug * (t - ts))[:n, n] * size
+    r = np.where(times >= ts, size, 0.0)
+    return x, x @ C.ravel() + D.ravel()[0] * r
+
+
+@pytest.mark.parametrize("fmi_version", VERSIONS)
+@pytest.mark.parametrize("name", CONTROLLERS)
+def test_controller_under_model_exchange_equals_its_closed_form(fmi_version, name):
+    comp = native_components(available_sets())[name]
+    ts, size = 0.2, 0.1
+    n = comp.info.states
+    res = _me_run(fmi_version, name, 3.0, {"ref_step_time": ts, "ref_step_size": size}, ("y", "r") + n)
+    t = res["time"]
+    x_ref, y_ref = controller_step_response(comp.controller, t, ts, size)
+    assert np.array_equal(res["r"], np.where(t >= ts, size, 0.0))
+    scale = 1.0 + np.max(np.abs(x_ref), initial=0.0)
+    for k, state in enumerate(n):
+        assert np.max(np.abs(res[state] - x_ref[:, k])) <= GLOBAL_FACTOR * RTOL * scale, state
+    C = np.asarray(comp.controller.matrices[2], float)
+    tol = GLOBAL_FACTOR * RTOL * scale * max(1.0, float(np.sum(np.abs(C))))
+    assert np.max(np.abs(res["y"] - y_ref)) <= tol
+    assert np.max(np.abs(y_ref)) > 1e-6      # the step did reach y
