@@ -13,6 +13,8 @@ multiple of that, so a state may differ by GLOBAL_FACTOR * rtol * (1 + max|x|), 
 |C| (controllers). A missed or misplaced event (a 10 ms fault stepped over, the Pm step at the wrong time) differs
 by 1e-4 and more.
 """
+from functools import lru_cache
+
 import numpy as np
 import pytest
 
@@ -23,7 +25,8 @@ from fmus_for_tests.native import native_dir
 RTOL = 1e-9
 GLOBAL_FACTOR = 100.0
 VERSIONS = ("2.0", "3.0")
-CONTROLLERS = sorted(n for n in native_components(available_sets()) if n != "upfc_plant")
+COMPONENTS = lru_cache(maxsize=None)(lambda: native_components(available_sets()))
+CONTROLLERS = sorted(n for n in COMPONENTS() if n != "upfc_plant")
 PLANT_EVENTS = {"pm_step_time": 0.5, "pm_step_size": 0.05, "fault_start": 1.0, "fault_duration": 0.01}
 STATES = ("delta", "dw", "Eqp", "Efd", "Vdc")
 
@@ -36,9 +39,10 @@ def _me_run(fmi_version, name, stop, start_values, outputs):
                         output=list(outputs))
 
 
-def plant_reference(times, events: dict):
-    """(states, Pe2) of plant/ at ``times`` (s): the nominal operating point, inputs held there, Pm step and fault
-    from ``events``; SciPy DOP853 (rtol 1e-12, atol 1e-14) between the event instants."""
+@lru_cache(maxsize=None)
+def _plant_solution(stop: float):
+    """plant/ from its nominal operating point, inputs held there, PLANT_EVENTS' Pm step and fault: SciPy DOP853
+    (rtol 1e-12, atol 1e-14) between the event instants; returns (model, u, [(a, b, dense solution, faulted)])."""
     from scipy.integrate import solve_ivp
 
     from plant import PlantModel, PlantParams, operating_point
@@ -46,23 +50,31 @@ def plant_reference(times, events: dict):
 
     pp = PlantParams()
     op = operating_point(pp, load="nominal")
-    model, sc = PlantModel(pp, op), Scenario(**events)
+    model, sc = PlantModel(pp, op), Scenario(**PLANT_EVENTS)
     u = op.u0
-    cuts = [0.0, *sc.events(), float(times[-1])]
+    cuts = [0.0, *sc.events(), stop]
     x = np.array(op.x0, float)
-    states = np.empty((len(times), 5))
-    pe2 = np.empty(len(times))
+    pieces = []
     for a, b in zip(cuts[:-1], cuts[1:]):
         mid = 0.5 * (a + b)
         Pm, faulted = sc.Pm(mid, op.Pm), sc.faulted(mid)
         sol = solve_ivp(lambda t, y: model.derivatives(tuple(y), u, Pm, faulted), (a, b), x, method="DOP853",
                         rtol=1e-12, atol=1e-14, dense_output=True)
         assert sol.success, sol.message
-        inside = (times >= a) & (times <= b)
-        for i in np.flatnonzero(inside):
-            states[i] = sol.sol(times[i])
-            pe2[i] = model.outputs(tuple(states[i]), u, faulted).Pe2
+        pieces.append((a, b, sol.sol, faulted))
         x = sol.y[:, -1]
+    return model, u, pieces
+
+
+def plant_reference(times):
+    """(states, Pe2) of plant/ at ``times`` (s) (:func:`_plant_solution`)."""
+    model, u, pieces = _plant_solution(float(times[-1]))
+    states = np.empty((len(times), 5))
+    pe2 = np.empty(len(times))
+    for a, b, sol, faulted in pieces:
+        for i in np.flatnonzero((times >= a) & (times <= b)):
+            states[i] = sol(times[i])
+            pe2[i] = model.outputs(tuple(states[i]), u, faulted).Pe2
     return states, pe2
 
 
@@ -72,7 +84,7 @@ def test_plant_under_model_exchange_equals_the_plant_package(fmi_version):
     t = res["time"]
     for instant in (0.5, 1.0, 1.01):     # each event instant is a row: CVode stopped there
         assert np.any(np.abs(t - instant) < 1e-12), instant
-    ref, ref_pe2 = plant_reference(t, PLANT_EVENTS)
+    ref, ref_pe2 = plant_reference(t)
     for k, name in enumerate(STATES):
         tol = GLOBAL_FACTOR * RTOL * (1.0 + np.max(np.abs(ref[:, k])))
         assert np.max(np.abs(res[name] - ref[:, k])) <= tol, name
@@ -101,7 +113,7 @@ def controller_step_response(ctrl, times, ts: float, size: float):
 @pytest.mark.parametrize("fmi_version", VERSIONS)
 @pytest.mark.parametrize("name", CONTROLLERS)
 def test_controller_under_model_exchange_equals_its_closed_form(fmi_version, name):
-    comp = native_components(available_sets())[name]
+    comp = COMPONENTS()[name]
     ts, size = 0.2, 0.1
     n = comp.info.states
     res = _me_run(fmi_version, name, 3.0, {"ref_step_time": ts, "ref_step_size": size}, ("y", "r") + n)

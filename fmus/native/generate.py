@@ -21,7 +21,7 @@ import numpy as np
 from .variables import ModelInfo
 
 SRC = Path(__file__).resolve().parent / "src"
-COMMON_SOURCES = ("upfc_model.h", "upfc_util.h", "upfc_util.c", "upfc_state.c", "upfc_me.c")
+COMMON_SOURCES = ("upfc_model.h", "upfc_util.h", "upfc_util.c", "upfc_layer.c", "upfc_me.c")
 #: Per FMI version: its layer (src/) and FMPy's headers it includes.
 FMI_LAYERS = {"2.0": ("fmi2.c", ("fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h")),
               "3.0": ("fmi3.c", ("fmi3Functions.h", "fmi3FunctionTypes.h", "fmi3PlatformTypes.h"))}

@@ -28,7 +28,7 @@
 #include "fmi2Functions.h"
 #include "upfc_util.h"
 #include "config.h"
-#include "upfc_state.c"
+#include "upfc_layer.c"
 #include "upfc_me.c"
 
 enum {
@@ -41,13 +41,8 @@ enum {
 #define PH_SET (PH_INSTANTIATED | PH_INIT | PH_STEP_COMPLETE | PH_EVENT | PH_CONT)
 #define PH_ME_GET (PH_INIT | PH_EVENT | PH_CONT | PH_TERMINATED | PH_ERROR)
 
-enum { CAT_EVENTS = 1, CAT_WARNING = 2, CAT_ERROR = 4, CAT_ALL = 7 };
-static const char *const CATEGORIES[] = {"logEvents", "logStatusWarning", "logStatusError", "logAll"};
-static const unsigned CATEGORY_BITS[] = {CAT_EVENTS, CAT_WARNING, CAT_ERROR, CAT_ALL};
 
 #define STATE_MAGIC "UPFCST2"
-#define TIME_TOL_STEPS 1e-6 /* a communication point continues the last one within this fraction of h ... */
-#define TIME_TOL_ULPS 4.0   /* ... plus this many DBL_EPSILON of |t| */
 
 typedef struct {
     fmi2CallbackLogger logger;
@@ -70,8 +65,7 @@ static void instance_log(void *env, ModelStatus status, const char *category, co
     Instance *S = (Instance *)env;
     char buf[2048];
     size_t i, j = 0;
-    unsigned bit = strcmp(category, "logStatusError") == 0 ? CAT_ERROR
-                 : strcmp(category, "logStatusWarning") == 0 ? CAT_WARNING : CAT_EVENTS;
+    unsigned bit = category_bit(category);
     if (!S->logger || !(S->categories & bit)) return;
     for (i = 0; message[i] && j + 2 < sizeof buf; i++) { /* the logger takes a printf format: escape '%' */
         if (message[i] == '%') buf[j++] = '%';
@@ -127,24 +121,9 @@ const char *fmi2GetVersion(void) { return fmi2Version; }
 
 fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean loggingOn, size_t nCategories,
                                const fmi2String categories[]) {
-    size_t i;
     BEGIN("fmi2SetDebugLogging", PH_ANY);
-    if (nCategories == 0) {
-        S->categories = loggingOn ? CAT_ALL : 0u;
-        return fmi2OK;
-    }
-    if (!categories) return fail(S, 0, "fmi2SetDebugLogging: categories is NULL with nCategories=%u", (unsigned)nCategories);
-    for (i = 0; i < nCategories; i++) {
-        size_t k;
-        unsigned bit = 0;
-        for (k = 0; k < sizeof CATEGORIES / sizeof CATEGORIES[0]; k++)
-            if (categories[i] && strcmp(categories[i], CATEGORIES[k]) == 0) bit = CATEGORY_BITS[k];
-        if (!bit)
-            return fail(S, 0, "fmi2SetDebugLogging: unknown log category '%s': expected logEvents, logStatusWarning, "
-                        "logStatusError or logAll", categories[i] ? categories[i] : "(null)");
-        if (loggingOn) S->categories |= bit; else S->categories &= ~bit;
-    }
-    return fmi2OK;
+    return set_categories(&S->lg, "fmi2SetDebugLogging", loggingOn, nCategories, categories, &S->categories)
+        ? fmi2Error : fmi2OK;
 }
 
 static void *allocate(const Instance *S, size_t n) {
@@ -414,76 +393,50 @@ fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t 
 
 /* ---- FMU state --------------------------------------------------------------------------------------------- */
 
-/* Where the checks of a state send their messages: prefixed with "<function>: state refused by <FMU>: ". */
-typedef struct {
-    Instance *S;
-    const char *function;
-} StateCheck;
-
-static void state_check_log(void *env, ModelStatus status, const char *category, const char *message) {
-    const StateCheck *c = (const StateCheck *)env;
-    char buf[1400];
-    snprintf(buf, sizeof buf, "%s: state refused by %s: %s", c->function, MODEL_IDENTIFIER, message);
-    instance_log(c->S, status, category, buf);
-}
-
 static int valid_phase(int phase) {
     return phase == PH_INSTANTIATED || phase == PH_INIT || phase == PH_STEP_COMPLETE || phase == PH_STEP_FAILED
         || phase == PH_TERMINATED || phase == PH_ERROR || phase == PH_EVENT || phase == PH_CONT;
 }
 
-/* 0 when the size bytes at block (any alignment) are a state of this FMU as far as its header tells: identity,
- * size and checksum; else 1, with the reason logged. */
-static int bad_header(Instance *S, const char *function, const unsigned char *block, size_t size) {
-    StateCheck c;
-    ModelLogger lg;
-    c.S = S; c.function = function;
-    lg.fn = state_check_log; lg.env = &c;
-    return state_bad_header(&lg, STATE_MAGIC, block, size);
+/* A phase a state of this instance may hold: a Co-Simulation instance is never in an ME mode, and a Model Exchange
+ * one never in a step state. */
+static int state_phase_ok(void *ctx, int phase) {
+    const Instance *S = (const Instance *)ctx;
+    return valid_phase(phase)
+        && !(phase & (S->model_exchange ? PH_STEP_COMPLETE | PH_STEP_FAILED : PH_EVENT | PH_CONT));
 }
 
-/* 0 when the content of a state whose header passed (aligned: one of ours) is one the instance could have been in. */
-static int bad_content(Instance *S, const char *function, const FmuState *st) {
-    StateCheck c;
-    ModelLogger lg;
-    c.S = S; c.function = function;
-    lg.fn = state_check_log; lg.env = &c;
-    /* a Co-Simulation instance is never in an ME mode, and a Model Exchange one never in a step state */
-    int phase_ok = valid_phase(st->phase)
-        && !(st->phase & (S->model_exchange ? PH_STEP_COMPLETE | PH_STEP_FAILED : PH_EVENT | PH_CONT));
-    return state_bad_content(&lg, st, phase_ok,
-                             (st->phase & (PH_STEP_COMPLETE | PH_STEP_FAILED | PH_EVENT | PH_CONT)) != 0);
+static void *state_allocate(void *ctx, size_t n) { return allocate((const Instance *)ctx, n); }
+static void state_release(void *ctx, void *p) { release((const Instance *)ctx, p); }
+
+static StateOps state_ops(Instance *S) {
+    StateOps ops;
+    ops.lg = &S->lg;
+    ops.allocate = state_allocate;
+    ops.release = state_release;
+    ops.ctx = S;
+    ops.magic = STATE_MAGIC;
+    ops.label = "";
+    ops.state_word = "FMUstate";
+    ops.phase_ok = state_phase_ok;
+    ops.started_phases = PH_STEP_COMPLETE | PH_STEP_FAILED | PH_EVENT | PH_CONT;
+    return ops;
 }
 
 fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *FMUstate) {
-    FmuState *st;
+    StateOps ops;
     BEGIN("fmi2GetFMUstate", PH_ANY);
     if (!FMUstate) return fail(S, 0, "fmi2GetFMUstate: FMUstate is NULL");
-    st = (FmuState *)*FMUstate;
-    if (!st) {
-        st = (FmuState *)allocate(S, state_size());
-        if (!st) return fail(S, 0, "fmi2GetFMUstate: out of memory");
-    } else if (bad_header(S, "fmi2GetFMUstate (the *FMUstate to overwrite)", (const unsigned char *)st,
-                          state_size())) {
-        return fmi2Error;
-    }
-    state_write(st, STATE_MAGIC, S->phase, S->time, S->model);
-    *FMUstate = st;
-    return fmi2OK;
+    ops = state_ops(S);
+    return state_get(&ops, "fmi2GetFMUstate", FMUstate, S->phase, S->time, S->model) ? fmi2Error : fmi2OK;
 }
 
 fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate FMUstate) {
-    const FmuState *st = (const FmuState *)FMUstate;
+    StateOps ops;
     BEGIN("fmi2SetFMUstate", PH_ANY);
-    if (!st) return fail(S, 0, "fmi2SetFMUstate: FMUstate is NULL");
-    /* identity first: the block is read past its header (checksum) only when it names this FMU and its size */
-    if (bad_header(S, "fmi2SetFMUstate", (const unsigned char *)st, state_size())
-        || bad_content(S, "fmi2SetFMUstate", st))
-        return fmi2Error;
-    S->phase = st->phase;
-    S->time = st->time;
-    memcpy(S->model, st + 1, model_data_size());
-    return fmi2OK;
+    if (!FMUstate) return fail(S, 0, "fmi2SetFMUstate: FMUstate is NULL");
+    ops = state_ops(S);
+    return state_set(&ops, "fmi2SetFMUstate", FMUstate, &S->phase, &S->time, S->model) ? fmi2Error : fmi2OK;
 }
 
 fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *FMUstate) {
@@ -502,39 +455,22 @@ fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate FMUstate, si
 }
 
 fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate FMUstate, fmi2Byte serializedState[], size_t size) {
+    StateOps ops;
     BEGIN("fmi2SerializeFMUstate", PH_ANY);
     if (!FMUstate || !serializedState) return fail(S, 0, "fmi2SerializeFMUstate: NULL argument");
-    if (bad_header(S, "fmi2SerializeFMUstate", (const unsigned char *)FMUstate, state_size())) return fmi2Error;
-    if (size < state_size())
-        return fail(S, 0, "fmi2SerializeFMUstate: buffer of %u bytes, expected %u", (unsigned)size,
-                    (unsigned)state_size());
-    memcpy(serializedState, FMUstate, state_size());
-    return fmi2OK;
+    ops = state_ops(S);
+    return state_serialize(&ops, "fmi2SerializeFMUstate", FMUstate, (unsigned char *)serializedState, size)
+        ? fmi2Error : fmi2OK;
 }
 
 fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte serializedState[], size_t size,
                                    fmi2FMUstate *FMUstate) {
-    FmuState *st;
+    StateOps ops;
     BEGIN("fmi2DeSerializeFMUstate", PH_ANY);
     if (!serializedState || !FMUstate) return fail(S, 0, "fmi2DeSerializeFMUstate: NULL argument");
-    if (*FMUstate && bad_header(S, "fmi2DeSerializeFMUstate (the *FMUstate to overwrite)",
-                                (const unsigned char *)*FMUstate, state_size()))
-        return fmi2Error;
-    if (bad_header(S, "fmi2DeSerializeFMUstate", (const unsigned char *)serializedState, size)) return fmi2Error;
-    st = (FmuState *)allocate(S, state_size()); /* aligned for the model's content check */
-    if (!st) return fail(S, 0, "fmi2DeSerializeFMUstate: out of memory");
-    memcpy(st, serializedState, state_size());
-    if (bad_content(S, "fmi2DeSerializeFMUstate", st)) {
-        release(S, st);
-        return fmi2Error;
-    }
-    if (*FMUstate) { /* reuse the host's state: only now that the new one is known good */
-        memcpy(*FMUstate, st, state_size());
-        release(S, st);
-    } else {
-        *FMUstate = st;
-    }
-    return fmi2OK;
+    ops = state_ops(S);
+    return state_deserialize(&ops, "fmi2DeSerializeFMUstate", (const unsigned char *)serializedState, size,
+                             FMUstate) ? fmi2Error : fmi2OK;
 }
 
 fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueReference vUnknown_ref[], size_t nUnknown,
@@ -567,15 +503,10 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint, fmi2R
     fmi2Status st;
     BEGIN("fmi2DoStep", PH_STEP_COMPLETE);
     (void)noSetFMUStatePriorToCurrentPoint;
-    if (!(upfc_isfinite(h) && h > 0.0))
-        return fail(S, 1, "fmi2DoStep at t=%.17g s: communication step h=%g s rejected, expected a finite positive "
-                    "number", t, h);
-    /* the master's t may differ from this FMU's last t + h by its own rounding: a few units in the last place of t,
-     * never a fraction of a step (a tolerance relative to t alone accepted a 1 s jump at t = 1e9 s) */
-    if (!(upfc_isfinite(t) && fabs(t - S->time) <= TIME_TOL_STEPS * h + TIME_TOL_ULPS * DBL_EPSILON
-                                                      * (fabs(t) > fabs(S->time) ? fabs(t) : fabs(S->time))))
-        return fail(S, 1, "fmi2DoStep: currentCommunicationPoint=%.17g s does not continue the last communication "
-                    "point %.17g s (tolerance %g h + %g ulp)", t, S->time, TIME_TOL_STEPS, TIME_TOL_ULPS);
+    if (bad_step(&S->lg, "fmi2DoStep", t, h, S->time)) {
+        S->phase = PH_ERROR;
+        return fmi2Error;
+    }
     st = model_result(S, model_step(S->model, t, h, &S->lg));
     if (st != fmi2Error) {
         double next;
@@ -648,9 +579,7 @@ fmi2Status fmi2NewDiscreteStates(fmi2Component c, fmi2EventInfo *eventInfo) {
     int defined;
     BEGIN_ME("fmi2NewDiscreteStates", PH_EVENT);
     if (!eventInfo) return fail(S, 0, "fmi2NewDiscreteStates: eventInfo is NULL");
-    defined = model_event_update(S->model, S->time, &next);
-    upfc_log(&S->lg, MODEL_OK, "logEvents", "event at t=%.17g s; next time event %s%.17g s", S->time,
-             defined ? "at " : "none, ", defined ? next : 0.0);
+    defined = time_event(S->model, &S->lg, S->time, &next);
     eventInfo->newDiscreteStatesNeeded = fmi2False;
     eventInfo->terminateSimulation = fmi2False;
     eventInfo->nominalsOfContinuousStatesChanged = fmi2False;
@@ -684,29 +613,16 @@ fmi2Status fmi2SetTime(fmi2Component c, fmi2Real time) {
     return fmi2OK;
 }
 
-static int bad_state_count(Instance *S, const char *function, const void *array, size_t n) {
-    if (n != model_n_states()) {
-        fail(S, 0, "%s: nx=%u, but %s has %u continuous states", function, (unsigned)n, MODEL_IDENTIFIER,
-             (unsigned)model_n_states());
-        return 1;
-    }
-    if (n > 0 && !array) {
-        fail(S, 0, "%s: NULL array", function);
-        return 1;
-    }
-    return 0;
-}
-
 fmi2Status fmi2SetContinuousStates(fmi2Component c, const fmi2Real x[], size_t nx) {
     BEGIN_ME("fmi2SetContinuousStates", PH_CONT);
-    if (bad_state_count(S, "fmi2SetContinuousStates", x, nx)) return fmi2Error;
+    if (bad_state_count(&S->lg, "fmi2SetContinuousStates", x, nx)) return fmi2Error;
     /* a non-finite state is refused and leaves the instance as it was: the integrator may retry a smaller step */
     return model_set_states(S->model, x, &S->lg) == MODEL_OK ? fmi2OK : fmi2Error;
 }
 
 fmi2Status fmi2GetDerivatives(fmi2Component c, fmi2Real derivatives[], size_t nx) {
     BEGIN_ME("fmi2GetDerivatives", PH_ME_GET);
-    if (bad_state_count(S, "fmi2GetDerivatives", derivatives, nx)) return fmi2Error;
+    if (bad_state_count(&S->lg, "fmi2GetDerivatives", derivatives, nx)) return fmi2Error;
     if (ready_for_outputs(S) == fmi2Error) return fmi2Error;
     if (nx == 0) return fmi2OK;
     return model_result(S, model_derivatives(S->model, derivatives, &S->lg));
@@ -723,7 +639,7 @@ fmi2Status fmi2GetEventIndicators(fmi2Component c, fmi2Real eventIndicators[], s
 
 fmi2Status fmi2GetContinuousStates(fmi2Component c, fmi2Real x[], size_t nx) {
     BEGIN_ME("fmi2GetContinuousStates", PH_ME_GET);
-    if (bad_state_count(S, "fmi2GetContinuousStates", x, nx)) return fmi2Error;
+    if (bad_state_count(&S->lg, "fmi2GetContinuousStates", x, nx)) return fmi2Error;
     if (ready_for_outputs(S) == fmi2Error) return fmi2Error;
     if (nx > 0) model_get_states(S->model, x);
     return fmi2OK;
@@ -732,7 +648,7 @@ fmi2Status fmi2GetContinuousStates(fmi2Component c, fmi2Real x[], size_t nx) {
 fmi2Status fmi2GetNominalsOfContinuousStates(fmi2Component c, fmi2Real x_nominal[], size_t nx) {
     size_t i;
     BEGIN_ME("fmi2GetNominalsOfContinuousStates", PH_ANY);
-    if (bad_state_count(S, "fmi2GetNominalsOfContinuousStates", x_nominal, nx)) return fmi2Error;
+    if (bad_state_count(&S->lg, "fmi2GetNominalsOfContinuousStates", x_nominal, nx)) return fmi2Error;
     for (i = 0; i < nx; i++) x_nominal[i] = 1.0; /* pu and rad: order 1 */
     return fmi2OK;
 }

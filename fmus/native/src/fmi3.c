@@ -11,7 +11,7 @@
  * fmi3Error with the reason logged and moves the instance to the error state, where only getters, the FMU-state
  * functions, fmi3Terminate, fmi3Reset and fmi3FreeInstance are allowed. Nothing is global and mutable.
  *
- * FMU state: upfc_state.c's block with the magic "UPFCST3", checked before it is used (another FMU's, an FMI 2.0
+ * FMU state: upfc_layer.c's block with the magic "UPFCST3", checked before it is used (another FMU's, an FMI 2.0
  * state, another build's, a truncated, corrupted or impossible one is refused with a logged reason).
  */
 #include <float.h>
@@ -23,7 +23,7 @@
 #include "fmi3Functions.h"
 #include "upfc_util.h"
 #include "config.h"
-#include "upfc_state.c"
+#include "upfc_layer.c"
 #include "upfc_me.c"
 
 enum {
@@ -34,13 +34,8 @@ enum {
 #define PH_SET (PH_INSTANTIATED | PH_INIT | PH_STEP | PH_EVENT | PH_CONT)
 #define PH_ME_GET (PH_INIT | PH_EVENT | PH_CONT | PH_TERMINATED | PH_ERROR)
 
-enum { CAT_EVENTS = 1, CAT_WARNING = 2, CAT_ERROR = 4, CAT_ALL = 7 };
-static const char *const CATEGORIES[] = {"logEvents", "logStatusWarning", "logStatusError", "logAll"};
-static const unsigned CATEGORY_BITS[] = {CAT_EVENTS, CAT_WARNING, CAT_ERROR, CAT_ALL};
 
 #define STATE_MAGIC "UPFCST3"
-#define TIME_TOL_STEPS 1e-6 /* a communication point continues the last one within this fraction of h ... */
-#define TIME_TOL_ULPS 4.0   /* ... plus this many DBL_EPSILON of |t| */
 
 typedef struct {
     fmi3LogMessageCallback logger;
@@ -58,8 +53,7 @@ typedef struct {
 
 static void instance_log(void *env, ModelStatus status, const char *category, const char *message) {
     Instance *S = (Instance *)env;
-    unsigned bit = strcmp(category, "logStatusError") == 0 ? CAT_ERROR
-                 : strcmp(category, "logStatusWarning") == 0 ? CAT_WARNING : CAT_EVENTS;
+    unsigned bit = category_bit(category);
     if (!S->logger || !(S->categories & bit)) return;
     S->logger(S->env, (fmi3Status)status, category, message); /* FMI 3.0: the message is no format string */
 }
@@ -120,24 +114,9 @@ const char *fmi3GetVersion(void) { return fmi3Version; }
 
 fmi3Status fmi3SetDebugLogging(fmi3Instance instance, fmi3Boolean loggingOn, size_t nCategories,
                                const fmi3String categories[]) {
-    size_t i;
     BEGIN("fmi3SetDebugLogging", PH_ANY);
-    if (nCategories == 0) {
-        S->categories = loggingOn ? CAT_ALL : 0u;
-        return fmi3OK;
-    }
-    if (!categories) return fail(S, 0, "fmi3SetDebugLogging: categories is NULL with nCategories=%u", (unsigned)nCategories);
-    for (i = 0; i < nCategories; i++) {
-        size_t k;
-        unsigned bit = 0;
-        for (k = 0; k < sizeof CATEGORIES / sizeof CATEGORIES[0]; k++)
-            if (categories[i] && strcmp(categories[i], CATEGORIES[k]) == 0) bit = CATEGORY_BITS[k];
-        if (!bit)
-            return fail(S, 0, "fmi3SetDebugLogging: unknown log category '%s': expected logEvents, logStatusWarning, "
-                        "logStatusError or logAll", categories[i] ? categories[i] : "(null)");
-        if (loggingOn) S->categories |= bit; else S->categories &= ~bit;
-    }
-    return fmi3OK;
+    return set_categories(&S->lg, "fmi3SetDebugLogging", loggingOn, nCategories, categories, &S->categories)
+        ? fmi3Error : fmi3OK;
 }
 
 static Instance *instantiate(const char *function, fmi3String instanceName, fmi3String instantiationToken,
@@ -649,69 +628,49 @@ fmi3Status fmi3GetOutputDerivatives(fmi3Instance instance, const fmi3ValueRefere
 
 /* ---- FMU state --------------------------------------------------------------------------------------------- */
 
-typedef struct {
-    Instance *S;
-    const char *function;
-} StateCheck;
-
-static void state_check_log(void *env, ModelStatus status, const char *category, const char *message) {
-    const StateCheck *c = (const StateCheck *)env;
-    char buf[1400];
-    snprintf(buf, sizeof buf, "%s: state refused by %s (FMI 3.0): %s", c->function, MODEL_IDENTIFIER, message);
-    instance_log(c->S, status, category, buf);
-}
-
 static int valid_phase(int phase) {
     return phase == PH_INSTANTIATED || phase == PH_INIT || phase == PH_STEP || phase == PH_EVENT
         || phase == PH_CONT || phase == PH_TERMINATED || phase == PH_ERROR;
 }
 
-static int bad_header(Instance *S, const char *function, const unsigned char *block, size_t size) {
-    StateCheck c;
-    ModelLogger lg;
-    c.S = S; c.function = function;
-    lg.fn = state_check_log; lg.env = &c;
-    return state_bad_header(&lg, STATE_MAGIC, block, size);
+/* A phase a state of this instance may hold: a Co-Simulation instance is never in an ME mode, and a Model Exchange
+ * one never in Step Mode. */
+static int state_phase_ok(void *ctx, int phase) {
+    const Instance *S = (const Instance *)ctx;
+    return valid_phase(phase) && !(phase & (S->model_exchange ? PH_STEP : PH_EVENT | PH_CONT));
 }
 
-static int bad_content(Instance *S, const char *function, const FmuState *st) {
-    StateCheck c;
-    ModelLogger lg;
-    /* a Co-Simulation instance is never in an ME mode, and a Model Exchange one never in Step Mode */
-    int phase_ok = valid_phase(st->phase) && !(st->phase & (S->model_exchange ? PH_STEP : PH_EVENT | PH_CONT));
-    c.S = S; c.function = function;
-    lg.fn = state_check_log; lg.env = &c;
-    return state_bad_content(&lg, st, phase_ok, (st->phase & (PH_STEP | PH_EVENT | PH_CONT)) != 0);
+static void *state_allocate(void *ctx, size_t n) { (void)ctx; return calloc(1, n); }
+static void state_release(void *ctx, void *p) { (void)ctx; free(p); }
+
+static StateOps state_ops(Instance *S) {
+    StateOps ops;
+    ops.lg = &S->lg;
+    ops.allocate = state_allocate;
+    ops.release = state_release;
+    ops.ctx = S;
+    ops.magic = STATE_MAGIC;
+    ops.label = " (FMI 3.0)";
+    ops.state_word = "FMUState";
+    ops.phase_ok = state_phase_ok;
+    ops.started_phases = PH_STEP | PH_EVENT | PH_CONT;
+    return ops;
 }
 
 fmi3Status fmi3GetFMUState(fmi3Instance instance, fmi3FMUState *FMUState) {
-    FmuState *st;
+    StateOps ops;
     BEGIN("fmi3GetFMUState", PH_ANY);
     if (!FMUState) return fail(S, 0, "fmi3GetFMUState: FMUState is NULL");
-    st = (FmuState *)*FMUState;
-    if (!st) {
-        st = (FmuState *)calloc(1, state_size());
-        if (!st) return fail(S, 0, "fmi3GetFMUState: out of memory");
-    } else if (bad_header(S, "fmi3GetFMUState (the *FMUState to overwrite)", (const unsigned char *)st,
-                          state_size())) {
-        return fmi3Error;
-    }
-    state_write(st, STATE_MAGIC, S->phase, S->time, S->model);
-    *FMUState = st;
-    return fmi3OK;
+    ops = state_ops(S);
+    return state_get(&ops, "fmi3GetFMUState", FMUState, S->phase, S->time, S->model) ? fmi3Error : fmi3OK;
 }
 
 fmi3Status fmi3SetFMUState(fmi3Instance instance, fmi3FMUState FMUState) {
-    const FmuState *st = (const FmuState *)FMUState;
+    StateOps ops;
     BEGIN("fmi3SetFMUState", PH_ANY);
-    if (!st) return fail(S, 0, "fmi3SetFMUState: FMUState is NULL");
-    if (bad_header(S, "fmi3SetFMUState", (const unsigned char *)st, state_size())
-        || bad_content(S, "fmi3SetFMUState", st))
-        return fmi3Error;
-    S->phase = st->phase;
-    S->time = st->time;
-    memcpy(S->model, st + 1, model_data_size());
-    return fmi3OK;
+    if (!FMUState) return fail(S, 0, "fmi3SetFMUState: FMUState is NULL");
+    ops = state_ops(S);
+    return state_set(&ops, "fmi3SetFMUState", FMUState, &S->phase, &S->time, S->model) ? fmi3Error : fmi3OK;
 }
 
 fmi3Status fmi3FreeFMUState(fmi3Instance instance, fmi3FMUState *FMUState) {
@@ -731,39 +690,22 @@ fmi3Status fmi3SerializedFMUStateSize(fmi3Instance instance, fmi3FMUState FMUSta
 
 fmi3Status fmi3SerializeFMUState(fmi3Instance instance, fmi3FMUState FMUState, fmi3Byte serializedState[],
                                  size_t size) {
+    StateOps ops;
     BEGIN("fmi3SerializeFMUState", PH_ANY);
     if (!FMUState || !serializedState) return fail(S, 0, "fmi3SerializeFMUState: NULL argument");
-    if (bad_header(S, "fmi3SerializeFMUState", (const unsigned char *)FMUState, state_size())) return fmi3Error;
-    if (size < state_size())
-        return fail(S, 0, "fmi3SerializeFMUState: buffer of %u bytes, expected %u", (unsigned)size,
-                    (unsigned)state_size());
-    memcpy(serializedState, FMUState, state_size());
-    return fmi3OK;
+    ops = state_ops(S);
+    return state_serialize(&ops, "fmi3SerializeFMUState", FMUState, (unsigned char *)serializedState, size)
+        ? fmi3Error : fmi3OK;
 }
 
 fmi3Status fmi3DeserializeFMUState(fmi3Instance instance, const fmi3Byte serializedState[], size_t size,
                                    fmi3FMUState *FMUState) {
-    FmuState *st;
+    StateOps ops;
     BEGIN("fmi3DeserializeFMUState", PH_ANY);
     if (!serializedState || !FMUState) return fail(S, 0, "fmi3DeserializeFMUState: NULL argument");
-    if (*FMUState && bad_header(S, "fmi3DeserializeFMUState (the *FMUState to overwrite)",
-                                (const unsigned char *)*FMUState, state_size()))
-        return fmi3Error;
-    if (bad_header(S, "fmi3DeserializeFMUState", (const unsigned char *)serializedState, size)) return fmi3Error;
-    st = (FmuState *)calloc(1, state_size());
-    if (!st) return fail(S, 0, "fmi3DeserializeFMUState: out of memory");
-    memcpy(st, serializedState, state_size());
-    if (bad_content(S, "fmi3DeserializeFMUState", st)) {
-        free(st);
-        return fmi3Error;
-    }
-    if (*FMUState) {
-        memcpy(*FMUState, st, state_size());
-        free(st);
-    } else {
-        *FMUState = st;
-    }
-    return fmi3OK;
+    ops = state_ops(S);
+    return state_deserialize(&ops, "fmi3DeserializeFMUState", (const unsigned char *)serializedState, size,
+                             FMUState) ? fmi3Error : fmi3OK;
 }
 
 /* ---- Co-Simulation ----------------------------------------------------------------------------------------- */
@@ -783,13 +725,10 @@ fmi3Status fmi3DoStep(fmi3Instance instance, fmi3Float64 currentCommunicationPoi
     *terminateSimulation = fmi3False;
     *earlyReturn = fmi3False;
     *lastSuccessfulTime = S->time;
-    if (!(upfc_isfinite(h) && h > 0.0))
-        return fail(S, 1, "fmi3DoStep at t=%.17g s: communication step h=%g s rejected, expected a finite positive "
-                    "number", t, h);
-    if (!(upfc_isfinite(t) && fabs(t - S->time) <= TIME_TOL_STEPS * h + TIME_TOL_ULPS * DBL_EPSILON
-                                                      * (fabs(t) > fabs(S->time) ? fabs(t) : fabs(S->time))))
-        return fail(S, 1, "fmi3DoStep: currentCommunicationPoint=%.17g s does not continue the last communication "
-                    "point %.17g s (tolerance %g h + %g ulp)", t, S->time, TIME_TOL_STEPS, TIME_TOL_ULPS);
+    if (bad_step(&S->lg, "fmi3DoStep", t, h, S->time)) {
+        S->phase = PH_ERROR;
+        return fmi3Error;
+    }
     st = model_result(S, model_step(S->model, t, h, &S->lg));
     if (st != fmi3Error) {
         S->time = t + h;
@@ -817,9 +756,7 @@ fmi3Status fmi3UpdateDiscreteStates(fmi3Instance instance, fmi3Boolean *discrete
     if (!discreteStatesNeedUpdate || !terminateSimulation || !nominalsOfContinuousStatesChanged
         || !valuesOfContinuousStatesChanged || !nextEventTimeDefined || !nextEventTime)
         return fail(S, 0, "fmi3UpdateDiscreteStates: NULL output argument");
-    defined = model_event_update(S->model, S->time, &next);
-    upfc_log(&S->lg, MODEL_OK, "logEvents", "event at t=%.17g s; next time event %s%.17g s", S->time,
-             defined ? "at " : "none, ", defined ? next : 0.0);
+    defined = time_event(S->model, &S->lg, S->time, &next);
     *discreteStatesNeedUpdate = fmi3False;
     *terminateSimulation = fmi3False;
     *nominalsOfContinuousStatesChanged = fmi3False;
@@ -853,23 +790,10 @@ fmi3Status fmi3SetTime(fmi3Instance instance, fmi3Float64 time) {
     return fmi3OK;
 }
 
-static int bad_state_count(Instance *S, const char *function, const void *array, size_t n) {
-    if (n != model_n_states()) {
-        fail(S, 0, "%s: nContinuousStates=%u, but %s has %u continuous states", function, (unsigned)n,
-             MODEL_IDENTIFIER, (unsigned)model_n_states());
-        return 1;
-    }
-    if (n > 0 && !array) {
-        fail(S, 0, "%s: NULL array", function);
-        return 1;
-    }
-    return 0;
-}
-
 fmi3Status fmi3SetContinuousStates(fmi3Instance instance, const fmi3Float64 continuousStates[],
                                    size_t nContinuousStates) {
     BEGIN_ME("fmi3SetContinuousStates", PH_CONT);
-    if (bad_state_count(S, "fmi3SetContinuousStates", continuousStates, nContinuousStates)) return fmi3Error;
+    if (bad_state_count(&S->lg, "fmi3SetContinuousStates", continuousStates, nContinuousStates)) return fmi3Error;
     /* a non-finite state is refused and leaves the instance as it was: the integrator may retry a smaller step */
     if (model_set_states(S->model, continuousStates, &S->lg) != MODEL_OK) return fmi3Error;
     return fmi3OK;
@@ -878,7 +802,7 @@ fmi3Status fmi3SetContinuousStates(fmi3Instance instance, const fmi3Float64 cont
 fmi3Status fmi3GetContinuousStateDerivatives(fmi3Instance instance, fmi3Float64 derivatives[],
                                              size_t nContinuousStates) {
     BEGIN_ME("fmi3GetContinuousStateDerivatives", PH_ME_GET);
-    if (bad_state_count(S, "fmi3GetContinuousStateDerivatives", derivatives, nContinuousStates)) return fmi3Error;
+    if (bad_state_count(&S->lg, "fmi3GetContinuousStateDerivatives", derivatives, nContinuousStates)) return fmi3Error;
     if (ready_for_outputs(S) == fmi3Error) return fmi3Error;
     if (nContinuousStates == 0) return fmi3OK;
     return model_result(S, model_derivatives(S->model, derivatives, &S->lg));
@@ -895,7 +819,7 @@ fmi3Status fmi3GetEventIndicators(fmi3Instance instance, fmi3Float64 eventIndica
 
 fmi3Status fmi3GetContinuousStates(fmi3Instance instance, fmi3Float64 continuousStates[], size_t nContinuousStates) {
     BEGIN_ME("fmi3GetContinuousStates", PH_ME_GET);
-    if (bad_state_count(S, "fmi3GetContinuousStates", continuousStates, nContinuousStates)) return fmi3Error;
+    if (bad_state_count(&S->lg, "fmi3GetContinuousStates", continuousStates, nContinuousStates)) return fmi3Error;
     if (ready_for_outputs(S) == fmi3Error) return fmi3Error;
     if (nContinuousStates > 0) model_get_states(S->model, continuousStates);
     return fmi3OK;
@@ -904,7 +828,7 @@ fmi3Status fmi3GetContinuousStates(fmi3Instance instance, fmi3Float64 continuous
 fmi3Status fmi3GetNominalsOfContinuousStates(fmi3Instance instance, fmi3Float64 nominals[], size_t nContinuousStates) {
     size_t i;
     BEGIN_ME("fmi3GetNominalsOfContinuousStates", PH_ANY);
-    if (bad_state_count(S, "fmi3GetNominalsOfContinuousStates", nominals, nContinuousStates)) return fmi3Error;
+    if (bad_state_count(&S->lg, "fmi3GetNominalsOfContinuousStates", nominals, nContinuousStates)) return fmi3Error;
     for (i = 0; i < nContinuousStates; i++) nominals[i] = 1.0; /* pu and rad: order 1 */
     return fmi3OK;
 }
