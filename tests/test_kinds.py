@@ -35,9 +35,10 @@ def _csv(path: Path) -> tuple[list[str], np.ndarray]:
 
 @pytest.fixture(scope="module")
 def layout(tmp_path_factory, built_fmus) -> Path:
-    """A build folder as ``upfc-cosim build --set pi --kind native`` writes it, beside the session's Python FMUs."""
+    """A build folder as ``upfc-cosim build --set pi --kind native --kind native-fmi3`` writes it, beside the
+    session's Python FMUs."""
     root = tmp_path_factory.mktemp("layout")
-    done = _cli("build", "--out", root, "--set", "pi", "--kind", "native", "--quiet")
+    done = _cli("build", "--out", root, "--set", "pi", "--kind", "native", "--kind", "native-fmi3", "--quiet")
     assert done.returncode == 0, done.stderr
     (root / "python").symlink_to(built_fmus, target_is_directory=True)
     return root
@@ -94,6 +95,25 @@ def test_validate_reports_each_native_fmus_platform_and_glibc(layout):
         assert (major, minor) >= (2, 2), name
 
 
+def test_build_writes_the_fmi3_kind_beside_native_and_validate_checks_it(layout):
+    folder = layout / "native-fmi3"
+    assert kind_of(folder) == "native-fmi3"
+    assert sorted(p.name for p in folder.glob("*.fmu")) == sorted(p.name for p in (layout / "native").glob("*.fmu"))
+    with zipfile.ZipFile(folder / "upfc_plant.fmu") as zf:
+        names = zf.namelist()
+        assert zf.read("modelDescription.xml").count(b'fmiVersion="3.0"') == 1
+    assert "binaries/x86_64-linux/upfc_plant.so" in names and "sources/buildDescription.xml" in names
+    done = _cli("validate", layout, "--kind", "native-fmi3", "--json")
+    assert done.returncode == 0, done.stderr
+    report = json.loads(done.stdout)
+    checks = {(name, c["what"]): c for name, f in report["files"].items() for c in f["checks"]}
+    assert checks[("pi.ssp", "ssp-schema")]["ok"]              # SSP 1.0 holding FMI 3.0 FMUs
+    assert checks[("pi.ssp", "libcosim")]["skipped"] and "FMI 2.0" in checks[("pi.ssp", "libcosim")]["detail"]
+    for name in ("upfc_plant.fmu", "upfc_pi_kpe2.fmu"):
+        assert checks[(name, "fmi")]["ok"] and checks[(name, "cross-check")]["ok"], name
+        assert checks[(name, "binaries")]["data"]["platforms"] == ["x86_64-linux"], name
+
+
 def test_resolve_picks_native_where_it_was_built(tmp_path):
     def built(folder: Path, kind: str | None) -> Path:
         folder.mkdir(parents=True)
@@ -121,9 +141,10 @@ def test_build_without_a_c_compiler_builds_the_python_kind_and_says_so(tmp_path)
            "UPFC_COSIM_CACHE": str(tmp_path / "cache")}
     if any((Path(sys.executable).parent / cc).exists() for cc in ("cc", "gcc", "clang")):
         pytest.skip("the venv's bin folder holds a C compiler")
-    refused = _cli("build", "--out", tmp_path / "n", "--kind", "native", env=env)
-    assert refused.returncode == 2 and len(refused.stderr.strip().splitlines()) == 1, refused.stderr
-    assert not (tmp_path / "n").exists()
+    for kind in ("native", "native-fmi3"):
+        refused = _cli("build", "--out", tmp_path / "n", "--kind", kind, env=env)
+        assert refused.returncode == 2 and len(refused.stderr.strip().splitlines()) == 1, refused.stderr
+        assert kind in refused.stderr and not (tmp_path / "n").exists()
     done = _cli("build", "--out", tmp_path / "b", "--set", "pi", "--quiet", env=env)
     assert done.returncode == 0, done.stderr
     assert len(done.stderr.strip().splitlines()) == 1 and "C compiler" in done.stderr
