@@ -8,10 +8,13 @@ announcing each step and fault instant as a time event, and the results equal in
   matrix exponential of [[A, B], [0, 0]] (t - ts) (SciPy's expm) and controllers/' matrices.
 
 Tolerance from the solver's: FMPy gives CVode rtol and atol = rtol * nominal (nominals 1), so each step's local
-error is below rtol (|x| + 1) per state; on these damped (stable) systems the global error stays within a small
-multiple of that, so a state may differ by GLOBAL_FACTOR * rtol * (1 + max|x|), an output by that times the sum of
-|C| (controllers). A missed or misplaced event (a 10 ms fault stepped over, the Pm step at the wrong time) differs
-by 1e-4 and more.
+error is below rtol (|x| + 1) per state. A BDF code's global error is not bounded by its local tolerance: measured
+here (FMI 3.0 plant, 2 s) it is 33, 60, 79 and 94 rtol (1 + max|x|) for delta at rtol 1e-7 ... 1e-10 (the rotor
+angle integrates dw's error; the other states stay below 23), and up to 51 for a controller's states. So a state
+may differ by GLOBAL_FACTOR = 1000 rtol (1 + max|x|): an order of magnitude above what was measured, for other
+platforms' libm and SUNDIALS builds, and still far below what a misplaced event does; the plant test checks that
+(a fault lasting 11 ms instead of 10 is told apart). An output may differ by that times the sum of |C|
+(controllers).
 """
 from functools import lru_cache
 
@@ -23,7 +26,7 @@ from fmus.native.build import native_components
 from fmus_for_tests.native import native_dir
 
 RTOL = 1e-9
-GLOBAL_FACTOR = 100.0
+GLOBAL_FACTOR = 1000.0
 VERSIONS = ("2.0", "3.0")
 COMPONENTS = lru_cache(maxsize=None)(lambda: native_components(available_sets()))
 CONTROLLERS = sorted(n for n in COMPONENTS() if n != "upfc_plant")
@@ -40,7 +43,7 @@ def _me_run(fmi_version, name, stop, start_values, outputs):
 
 
 @lru_cache(maxsize=None)
-def _plant_solution(stop: float):
+def _plant_solution(stop: float, fault_duration: float = PLANT_EVENTS["fault_duration"]):
     """plant/ from its nominal operating point, inputs held there, PLANT_EVENTS' Pm step and fault: SciPy DOP853
     (rtol 1e-12, atol 1e-14) between the event instants; returns (model, u, [(a, b, dense solution, faulted)])."""
     from scipy.integrate import solve_ivp
@@ -50,7 +53,7 @@ def _plant_solution(stop: float):
 
     pp = PlantParams()
     op = operating_point(pp, load="nominal")
-    model, sc = PlantModel(pp, op), Scenario(**PLANT_EVENTS)
+    model, sc = PlantModel(pp, op), Scenario(**{**PLANT_EVENTS, "fault_duration": fault_duration})
     u = op.u0
     cuts = [0.0, *sc.events(), stop]
     x = np.array(op.x0, float)
@@ -66,9 +69,9 @@ def _plant_solution(stop: float):
     return model, u, pieces
 
 
-def plant_reference(times):
+def plant_reference(times, fault_duration: float = PLANT_EVENTS["fault_duration"]):
     """(states, Pe2) of plant/ at ``times`` (s) (:func:`_plant_solution`)."""
-    model, u, pieces = _plant_solution(float(times[-1]))
+    model, u, pieces = _plant_solution(float(times[-1]), fault_duration)
     states = np.empty((len(times), 5))
     pe2 = np.empty(len(times))
     for a, b, sol, faulted in pieces:
@@ -85,12 +88,21 @@ def test_plant_under_model_exchange_equals_the_plant_package(fmi_version):
     for instant in (0.5, 1.0, 1.01):     # each event instant is a row: CVode stopped there
         assert np.any(np.abs(t - instant) < 1e-12), instant
     ref, ref_pe2 = plant_reference(t)
+    tol = GLOBAL_FACTOR * RTOL * (1.0 + np.max(np.abs(ref), axis=0))
     for k, name in enumerate(STATES):
-        tol = GLOBAL_FACTOR * RTOL * (1.0 + np.max(np.abs(ref[:, k])))
-        assert np.max(np.abs(res[name] - ref[:, k])) <= tol, name
-    # Pe2 jumps at the fault instants: compare away from them (the rows at an event are its left and right limits)
+        assert np.max(np.abs(res[name] - ref[:, k])) <= tol[k], name
+    # the tolerance tells a 1 ms longer fault apart (the test can fail on a misplaced event)
+    other, _ = plant_reference(t, PLANT_EVENTS["fault_duration"] + 1e-3)
+    assert any(np.max(np.abs(res[name] - other[:, k])) > 10 * tol[k] for k, name in enumerate(STATES))
+    # Pe2 jumps at the fault instants: compare away from them (the rows at an event are its left and right limits).
+    # Its error follows the states' through its gradient (plant/linear.py's Pe2 row), twice that for the faulted
+    # network's other partials and second-order terms
+    from plant import PlantParams, operating_point
+    from plant.linear import linearise
+
+    gradient = np.abs(linearise(PlantParams(), operating_point(PlantParams(), load="nominal")).C[0])
     away = np.min(np.abs(t[:, None] - np.array([1.0, 1.01])[None, :]), axis=1) > 1e-9
-    assert np.max(np.abs(res["Pe2"] - ref_pe2)[away]) <= GLOBAL_FACTOR * RTOL * 10.0
+    assert np.max(np.abs(res["Pe2"] - ref_pe2)[away]) <= 2.0 * gradient @ tol
     assert np.ptp(res["dw"]) > 1e-4        # the events did move the rotor
 
 
