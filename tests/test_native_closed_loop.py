@@ -42,3 +42,18 @@ def test_closed_loop_native_equals_python(tmp_path, built_fmus, set_name, scenar
     # the disturbance reached the loop (the published Kpe2 moves dw by only ~1e-7 after a Pe2 step: spec §6)
     assert moved[native.columns.index("plant.dw")] > 1e-8
     assert np.max(np.abs(native.values - python.values)) <= CLOSED_LOOP_TOL
+
+
+@pytest.mark.parametrize("scenario", list(SCENARIOS))
+@pytest.mark.parametrize("set_name", available_sets())
+def test_closed_loop_fmi3_equals_fmi2(tmp_path, set_name, scenario):
+    """The FMI 3.0 twins (native-fmi3: the same C model behind fmi3DoStep, FMPy's FMU3Slave in the master) give the
+    FMI 2.0 closed loop: the same arithmetic in the same order, so equal to the bit is expected (measured: 0);
+    1e-9 pu is the issue's bound."""
+    params = {"plant": {"load": 0}, **SCENARIOS[scenario]}
+    sc = SspScenario(parameters=params, stop_time=STOP, step_size=1e-3, name=scenario)
+    fmi2 = _run(write_ssp(tmp_path / "fmi2.ssp", set_name, native_dir(), sc))
+    fmi3 = _run(write_ssp(tmp_path / "fmi3.ssp", set_name, native_dir("3.0"), sc))
+    assert fmi3.columns == fmi2.columns and len(fmi3) == len(fmi2) == int(round(STOP / 1e-3)) + 1
+    assert np.ptp(fmi2.values, axis=0)[fmi2.columns.index("plant.dw")] > 1e-8     # the disturbance reached the loop
+    assert np.max(np.abs(fmi3.values - fmi2.values)) <= CLOSED_LOOP_TOL

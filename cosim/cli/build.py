@@ -14,7 +14,9 @@ from cosim.study.runner import DEFAULT_FMU_DIR as DEFAULT_OUT
 def add_arguments(parser) -> None:
     parser.add_argument("--set", dest="sets", action="append", choices=("published", "pi", "mu"),
                         help="controller set to build (repeatable; default: every available set)")
-    parser.add_argument("--kind", action="append", choices=("native", "native-fmi3", "python"),
+    from fmus.kinds import KINDS
+
+    parser.add_argument("--kind", action="append", choices=KINDS,
                         help="FMU kind to build (repeatable; default all three: native (FMI 2.0) and native-fmi3 "
                              "(FMI 3.0) need a C compiler)")
     parser.add_argument("--cross", action="store_true",

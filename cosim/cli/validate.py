@@ -20,7 +20,9 @@ def add_arguments(parser) -> None:
     parser.add_argument("dir", nargs="?", type=Path, default=DEFAULT_FMU_DIR,
                         help=f"folder written by 'upfc-cosim build' (default {DEFAULT_FMU_DIR}): each kind's "
                              "subfolder, or a folder of FMUs and SSP files")
-    parser.add_argument("--kind", action="append", choices=("native", "native-fmi3", "python"),
+    from fmus.kinds import KINDS
+
+    parser.add_argument("--kind", action="append", choices=KINDS,
                         help="validate only this kind's subfolder (repeatable; default every kind built)")
     parser.add_argument("--no-libcosim", action="store_true", help="skip the runs in libcosim")
     parser.add_argument("--json", action="store_true",
