@@ -1,5 +1,6 @@
 """The builder: outputs up to date are skipped, stale ones rebuilt; SSP files carry the scenario; the mu set."""
 import json
+import os
 import shutil
 import zipfile
 
@@ -187,9 +188,13 @@ def test_the_manifest_records_the_guid_of_every_fmu(built_fmus):
 
 
 def _with_foreign_fmu(built_fmus, tmp_path, foreign) -> "Path":
+    """A copy of the build with ``foreign`` under upfc_pi_kpe2.fmu; its manifest stamped now, so that the copy is
+    up to date by the run's make-style test whatever happened to the sources' times since the session's build
+    (else the run rebuilds first, which replaces the foreign FMU, as it should, and nothing is refused)."""
     folder = tmp_path / "fmus"
     shutil.copytree(built_fmus, folder)
     shutil.copy2(foreign, folder / "upfc_pi_kpe2.fmu")
+    os.utime(folder / builder.MANIFEST)
     return folder
 
 
