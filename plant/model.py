@@ -146,6 +146,44 @@ class PlantModel:
             delta=x[0],
         )
 
+    def outputs_array(self, x, u, faulted=False) -> PlantOutputs:
+        """:meth:`outputs` at many instants at once: ``x`` (5, n) and ``u`` (4, n) as sequences of arrays,
+        ``faulted`` a boolean array (n,) or one flag; every field an array (n,).
+
+        The same equations as :meth:`outputs` (:func:`source_phasors`, :func:`plant.network.solve_network`) in
+        NumPy, tested equal to rounding; the monolithic reference evaluates its 1 ms records with it."""
+        import numpy as np
+
+        p, c = self.p, self.c
+        delta, dw, Eqp, _, Vdc = (np.asarray(v, float) for v in x)
+        mE, deltaE, mB, deltaB = (np.asarray(v, float) for v in u)
+        faulted = np.asarray(faulted, bool)
+        rot = np.sin(delta) + 1j * np.cos(delta)
+        half = 0.5 * Vdc
+        V_E = half * mE * np.exp(1j * deltaE)
+        V_B = half * mB * np.exp(1j * deltaB)
+        if self._from_bus:
+            V_E, V_B = V_E * rot, V_B * rot
+        Vb = self.Vb * rot
+        W = Vb - p.s * V_B
+        V_th = c.cE * V_E + c.cW * W + c.cb * Vb
+        Itd = np.where(faulted, Eqp / p.xdp, (Eqp - V_th.imag) / (p.xdp + c.X_sum))
+        Itq = np.where(faulted, 0.0, V_th.real / (p.xq + c.X_sum))
+        Vt = np.where(faulted, 0j, p.xq * Itq + 1j * (Eqp - p.xdp * Itd))
+        V_Et = c.kt * Vt + c.kE * (c.eE * V_E + c.eW * W + c.eb * Vb)
+        i_B = (V_Et - W) / complex(0.0, p.x_BB)
+        at = Vb if p.pe2_location == "infinite-bus" else V_Et
+        return PlantOutputs(
+            Pe=Vt.real * Itd + Vt.imag * Itq,
+            Pe2=(at * i_B.conj()).real,
+            Vt=np.abs(Vt),
+            Qe=Vt.imag * Itd - Vt.real * Itq,
+            Eq=Eqp + (p.xd - p.xdp) * Itd,
+            Vdc=Vdc,
+            dw=dw,
+            delta=delta,
+        )
+
     def dc_power(self, x, u, faulted: bool = False) -> float:
         """P_E,in + P_B,in (pu): the real power the AC side delivers into the converters (zero in steady state)."""
         return converter_power(self.p, *self.solve(x, u, faulted))

@@ -100,3 +100,31 @@ def test_bad_run_arguments(kwargs, match):
 def test_fault_on_linear_plant_is_refused():
     with pytest.raises(CosimError, match="nonlinear plant"):
         simulate(controller_set("pi"), {"plant.fault_duration": 0.01}, stop=1.0, step=0.01, model="linear")
+
+
+@pytest.mark.parametrize("set_name", ["mu", "pi", "published"])
+def test_nonlinear_records_all_at_once_equal_the_scalar_loop(set_name):
+    """The 1 ms records are evaluated for all samples at once (NumPy); each sample equals the scalar
+    ``inputs``/``outputs`` of the right-hand side, the algebraic loop through kpe2 included, to rounding."""
+    from cosim.study.monolithic import _NonlinearLoop, _controllers, plant_setup
+
+    params = {**pe2_step(0.1, 1, t=0.05), "damping.ref_step_time": 0.0, "plant.fault_start": 0.1,
+              "plant.fault_duration": 0.02}
+    p, op, sc = plant_setup(params)
+    loop = _NonlinearLoop(p, op, sc, _controllers(controller_set(set_name), params))
+    rng = np.random.default_rng(5)
+    time = np.linspace(0.0, 0.2, 201)
+    X = np.zeros((len(time), loop.N))
+    X[:, :5] = np.asarray(op.x0) * (1 + 0.05 * rng.standard_normal((len(time), 5)))
+    X[:, 5:] = 0.1 * rng.standard_normal((len(time), loop.N - 5))
+    faulted = np.array([sc.faulted(t) for t in time])
+    assert faulted.any() and not faulted.all()
+    y, u = loop.inputs_array(time, X.T, faulted)
+    out = loop.model.outputs_array(X.T[:5], u, faulted)
+    for i, t in enumerate(time):
+        y_i, u_i = loop.inputs(t, X[i], faulted[i])
+        out_i = loop.model.outputs(tuple(X[i, :5]), u_i, faulted[i])
+        for s in loop.active:
+            assert y[s][i] == pytest.approx(y_i[s], rel=1e-12, abs=1e-14), (s, t)
+        for name in out_i._fields:
+            assert getattr(out, name)[i] == pytest.approx(getattr(out_i, name), rel=1e-12, abs=1e-14), (name, t)

@@ -281,6 +281,64 @@ class _NonlinearLoop:
                 y["kpe2"] = v
         return y, u_of(y.get("kpe2", 0.0))
 
+    def inputs_array(self, t, X, faulted):
+        """:meth:`inputs` at many instants: ``t`` (n,) in s, ``X`` (N, n), ``faulted`` (n,) booleans; the same
+        algebraic-loop iteration as :meth:`inputs`, element by element (an element stops once it has converged)."""
+        op, n = self.op, len(t)
+        t = np.asarray(t, float)
+        y = {}
+        meas_static = {"dVdc": X[4] - op.Vdc, "dw": X[1]}
+
+        def r(c):
+            return np.where(t >= c.ref_time, c.ref_size, 0.0)
+
+        for s in ("kvdc", "damping"):
+            if s in self.ctrls:
+                c = self.ctrls[s]
+                y[s] = c.C @ X[self.offsets[s]] + c.D * (r(c) - meas_static[MEASUREMENT[s]])
+
+        def u_of(y_kpe2):
+            mB = op.mB + y_kpe2 + y.get("damping", 0.0)
+            return (np.full(n, op.mE), op.deltaE + y.get("kvdc", np.zeros(n)), mB, np.full(n, op.deltaB))
+
+        x = X[:5]
+        if "kpe2" in self.ctrls:
+            c = self.ctrls["kpe2"]
+            free = c.C @ X[self.offsets["kpe2"]]
+            if c.D == 0.0:
+                y["kpe2"] = free
+            else:
+                ref = r(c)
+
+                def g(v, k):
+                    xk = tuple(row[k] for row in x)
+                    pe2 = self.model.outputs_array(xk, u_of_k(v, k), faulted[k]).Pe2
+                    return v - free[k] - c.D * (ref[k] - (pe2 - op.Pe2))
+
+                def u_of_k(v, k):
+                    mB = op.mB + v + (y["damping"][k] if "damping" in y else 0.0)
+                    dE = op.deltaE + (y["kvdc"][k] if "kvdc" in y else 0.0)
+                    return (np.full(len(k), op.mE), dE, mB, np.full(len(k), op.deltaB))
+
+                every = np.arange(n)
+                v = free + c.D * (ref - (self.model.outputs_array(x, u_of(free), faulted).Pe2 - op.Pe2))
+                k = every
+                for _ in range(50):
+                    vk = v[k]
+                    gv = g(vk, k)
+                    h = 1e-7 * np.maximum(1.0, np.abs(vk))
+                    dg = (g(vk + h, k) - gv) / h
+                    v_new = vk - gv / dg
+                    v[k] = v_new
+                    k = k[np.abs(v_new - vk) > 1e-15 * np.maximum(1.0, np.abs(vk))]
+                    if not len(k):
+                        break
+                else:
+                    raise CosimError(f"monolithic reference: the algebraic loop through kpe2 did not converge at "
+                                     f"t={t[k[0]]:g} s")
+                y["kpe2"] = v
+        return y, u_of(y.get("kpe2", np.zeros(n)))
+
     def rhs(self, t, X, Pm, faulted):
         y, u = self.inputs(t, X, faulted)
         dX = np.empty(self.N)
@@ -338,22 +396,16 @@ def _final(f, a, b, state):
 
 
 def _nonlinear_signals(loop, sc, time, X, interrupt=None):
+    """The outputs at every sample, all samples at once (:meth:`_NonlinearLoop.inputs_array`)."""
     op = loop.op
-    names = ("Pe2", "Vdc", "dw", "delta", "Vt", "Pe")
-    sig = {f"plant.{n}": np.empty(len(time)) for n in names}
-    ys = {f"{s}.y": np.empty(len(time)) for s in loop.active}
-    for i, t in enumerate(time):
-        _check(interrupt, time[-1])        # the whole run is solved: its end is the time reached
-        faulted = sc.faulted(t)
-        y, u = loop.inputs(t, X[i], faulted)
-        out = loop.model.outputs(tuple(X[i, :5]), u, faulted)
-        for n in names:
-            sig[f"plant.{n}"][i] = getattr(out, n)
-        for s in loop.active:
-            ys[f"{s}.y"][i] = y[s]
+    _check(interrupt, time[-1])        # the whole run is solved: its end is the time reached
+    faulted = np.array([sc.faulted(t) for t in time], bool)
+    y, u = loop.inputs_array(time, X.T, faulted)
+    out = loop.model.outputs_array(X.T[:5], u, faulted)
+    sig = {f"plant.{n}": np.array(getattr(out, n), float) for n in ("Pe2", "Vdc", "dw", "delta", "Vt", "Pe")}
     sig["plant.dPe2"] = sig["plant.Pe2"] - op.Pe2
     sig["plant.dVdc"] = sig["plant.Vdc"] - op.Vdc
-    sig.update(ys)
+    sig.update({f"{s}.y": y[s] for s in loop.active})
     return _ordered(sig)
 
 
