@@ -303,6 +303,58 @@ def test_a_background_run_ignores_sigint_in_its_workers_as_it_does_itself(built_
 
 
 # --------------------------------------------------------------------------------------------------------------
+# report: its runs on one worker process per core
+# --------------------------------------------------------------------------------------------------------------
+
+def _report(fmus: Path, out: Path) -> Command:
+    # pi only, the three quick cases at 60 s, no loop table: 3 references and 3 runs of 1 s or more each here,
+    # so once the first has ended (its progress line) both workers are mid-run
+    return Command("report", "--quick", "--set", "pi", "--stop", "60", "--no-loops", "--fmu-dir", str(fmus),
+                   "--out", str(out))
+
+
+def _first_run_ended(cmd: Command):
+    return lambda: any(line.startswith("report: [") for line in cmd.lines) and \
+        len(psutil.Process(cmd.proc.pid).children()) == 2
+
+
+@pytest.mark.parametrize("signum, group", [(signal.SIGINT, True), (signal.SIGINT, False), (signal.SIGTERM, False)],
+                         ids=["ctrl-c-process-group", "SIGINT-process", "SIGTERM-process"])
+def test_an_interrupted_report_stops_its_workers_and_writes_nothing(native_fmus, tmp_path, signum, group):
+    """The signal to the command's process group, as Ctrl-C in a terminal, or to the command alone (it forwards
+    it to its workers): exit 130, one line, no report folder and no worker left."""
+    out = tmp_path / "report"
+    cmd = _report(native_fmus, out)
+    seen = cmd.wait_for(_first_run_ended(cmd))
+    workers = psutil.Process(cmd.proc.pid).children()
+    code, after = cmd.stop(signum, seen, group=group)
+    assert code == 130, "".join(cmd.lines)[-3000:]
+    _one_line_no_traceback(cmd, after)
+    assert "interrupted" in after[-1] and not out.exists() and list(tmp_path.iterdir()) == []
+    assert psutil.wait_procs(workers, timeout=10)[1] == [], "worker processes outlived the interrupted report"
+
+
+@pytest.mark.parametrize("signum", [signal.SIGTERM, signal.SIGKILL])
+def test_a_signal_to_one_report_worker_ends_the_report_with_one_line_and_writes_nothing(native_fmus, tmp_path,
+                                                                                       signum):
+    """A worker stopped by a signal of its own (SIGTERM: it stops its run at the next step; SIGKILL: it dies):
+    the report cannot be complete, so it ends with one error line naming the run, exit 2, nothing written."""
+    out = tmp_path / "report"
+    cmd = _report(native_fmus, out)
+    seen = cmd.wait_for(_first_run_ended(cmd))
+    workers = psutil.Process(cmd.proc.pid).children()
+    os.kill(workers[0].pid, signum)
+    code = cmd.proc.wait(timeout=120)
+    cmd._reader.join(timeout=10)
+    errors = [line for line in cmd.lines[seen:] if line.startswith("upfc-cosim report: error:")]
+    assert code == 2 and len(errors) == 1, "".join(cmd.lines)[-3000:]
+    assert "Traceback" not in "".join(cmd.lines)
+    assert ("stopped by SIGTERM" if signum == signal.SIGTERM else "ended abnormally") in errors[0]
+    assert not out.exists() and list(tmp_path.iterdir()) == []
+    assert psutil.wait_procs(workers, timeout=10)[1] == []
+
+
+# --------------------------------------------------------------------------------------------------------------
 # the master, in this process
 # --------------------------------------------------------------------------------------------------------------
 

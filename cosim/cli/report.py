@@ -7,7 +7,12 @@ Engines: ``--engine cosim`` (default) co-simulates the FMUs through :func:`cosim
 """
 from __future__ import annotations
 
+import functools
+import os
 import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
 
 from cosim.study.report_runs import DEFAULT_SETS, QUICK_STOP, build_report, default_sets, plant_paper_rows, \
     report_grid
@@ -35,6 +40,8 @@ def add_arguments(parser) -> None:
                         help=f"output (and monolithic sampling) step in s (default {DEFAULT_STEP:g})")
     parser.add_argument("--no-loops", action="store_true", help="skip the loop-at-a-time table")
     parser.add_argument("--no-reference", action="store_true", help="skip the monolithic reference runs")
+    parser.add_argument("--serial", action="store_true",
+                        help="every run in this process, one after another (default: on one worker process per core)")
     parser.add_argument("--fmu-dir", default=str(DEFAULT_FMU_DIR), help=f"where the FMUs are built (default {DEFAULT_FMU_DIR})")
     add_kind_argument(parser)
 
@@ -71,6 +78,15 @@ def run(args) -> int:
         run_case, run_reference, close = runner.case_engine(args.fmu_dir, step=args.step, kind=args.kind,
                                                             interrupt=getattr(args, "interrupt", None))
         paper_rows = plant_paper_rows
+    run_many = None
+    if not args.serial and (os.cpu_count() or 1) > 1:
+        if args.engine == "cosim":   # built and checked here, once: the workers only load them
+            from cosim.study.runner import ensure_fmus
+
+            for spec in specs:
+                ensure_fmus(Path(args.fmu_dir), spec, kind=args.kind)
+        run_many = functools.partial(_on_workers, settings=(args.engine, args.fmu_dir, args.step, args.kind),
+                                     interrupt=getattr(args, "interrupt", None))
     command = "upfc-cosim report " + " ".join(sys.argv[2:]) if sys.argv[1:2] == ["report"] else "upfc-cosim report"
     try:
         with staged_folder(out) as stage:
@@ -83,9 +99,88 @@ def run(args) -> int:
                 reference=None if args.no_reference else run_reference,
                 paper_rows=paper_rows() if paper_rows else (),
                 command=command.strip(),
+                run_many=run_many,
             )
     finally:
         if close is not None:
             close()
     print(out / path.name)
     return 0
+
+
+@dataclass
+class _JobDone:
+    """What a worker hands back for one run: ``(time, signals)`` and its wall time (s), or the one-line ``error``,
+    or the ``signum`` and model ``time_reached`` (s) of a stop request that ended it."""
+
+    result: tuple | None
+    wall: float
+    error: str | None = None
+    signum: int | None = None
+    time_reached: float | None = None
+
+
+_ENGINES: dict = {}
+"""A worker process's engines, by settings: its FMUs are loaded once, for every run it makes."""
+
+
+def _report_job(what, case_label, stop, model, spec_label, settings) -> _JobDone:
+    """One run of the report (``what``: "run" or "reference") in a worker process; the case and set as their
+    labels (a case carries mapping proxies, which do not pickle)."""
+    from cosim.master.errors import CosimError, Interrupted
+    from cosim.master.interrupts import installed
+    from cosim.study.runner import monolithic_run_case
+    from cosim.study.scenarios import get_case
+    from cosim.study.setspec import parse_set_spec
+
+    case = get_case(case_label).with_stop_time(stop).with_model(model)
+    spec = parse_set_spec(spec_label)
+    engine_name, fmu_dir, step, kind = settings
+    interrupt = installed()
+    started = time.perf_counter()
+    try:
+        if what == "reference" or engine_name == "monolithic":
+            result = monolithic_run_case(case, spec, step, interrupt=interrupt)
+        else:
+            if settings not in _ENGINES:
+                from cosim.study.runner import case_engine
+
+                _ENGINES[settings] = case_engine(fmu_dir, step=step, kind=kind, interrupt=interrupt, built=True)
+            result = _ENGINES[settings][0](case, spec)
+    except Interrupted as exc:
+        return _JobDone(None, time.perf_counter() - started, signum=exc.signum, time_reached=exc.time)
+    except CosimError as exc:
+        return _JobDone(None, time.perf_counter() - started, error=str(exc))
+    return _JobDone(result, time.perf_counter() - started)
+
+
+def _on_workers(jobs, settings, interrupt):
+    """The report's runs on one worker process per core (:mod:`cosim.cli.workers`), as
+    :data:`cosim.study.report_runs.RunMany` yields them. A run that fails, a worker that dies or is stopped by a
+    signal to it alone, ends the report with one line (the others are stopped); a stop request to this command
+    ends it with :class:`~cosim.master.errors.Interrupted` once the runs under way have stopped."""
+    from cosim.master.errors import CosimError, Interrupted
+    from cosim.master.interrupts import Interrupt
+    from cosim.cli.workers import Job, WorkerLost, run_jobs, stopped_alone, worker_count
+
+    interrupt = interrupt or Interrupt(raises=False)
+    todo = [Job((what, case, spec), _report_job, (what, case.label, case.stop_time, case.model, spec.label, settings))
+            for what, case, spec in jobs]
+    reached = []
+    for (what, case, spec), done in run_jobs(todo, worker_count(len(todo)), interrupt):
+        name = f"{case.label}, set {spec.label}" + (", monolithic reference" if what == "reference" else "")
+        if isinstance(done, WorkerLost):
+            raise CosimError(f"{name}: {done.message}")
+        if done.signum is not None:
+            if interrupt.requested:
+                reached.append(done.time_reached)
+                continue
+            at = "" if done.time_reached is None else f" at t = {done.time_reached:.6g} s"
+            raise CosimError(f"{name}: {stopped_alone(done.signum, at)}")
+        if done.error is not None:
+            raise CosimError(f"{name}: {done.error}")
+        if not interrupt.requested:
+            yield (what, case, spec), done.result, done.wall
+    if interrupt.requested:
+        times = [t for t in reached if t is not None]
+        raise Interrupted(min(times, default=None), interrupt.signum, "the report is not written")

@@ -419,57 +419,29 @@ def _cosim_one(fmu_dir, algorithm, step, steps, case_label, stop, model, spec_la
                     _local_input_notes(result), None)
 
 
+PROCESS = "co-simulation process"
+
+
 def _cosim_in_parallel(args, algorithm, steps, case, specs, out, say) -> dict:
-    """Co-simulate the sets side by side, one process each (at most one per core at a time): the sets are
-    independent, and each run is single-threaded Python inside pythonfmu. The FMUs are built already.
-
-    Each set has a process pool of its own, so a process that dies (killed, or an FMU crashing the interpreter)
-    loses its set alone. A worker stopped by a signal this process did not get (someone signalled that one
-    process) is a lost set too; a worker ignores SIGINT where this process does (a shell's background job)."""
-    import signal
-    from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
-    from multiprocessing import active_children, get_context
-
+    """Co-simulate the sets side by side, each in a worker process of its own (at most one per core at a time,
+    :mod:`cosim.cli.workers`): the sets are independent, and each run is single-threaded. The FMUs are built
+    already. A process that dies loses its set alone; a worker stopped by a signal this process did not get
+    (someone signalled that one process) is a lost set too."""
     from cosim.master.errors import Interrupted
-    from cosim.master.interrupts import Interrupt, forward, install_in_worker
+    from cosim.master.interrupts import Interrupt
+    from cosim.cli.workers import Job, WorkerLost, run_jobs, stopped_alone, worker_count
 
-    workers = min(len(specs), os.cpu_count() or 1)
     interrupt = getattr(args, "interrupt", None) or Interrupt(raises=False)
-    sigint_ignored = signal.getsignal(signal.SIGINT) == signal.SIG_IGN
-    queue, running, done, told = list(specs), {}, {}, False
-    # the platform's default start method (fork on Linux up to Python 3.13, spawn on Windows and macOS): the
-    # worker's function and arguments are plain picklable values, so every method works; none is forced
-    with interrupt.deferred():
-        try:
-            while queue or running:
-                while queue and len(running) < workers and not interrupt.requested:
-                    spec = queue.pop(0)
-                    pool = ProcessPoolExecutor(max_workers=1, mp_context=get_context(),
-                                               initializer=install_in_worker, initargs=(sigint_ignored,))
-                    future = pool.submit(_cosim_one, args.fmu_dir, algorithm, args.step, steps, case.label,
-                                         case.stop_time, case.model, spec.label, out / f"{spec.slug}.ssp",
-                                         out / f"results-{spec.slug}.csv")
-                    running[future] = (spec.label, pool)
-                    if not args.no_plot and len(running) == 1 and not done:
-                        # this process idles meanwhile: load the plotting stack now, not after the runs
-                        threading.Thread(target=_load_plotting, daemon=True).start()
-                if interrupt.requested and not queue and not running:
-                    break
-                finished = wait(list(running), timeout=0.1, return_when=FIRST_COMPLETED)[0]
-                if interrupt.requested and not told:  # the workers stop at their next step
-                    forward(interrupt.signum, [p.pid for p in active_children()])
-                    told, queue = True, []
-                for future in finished:
-                    label, pool = running.pop(future)
-                    try:
-                        done[label] = future.result()
-                    except Exception as exc:  # the process died under the set: one line, not a traceback
-                        done[label] = _SetDone((), {}, None, 0.0, [], f"its co-simulation process ended "
-                                                                       f"abnormally ({type(exc).__name__}: {exc})")
-                    pool.shutdown(wait=True)
-        finally:
-            for _, pool in running.values():
-                pool.shutdown(wait=True, cancel_futures=True)
+    jobs = [Job(spec.label, _cosim_one, (args.fmu_dir, algorithm, args.step, steps, case.label, case.stop_time,
+                                         case.model, spec.label, out / f"{spec.slug}.ssp",
+                                         out / f"results-{spec.slug}.csv")) for spec in specs]
+    # this process idles while the sets run: load the plotting stack meanwhile, not after the runs
+    started = None if args.no_plot else lambda: threading.Thread(target=_load_plotting, daemon=True).start()
+    done = {}
+    for label, outcome in run_jobs(jobs, worker_count(len(jobs)), interrupt, process_per_job=True, started=started,
+                                   process=PROCESS):
+        done[label] = _SetDone((), {}, None, 0.0, [], outcome.message) if isinstance(outcome, WorkerLost) else outcome
+
     def at(d):
         return "" if d.interrupted_at is None else f" at t = {d.interrupted_at:.6g} s"
 
@@ -480,8 +452,7 @@ def _cosim_in_parallel(args, algorithm, steps, case, specs, out, say) -> dict:
         raise Interrupted(min(times, default=None), interrupt.signum, f"{where or 'no set'} unfinished, not written")
     for d in done.values():     # stopped by a signal sent to its process alone: the set is lost
         if d.signum is not None:
-            d.error = (f"its co-simulation process was stopped by {signal.Signals(d.signum).name}{at(d)} "
-                       "(a signal to that process alone, not to this command)")
+            d.error = stopped_alone(d.signum, at(d), PROCESS)
     return done
 
 

@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import time
 from pathlib import Path
-from typing import TYPE_CHECKING, Callable, Sequence
+from typing import TYPE_CHECKING, Callable, Iterator, Sequence
 
 import numpy as np
 
@@ -28,6 +28,11 @@ if TYPE_CHECKING:   # cosim.study.report loads matplotlib (0.5 s): imported wher
     from cosim.study.report import PaperRow, RunRecord
 
 RunCase = Callable[[Case, SetSpec], tuple]
+
+RunMany = Callable[[list], Iterator]
+"""``run_many(jobs)``: the runs ``jobs`` lists, ``(what, case, spec)`` with ``what`` "run" or "reference", in any
+order and in any processes; yields ``((what, case, spec), (time, signals), wall_s)`` as each one ends (the report's
+command runs them on worker processes, cosim/cli/report.py)."""
 
 DEFAULT_SETS = ("mu", "pi", "published")
 """Sets of the report when no ``--set`` is given, those available (``mu`` once designed), in drawing order:
@@ -78,22 +83,38 @@ class _Runs:
     def __init__(self, run_case: RunCase, progress: Progress):
         self.run_case, self.progress = run_case, progress
         self.done: dict[tuple[Case, SetSpec], RunRecord] = {}
+        self.ready: dict[tuple[str, Case, SetSpec], tuple] = {}
+
+    @staticmethod
+    def _label(what: str, case: Case, spec: SetSpec) -> str:
+        return f"{case.label}, set {spec.label}" + (", monolithic reference" if what == "reference" else "")
+
+    def run_all(self, run_many: RunMany, jobs: list) -> None:
+        """Run ``jobs`` ((what, case, spec)) through ``run_many`` up front; :meth:`get` then takes their results.
+        The progress line counts each run as it ends."""
+        for (what, case, spec), result, wall in run_many(jobs):
+            with self.progress.item(self._label(what, case, spec)):
+                self.ready[(what, case, spec)] = (*_checked(result, case, spec), wall)
+
+    def _run(self, what: str, case: Case, spec: SetSpec, engine: RunCase) -> tuple:
+        done = self.ready.pop((what, case, spec), None)
+        if done is not None:
+            return done
+        with self.progress.item(self._label(what, case, spec)):
+            started = time.perf_counter()
+            t, signals = _checked(engine(case, spec), case, spec)
+            return t, signals, time.perf_counter() - started
 
     def get(self, case: Case, spec: SetSpec, reference: RunCase | None = None) -> RunRecord:
         from cosim.study.report import RunRecord
 
         key = (case, spec)
         if key not in self.done:
-            with self.progress.item(f"{case.label}, set {spec.label}"):
-                started = time.perf_counter()
-                t, signals = _checked(self.run_case(case, spec), case, spec)
-                wall = time.perf_counter() - started
+            t, signals, wall = self._run("run", case, spec, self.run_case)
             record = RunRecord(case, spec.label, t, signals, summarize(t, signals, case), wall)
             if reference is not None:
-                with self.progress.item(f"{case.label}, set {spec.label}, monolithic reference"):
-                    started = time.perf_counter()
-                    record.reference = _checked(reference(case, spec), case, spec)
-                    record.reference_wall_s = time.perf_counter() - started
+                t_ref, signals_ref, record.reference_wall_s = self._run("reference", case, spec, reference)
+                record.reference = (t_ref, signals_ref)
             self.done[key] = record
         return self.done[key]
 
@@ -110,12 +131,15 @@ def build_report(
     progress: Progress | None = None,
     progress_stream=None,
     command: str = "upfc-cosim report",
+    run_many: RunMany | None = None,
 ) -> Path:
     """Run every case for every set (and the loop-at-a-time table), then write the report; returns report.md.
 
     ``loop_cases`` defaults to :data:`LOOP_CASES` (with the grid's stop time); loop rows are made for every set
     given as one plain name (not for slot mixes). The progress line goes to ``progress_stream`` (stderr by default)
-    unless a ``progress`` is given.
+    unless a ``progress`` is given. ``run_many`` (:data:`RunMany`), if given, makes every run and reference run of
+    the report first, all at once (``run_case`` and ``reference`` are then only the engines' names for the same
+    runs); the records are the same either way.
     """
     from cosim.study.report import LoopRecord, ReportInputs, write_report
 
@@ -134,6 +158,11 @@ def build_report(
     total = len(main_keys) * (2 if reference else 1) + len(loop_keys - main_keys)
     progress = progress or Progress(total, "report", stream=progress_stream)
     runs = _Runs(run_case, progress)
+    if run_many is not None:   # the slow ones first: the workers then end together
+        grid = list(dict.fromkeys((c, s) for c in cases for s in sets))
+        loops_only = sorted(loop_keys - main_keys, key=lambda k: (k[0].label, k[1].label))
+        jobs = [("reference", c, s) for c, s in grid] if reference else []
+        runs.run_all(run_many, jobs + [("run", c, s) for c, s in grid + loops_only])
 
     main = [runs.get(case, spec, reference) for case in cases for spec in sets]
     main_wall = time.perf_counter() - started
