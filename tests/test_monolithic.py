@@ -84,7 +84,9 @@ def test_fault_recovers_on_the_nonlinear_reference():
     params = {"plant.load": 0, "plant.fault_start": 1.0, "plant.fault_duration": 0.01}
     run = simulate(controller_set("pi"), params, stop=6.0, step=1e-3, model="nonlinear")
     dw = run.signals["plant.dw"]
-    assert np.max(np.abs(dw)) > 1e-3                   # the fault does disturb the machine
+    # the fault does disturb the machine: with Pe = 0 and D = 0 during it, dw gains exactly Pm t / M = 1e-3 pu by
+    # the clearing (the reference's rtol 1e-10 as the bound; "> 1e-3" held only by a rounding of the last digit)
+    assert np.max(np.abs(dw)) == pytest.approx(0.8 * 0.01 / 8.0, rel=1e-9)
     assert np.max(np.abs(dw[run.time > 5.0])) < np.max(np.abs(dw)) / 10
 
 

@@ -244,9 +244,9 @@ class _NonlinearLoop:
     def inputs(self, t, X, faulted):
         """Controller outputs y (solving the algebraic loop through kpe2) and the plant input u."""
         op = self.op
-        x = tuple(X[:5])
+        x = tuple(X[:5].tolist())   # Python floats: NumPy scalars would make every complex product several times slower
         y = {}
-        meas_static = {"dVdc": X[4] - op.Vdc, "dw": X[1]}
+        meas_static = {"dVdc": x[4] - op.Vdc, "dw": x[1]}
         for s in ("kvdc", "damping"):
             if s in self.ctrls:
                 c = self.ctrls[s]
@@ -341,18 +341,19 @@ class _NonlinearLoop:
 
     def rhs(self, t, X, Pm, faulted):
         y, u = self.inputs(t, X, faulted)
+        x = tuple(X[:5].tolist())
         dX = np.empty(self.N)
-        dX[:5] = self.model.derivatives(tuple(X[:5]), u, Pm, faulted)
+        dX[:5] = self.model.derivatives(x, u, Pm, faulted)
         out = None
         for s in self.active:
             c = self.ctrls[s]
             if s == "kpe2":
-                out = out or self.model.outputs(tuple(X[:5]), u, faulted)
+                out = out or self.model.outputs(x, u, faulted)
                 meas = out.Pe2 - self.op.Pe2
             elif s == "kvdc":
-                meas = X[4] - self.op.Vdc
+                meas = x[4] - self.op.Vdc
             else:
-                meas = X[1]
+                meas = x[1]
             dX[self.offsets[s]] = c.A @ X[self.offsets[s]] + c.B * (c.r(t) - meas)
         return dX
 
