@@ -101,8 +101,8 @@ def simulate(slots: Mapping, parameters: Mapping, stop: float, step: float, mode
 
     ``interrupt`` (:class:`cosim.master.interrupts.Interrupt`, Ctrl-C / SIGTERM): a signal is recorded, and the
     run raises :class:`~cosim.master.errors.Interrupted` with the model time (s) it had reached at its next check:
-    every right-hand-side evaluation of the integrator, every step of the linear recursion and every output
-    sample (all far below a second of wall time apart)."""
+    every right-hand-side evaluation of the integrator, every step of the linear recursion, and before the
+    nonlinear outputs, evaluated for every sample at once (all far below a second of wall time apart)."""
     if interrupt is not None:
         with interrupt.deferred():
             return _simulate(slots, parameters, stop, step, model, plant_params, interrupt)
