@@ -313,11 +313,15 @@ def _report(fmus: Path, out: Path) -> Command:
                    "--out", str(out))
 
 
+TWO_CORES = pytest.mark.skipif((os.cpu_count() or 1) < 2, reason="the report runs in its own process on one core")
+
+
 def _first_run_ended(cmd: Command):
     return lambda: any(line.startswith("report: [") for line in cmd.lines) and \
         len(psutil.Process(cmd.proc.pid).children()) == 2
 
 
+@TWO_CORES
 @pytest.mark.parametrize("signum, group", [(signal.SIGINT, True), (signal.SIGINT, False), (signal.SIGTERM, False)],
                          ids=["ctrl-c-process-group", "SIGINT-process", "SIGTERM-process"])
 def test_an_interrupted_report_stops_its_workers_and_writes_nothing(native_fmus, tmp_path, signum, group):
@@ -334,6 +338,7 @@ def test_an_interrupted_report_stops_its_workers_and_writes_nothing(native_fmus,
     assert psutil.wait_procs(workers, timeout=10)[1] == [], "worker processes outlived the interrupted report"
 
 
+@TWO_CORES
 @pytest.mark.parametrize("signum", [signal.SIGTERM, signal.SIGKILL])
 def test_a_signal_to_one_report_worker_ends_the_report_with_one_line_and_writes_nothing(native_fmus, tmp_path,
                                                                                        signum):
