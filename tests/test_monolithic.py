@@ -32,7 +32,8 @@ def test_pi_set_only_the_spec_signs_are_stable_at_every_loading():
     base = controller_set("pi")
     verdicts = {}
     for signs in itertools.product((1, -1), repeat=3):
-        flipped = {k: dataclasses.replace(c, system=sg * c.system) for (k, c), sg in zip(base.items(), signs)}
+        flipped = {k: dataclasses.replace(c, realisation=c.realisation if sg > 0 else -c.realisation)
+                   for (k, c), sg in zip(base.items(), signs)}
         verdicts[signs] = all(is_stable(closed_loop_eigenvalues(flipped, {"plant.load": ld})) for ld in LOADS.values())
     assert verdicts == {signs: signs == (1, 1, 1) for signs in verdicts}
 
