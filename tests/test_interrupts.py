@@ -434,6 +434,24 @@ def test_a_signal_stops_the_monolithic_engine_within_a_second_with_its_time(mode
 # commands without a simulation time: build, validate, design
 # --------------------------------------------------------------------------------------------------------------
 
+@pytest.mark.slow
+@pytest.mark.parametrize("delay", [0.05, 0.2, 0.4, 0.7, 1.0, 1.5])
+def test_a_native_build_stops_wherever_the_signal_lands(tmp_path, delay):
+    """SIGINT at a range of moments of a native build (imports, the controllers' matrices, compiles on two threads):
+    exit 130 and one line every time. A signal raised in the middle of an import while a compile thread waited on
+    that module's lock once left the command hung for good in the thread pool's shut-down."""
+    cmd = Command("build", "--kind", "native", "--force", "--set", "pi", "--out", str(tmp_path / "fmus"))
+    time.sleep(delay)
+    if cmd.proc.poll() is not None:
+        pytest.skip(f"the build ended within {delay} s")
+    code, after = cmd.stop(signal.SIGINT, len(cmd.lines), times=1)
+    # 0: the signal came after the last FMU was written; -SIGINT: it came while Python itself started, before any
+    # of upfc-cosim ran (the console script's first import), where Python's own default applies (the shell's 130)
+    assert code in (0, 130, -signal.SIGINT), "".join(cmd.lines)[-2000:]
+    if code == 130:
+        _one_line_no_traceback(cmd, after)
+
+
 @pytest.mark.parametrize("command", ["build", "validate", "design"])
 def test_build_validate_and_design_stop_with_one_line_and_exit_130(built_fmus, tmp_path, command):
     """SIGINT once the command has printed its first line of work (an FMU written, a check passed, the design

@@ -12,6 +12,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import re
+import signal
 import sys
 
 COMMANDS = {
@@ -106,17 +107,22 @@ def main(argv: list[str] | None = None) -> int:
         _one_blas_thread()
     argv = sys.argv[1:] if argv is None else argv
     first = next((a for a in argv if not a.startswith("-")), None)
-    parser = _parser(first if first in COMMANDS else None)
-    try:
+    try:  # Ctrl-C before the command's own handler is installed (its options' modules load first): Python's
+        parser = _parser(first if first in COMMANDS else None)
         args = parser.parse_args(argv)
         if not getattr(args, "command", None):
             if argv:
                 parser.error(f"expected a command ({', '.join(COMMANDS)}); see upfc-cosim --help")
             args = _parser("run").parse_args(["run"])
+        from cosim.master.errors import CosimError, Interrupted
+        from cosim.master.interrupts import Interrupt, describe, ignore_signals, install
     except SystemExit as exc:  # --help (0) or a usage error (2, its one line already printed)
         return exc.code if isinstance(exc.code, int) else 2
-    from cosim.master.errors import CosimError, Interrupted
-    from cosim.master.interrupts import Interrupt, describe, ignore_signals, install
+    except KeyboardInterrupt:   # own KeyboardInterrupt: nothing has started, nothing to clean up
+        print(f"upfc-cosim{' ' + first if first in COMMANDS else ''}: interrupted", file=sys.stderr, flush=True)
+        if as_program:
+            signal.signal(signal.SIGINT, signal.SIG_IGN)
+        return 130
 
     args.interrupt = Interrupt()
     restore = install(args.interrupt)

@@ -256,12 +256,8 @@ def build_native_fmus(out_dir: Path | str, sets=None, *, cross: bool = False, fo
             write_cross_check_data(component, out_dir)
         return entries, not (fmu_current and data_current)
 
-    with ThreadPoolExecutor(max_workers=BUILD_WORKERS) as pool:
-        # the plant needs no controller: it compiles while the controllers are made (the first one imports
-        # python-control, about 2 s of the build)
-        futures = {PLANT_FMU: pool.submit(one, NativeComponent(plant_model(), "plant"))}
-        futures.update((name, pool.submit(one, c)) for name, c in _controller_components(sets))
-        done = {name: f.result() for name, f in futures.items()}
+    components = [(PLANT_FMU, NativeComponent(plant_model(), "plant")), *_controller_components(sets)]
+    done = _in_threads(one, components)
     if built is not None:
         built += [name for name, (_, written) in done.items() if written]
     for entries, _ in done.values():
@@ -269,7 +265,44 @@ def build_native_fmus(out_dir: Path | str, sets=None, *, cross: bool = False, fo
     tmp_manifest = out_dir / (MANIFEST + ".partial")
     tmp_manifest.write_text(json.dumps(manifest, indent=1, sort_keys=True))
     tmp_manifest.replace(out_dir / MANIFEST)
-    return {name: out_dir / f"{name}.fmu" for name in futures}
+    return {name: out_dir / f"{name}.fmu" for name in done}
+
+
+def _in_threads(one, components) -> dict:
+    """``{name: one(component)}``, the components built on :data:`BUILD_WORKERS` threads (each compile is a
+    subprocess: the threads only wait on it).
+
+    Every module a thread imports is imported here first, and while the threads run a Ctrl-C / SIGTERM of the
+    command (its :class:`~cosim.master.interrupts.Interrupt`) is only recorded: the compiles under way finish (at
+    most a few seconds), the others are cancelled, and Interrupted is raised once no thread runs. Raised at once
+    instead, it could land in the middle of an import while a thread waited for that module's lock, and the
+    command then hung for good in the pool's shut-down (seen under load: two threads waiting on the import lock).
+    """
+    from concurrent.futures import FIRST_EXCEPTION, wait
+    from contextlib import nullcontext
+
+    import fmus.crosscheck  # noqa: F401 - what write_cross_check_data and cross_check_key import in the threads
+    import controllers.expm  # noqa: F401
+    import controllers.lti_kernel  # noqa: F401
+    from cosim.master.interrupts import installed
+
+    interrupt = installed()
+    with interrupt.deferred() if interrupt is not None else nullcontext():
+        with ThreadPoolExecutor(max_workers=BUILD_WORKERS) as pool:
+            futures = {name: pool.submit(one, component) for name, component in components}
+            pending = set(futures.values())
+            while pending and not (interrupt is not None and interrupt.requested):
+                finished, pending = wait(pending, timeout=0.1, return_when=FIRST_EXCEPTION)
+                if any(f.exception() is not None for f in finished):
+                    break
+            for future in pending:
+                future.cancel()
+    if interrupt is not None:
+        interrupt.check()
+    failed = [f for f in futures.values() if not f.cancelled() and f.exception() is not None]
+    if failed:
+        raise failed[0].exception()
+    return {name: f.result() for name, f in futures.items()}
 
 
 def extract_sources(fmu: Path | str, dest: Path | str) -> Path:
