@@ -219,8 +219,13 @@ def build(out_dir: Path | str, sets=None, force: bool = False, scenario: SspScen
         result.skipped += [n for n in result.fmus if n not in built]
     else:
         _build_python_fmus(out_dir, sets, manifest, result, say)
-    # what run/report check each FMU against before using it (fmus.identity.check_fmus)
-    manifest["guids"] = {name: fmu_identity(path)[1] for name, path in result.fmus.items()}
+    # what run/report check each FMU against before using it (fmus.identity.check_fmus): this build's FMUs, and
+    # those of the folder's other sets built before (a build of one set left the others unrecorded, so their next
+    # run rebuilt them)
+    guids = {name: guid for name, guid in dict(manifest.get("guids") or {}).items()
+             if (out_dir / f"{name}.fmu").is_file()}
+    guids.update({name: fmu_identity(path)[1] for name, path in result.fmus.items()})
+    manifest["guids"] = guids
     _write_ssp_files(out_dir, sets, scenario, manifest, result, say)
     write_text(out_dir / MANIFEST, json.dumps(manifest, indent=1, sort_keys=True))
     return result

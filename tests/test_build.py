@@ -180,6 +180,20 @@ def test_the_builder_refuses_an_fmu_without_a_binary_for_this_platform(built_fmu
     builder.check_built_fmu(built_fmus / "upfc_pi_kpe2.fmu", "upfc_pi_kpe2")   # a good one passes
 
 
+def test_a_build_of_one_set_keeps_the_other_sets_guids(built_fmus, tmp_path):
+    """The manifest's GUIDs are those of every FMU in the folder, not only of the last build's sets: a build of
+    one set (what a run of that set does when its FMUs are stale) left the others unrecorded, so each of their
+    next runs rebuilt them."""
+    from fmus.identity import fmu_identity
+
+    folder = tmp_path / "fmus"
+    shutil.copytree(built_fmus, folder)
+    builder.build(folder, sets=("published",))
+    guids = json.loads((folder / builder.MANIFEST).read_text())["guids"]
+    assert set(guids) == {p.stem for p in folder.glob("*.fmu")}
+    assert all(fmu_identity(folder / f"{name}.fmu")[1] == guid for name, guid in guids.items())
+
+
 def test_the_manifest_records_the_guid_of_every_fmu(built_fmus):
     from fmus.identity import fmu_identity
 
@@ -212,7 +226,9 @@ def test_an_fmu_that_is_not_the_one_built_is_refused_before_running_and_rebuilt_
     for foreign in (built_fmus / "upfc_published_kpe2.fmu", other_build / "upfc_pi_kpe2.fmu"):
         folder = _with_foreign_fmu(built_fmus, tmp_path / foreign.parent.name, foreign)
         with pytest.raises(CosimError) as info:
-            ensure_fmus(folder, parse_set_spec("pi"))
+            built = ensure_fmus(folder, parse_set_spec("pi"))
+            pytest.fail(f"{foreign} under upfc_pi_kpe2.fmu was not refused (ensure_fmus built: {built}; manifest "
+                        f"{(folder / builder.MANIFEST).read_text()[:600]})")
         assert info.value.file == str(folder / "upfc_pi_kpe2.fmu") and len(str(info.value).splitlines()) == 1
         out = tmp_path / foreign.parent.name / "run"
         code = main(["run", "--set", "pi", "--stop", "2", "--no-plot", "--fmu-dir", str(folder), "--out", str(out)])

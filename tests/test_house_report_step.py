@@ -46,7 +46,7 @@ def test_report_command_passes_its_step_and_fmu_dir(built_fmus, tmp_path, monkey
     monkeypatch.setattr(runner, "case_engine", recording)
     parser = argparse.ArgumentParser()
     command.add_arguments(parser)
-    args = parser.parse_args(["--quick", "--stop", "1.2", "--no-loops", "--no-reference", "--set", "pi",
+    args = parser.parse_args(["--quick", "--serial", "--stop", "1.2", "--no-loops", "--no-reference", "--set", "pi",
                               "--step", str(STEP), "--fmu-dir", str(built_fmus), "--out", str(tmp_path / "r")])
     assert command.run(args) == 0
     assert (Path(seen[0][0]), seen[0][1]) == (built_fmus, STEP)
