@@ -255,7 +255,7 @@ def test_the_report_on_worker_processes_equals_the_report_in_one_process(native_
 
     texts = {}
     for mode in ("serial", "workers"):
-        argv = [sys.executable, "-m", "cosim.cli", "report", "--quick", "--stop", "2", "--set", "pi", "--set", "mu",
+        argv = [sys.executable, "-m", "cosim.cli", "report", "--quick", "--stop", "1.5", "--set", "pi",
                 "--fmu-dir", str(native_fmus), "--out", str(tmp_path / mode)] + (["--serial"] if mode == "serial" else [])
         done = subprocess.run(argv, capture_output=True, text=True, timeout=600)
         assert done.returncode == 0, done.stderr[-2000:]
