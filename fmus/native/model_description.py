@@ -58,7 +58,10 @@ def _units(root: Element, info: ModelInfo) -> None:
 
 
 def _initial(v) -> str | None:
-    if v.causality == "parameter" or (v.causality == "local" and v.derivative is None):
+    """A parameter is exact (settable before initialisation); outputs, derivatives and a controller's states x[i]
+    are calculated: the model computes them at initialisation (the states start at zero, the controller at rest,
+    as the plant's states start at its operating point), so none of them may be set."""
+    if v.causality == "parameter":
         return "exact"
     if v.causality in ("output", "local"):
         return "calculated"
@@ -119,7 +122,7 @@ def model_description(info: ModelInfo, guid: str, version: str, source_files=("f
             SubElement(outputs, "Unknown", index=str(index[v.name]), dependencies=deps)
         if v.derivative:
             SubElement(derivatives, "Unknown", index=str(index[v.name]))   # on every state and input
-        if v.causality == "output" or v.derivative:
+        if v.causality == "output" or v.derivative or v.name in info.states:   # every calculated unknown
             attrs = {"index": str(index[v.name])}
             if v.initial_depends is not None:
                 attrs["dependencies"] = " ".join(str(i) for i in sorted(index[n] for n in v.initial_depends
@@ -173,7 +176,7 @@ def model_description3(info: ModelInfo, token: str, version: str) -> bytes:
     unknowns += [("ContinuousStateDerivative", v, None) for v in info.variables if v.derivative]
     unknowns += [("InitialUnknown", v, None if v.initial_depends is None
                   else tuple(n for n in v.initial_depends if n in knowns))
-                 for v in info.variables if v.causality == "output" or v.derivative]
+                 for v in info.variables if v.causality == "output" or v.derivative or v.name in info.states]
     for tag, v, deps in unknowns:
         attrs = {"valueReference": str(info.index(v.name))}
         if deps is not None:

@@ -66,14 +66,15 @@ PLANT_OUTPUT_STATES = {"Pe2": ("delta", "Eqp", "Vdc"), "Pe": ("delta", "Eqp", "V
 def with_model_exchange(info: ModelInfo, local_states: tuple[str, ...], states: tuple[str, ...],
                         output_states: dict[str, tuple[str, ...]], derivative_unit) -> ModelInfo:
     """``info`` with Model Exchange's variables appended (value references after every existing one): the local
-    states ``local_states`` (start 0) and ``der(s)`` for each state s of ``states``; each output's ``state_depends``
+    states ``local_states`` (calculated: zero at initialisation) and ``der(s)`` for each state s of ``states``; each output's ``state_depends``
     from ``output_states`` (a state that is an output depends on itself)."""
     out = []
     for v in info.variables:
         if v.causality == "output":
             v = dataclasses.replace(v, state_depends=(v.name,) if v.name in states else output_states.get(v.name, ()))
         out.append(v)
-    out += [Variable(n, "Real", "local", 0.0, None, f"controller state {n} (Model Exchange)") for n in local_states]
+    out += [Variable(n, "Real", "local", None, None, f"controller state {n} (Model Exchange)", initial_depends=())
+            for n in local_states]
     out += [Variable(f"der({n})", "Real", "local", None, derivative_unit(n),
                      f"time derivative of the state {n} (Model Exchange)", derivative=n) for n in states]
     return dataclasses.replace(info, variables=tuple(out), states=states)
