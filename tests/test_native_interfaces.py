@@ -118,3 +118,29 @@ def test_a_controllers_states_are_calculated_as_the_plants_are(version):
     assert {v.initial for v in plant.modelVariables if v.name in ("delta", "dw", "Eqp", "Efd", "Vdc")} == {
         "calculated"}
     assert validate_fmu(str(native_dir(version) / "upfc_pi_kpe2.fmu")) == []
+
+
+@pytest.mark.parametrize("version", VERSIONS)
+@pytest.mark.parametrize("from_me", (False, True), ids=("cs-to-me", "me-to-cs"))
+def test_a_state_of_the_other_interface_is_refused_naming_both_interfaces(version, from_me):
+    from fmpy.fmi1 import FMICallException
+
+    source = Instance("upfc_pi_kpe2", version, me=from_me)
+    target = Instance("upfc_pi_kpe2", version, me=not from_me)
+    try:
+        source.start()
+        if not from_me:
+            source.fmu.doStep(currentCommunicationPoint=0.0, communicationStepSize=0.01)   # Step Mode
+        state = source.get_state()
+        target.start()
+        with pytest.raises(FMICallException) as refused:
+            target.set_state(state)
+        assert refused.value.status == 3                                 # fmi2Error / fmi3Error
+        theirs, mine = ("Model Exchange", "Co-Simulation") if from_me else ("Co-Simulation", "Model Exchange")
+        reason = target.messages[-1]
+        assert f"a {theirs} state, but this instance was instantiated for {mine}" in reason
+        assert "out of range" not in reason
+        source.free_state(state)
+    finally:
+        source.free()
+        target.free()

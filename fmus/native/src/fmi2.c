@@ -406,6 +406,17 @@ static int state_phase_ok(void *ctx, int phase) {
         && !(phase & (S->model_exchange ? PH_STEP_COMPLETE | PH_STEP_FAILED : PH_EVENT | PH_CONT));
 }
 
+/* A state in a Co-Simulation-only phase handed to a Model Exchange instance, or the reverse: the state's interface
+ * (and this instance's in *mine), else NULL. */
+static const char *state_other_interface(void *ctx, int phase, const char **mine) {
+    const Instance *S = (const Instance *)ctx;
+    *mine = S->model_exchange ? "Model Exchange" : "Co-Simulation";
+    if (!valid_phase(phase)) return NULL;
+    if (S->model_exchange && (phase & (PH_STEP_COMPLETE | PH_STEP_FAILED))) return "Co-Simulation";
+    if (!S->model_exchange && (phase & (PH_EVENT | PH_CONT))) return "Model Exchange";
+    return NULL;
+}
+
 static void *state_allocate(void *ctx, size_t n) { return allocate((const Instance *)ctx, n); }
 static void state_release(void *ctx, void *p) { release((const Instance *)ctx, p); }
 
@@ -419,6 +430,7 @@ static StateOps state_ops(Instance *S) {
     ops.label = "";
     ops.state_word = "FMUstate";
     ops.phase_ok = state_phase_ok;
+    ops.other_interface = state_other_interface;
     ops.started_phases = PH_STEP_COMPLETE | PH_STEP_FAILED | PH_EVENT | PH_CONT;
     return ops;
 }

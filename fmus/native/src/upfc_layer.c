@@ -124,6 +124,9 @@ typedef struct {
     const char *label;                          /* appended to the FMU's name in a refusal: "" or " (FMI 3.0)" */
     const char *state_word;                     /* "FMUstate" (FMI 2.0) or "FMUState" (FMI 3.0) */
     int (*phase_ok)(void *ctx, int phase);
+    /* The interface ("Co-Simulation" or "Model Exchange") of a state whose phase belongs only to the other
+     * interface than this instance's, else NULL; *mine: this instance's. */
+    const char *(*other_interface)(void *ctx, int phase, const char **mine);
     int started_phases;                         /* the phase bits past initialisation */
 } StateOps;
 
@@ -153,6 +156,14 @@ static int state_refused_content(const StateOps *ops, const char *function, cons
     ModelLogger lg;
     c.ops = ops; c.function = function;
     lg.fn = state_check_log; lg.env = &c;
+    if (st->reserved == 0) {
+        const char *mine = "";
+        const char *theirs = ops->other_interface(ops->ctx, st->phase, &mine);
+        if (theirs) {
+            upfc_error(&lg, "a %s state, but this instance was instantiated for %s", theirs, mine);
+            return 1;
+        }
+    }
     return state_bad_content(&lg, st, ops->phase_ok(ops->ctx, st->phase), (st->phase & ops->started_phases) != 0);
 }
 
