@@ -144,3 +144,32 @@ def test_a_state_of_the_other_interface_is_refused_naming_both_interfaces(versio
     finally:
         source.free()
         target.free()
+
+
+@pytest.mark.parametrize("function", ("getNumberOfContinuousStates", "getNumberOfEventIndicators"))
+def test_model_exchange_counts_are_refused_on_a_co_simulation_instance(function):
+    """FMI 3.0 lists both as Model Exchange functions; FMPy's FMU3Slave and simulate_fmu call neither on a
+    Co-Simulation instance (the Model Exchange instance answers them)."""
+    from fmpy.fmi1 import FMICallException
+    from fmpy.fmi3 import FMU3Model
+
+    cs = Instance("upfc_plant", "3.0", me=False)
+    me = Instance("upfc_plant", "3.0", me=True)
+    try:
+        with pytest.raises(FMICallException) as refused:
+            getattr(FMU3Model, function)(cs.fmu)
+        assert refused.value.status == 3
+        assert getattr(me.fmu, function)() == (5 if function == "getNumberOfContinuousStates" else 0)
+    finally:
+        cs.free()
+        me.free()
+
+
+def test_simulate_fmu_runs_fmi3_co_simulation_without_the_model_exchange_counts():
+    from fmpy import simulate_fmu
+
+    from fmus_for_tests.native import native_dir
+
+    result = simulate_fmu(str(native_dir("3.0") / "upfc_pi_kpe2.fmu"), fmi_type="CoSimulation", stop_time=0.05,
+                          output_interval=0.01, output=["y"])
+    assert len(result) == 6

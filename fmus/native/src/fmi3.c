@@ -846,14 +846,14 @@ fmi3Status fmi3GetNominalsOfContinuousStates(fmi3Instance instance, fmi3Float64 
 }
 
 fmi3Status fmi3GetNumberOfEventIndicators(fmi3Instance instance, size_t *nEventIndicators) {
-    BEGIN("fmi3GetNumberOfEventIndicators", PH_ANY);
+    BEGIN_ME("fmi3GetNumberOfEventIndicators", PH_ANY);
     if (!nEventIndicators) return fail(S, 0, "fmi3GetNumberOfEventIndicators: NULL argument");
     *nEventIndicators = 0;
     return fmi3OK;
 }
 
 fmi3Status fmi3GetNumberOfContinuousStates(fmi3Instance instance, size_t *nContinuousStates) {
-    BEGIN("fmi3GetNumberOfContinuousStates", PH_ANY);
+    BEGIN_ME("fmi3GetNumberOfContinuousStates", PH_ANY);
     if (!nContinuousStates) return fail(S, 0, "fmi3GetNumberOfContinuousStates: NULL argument");
     *nContinuousStates = model_n_states();
     return fmi3OK;
