@@ -12,8 +12,9 @@ Checks:
   interval of ``<fmu>_ref.opt``, both with FMPy's cross-check band (``fmpy.cross_check.validate_result``) and with
   a tight ``numpy.allclose`` (rtol 1e-9, atol 1e-12: the reference comes from the same library code);
 * ``ssp-schema``: ``fmpy.ssp.ssd.read_ssd(validate=True)``, every component's FMU present in the archive, every
-  connector an existing variable of that FMU with the matching causality and, for Real connectors, the unit the
-  FMU declares for that variable (modelDescription.xml ``unit`` or its declared type's);
+  connector an existing variable of that FMU with the matching causality and, for a connector that names a unit,
+  the unit the FMU declares for that variable (modelDescription.xml ``unit`` or its declared type's); a connector
+  without a unit has the FMU's (SSP 1.0), the same rule for FMI 2.0 and FMI 3.0;
 * ``libcosim``: the SSP file run by libcosim (``CosimExecution.from_ssp_file``, integer nanoseconds) from its
   DefaultExperiment start to its stop time at its own ``osp:FixedStepAlgorithm`` step, ending without error with
   finite plant outputs, and equal to this package's master running the same file with Jacobi coupling at the
@@ -280,7 +281,9 @@ def check_ssp(ssp: Path) -> tuple[bool, str]:
                     problems.append(f"{comp.name}.{conn.name}: connector kind {conn.kind}, variable {v.causality}")
                 declared = v.unit or (v.declaredType.unit if v.declaredType is not None else None)
                 written = units.get((comp.name, conn.name))
-                if written != declared and (written is not None or v.type == "Real"):
+                # SSP: a connector without a unit has the FMU's; only an explicit other unit is a mismatch (one
+                # rule for FMI 2.0's Real and FMI 3.0's Float64: the type is not looked at)
+                if written is not None and written != declared:
                     problems.append(f"{comp.name}.{conn.name}: connector unit {written!r}, the FMU declares "
                                     f"{declared!r}")
     return not problems, "; ".join(problems) or f"{len(ssd.system.elements)} components, " \

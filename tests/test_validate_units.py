@@ -1,0 +1,63 @@
+"""``validate``'s connector-unit rule (fmus/validation.check_ssp), the same for FMI 2.0 and FMI 3.0 FMUs: a
+connector without a unit has its FMU's (legal SSP 1.0) and passes; a connector naming another unit than the FMU
+declares fails. The FMUs are modelDescription-only archives written here (check_ssp reads nothing else), with a
+Real/Float64 input and output in metres."""
+from __future__ import annotations
+
+import zipfile
+from pathlib import Path
+
+import pytest
+
+from fmus.validation import check_ssp
+from fmus_for_tests.support import ssd_text, write_ssp
+
+MD2 = """<?xml version="1.0" encoding="UTF-8"?>
+<fmiModelDescription fmiVersion="2.0" modelName="m2" guid="{0000}" variableNamingConvention="structured">
+  <CoSimulation modelIdentifier="m2"/>
+  <UnitDefinitions><Unit name="m"><BaseUnit m="1"/></Unit></UnitDefinitions>
+  <ModelVariables>
+    <ScalarVariable name="u" valueReference="1" causality="input" variability="continuous"><Real start="0" unit="m"/></ScalarVariable>
+    <ScalarVariable name="y" valueReference="2" causality="output" variability="continuous" initial="calculated"><Real unit="m"/></ScalarVariable>
+  </ModelVariables>
+  <ModelStructure><Outputs><Unknown index="2" dependencies="1"/></Outputs></ModelStructure>
+</fmiModelDescription>
+"""
+MD3 = """<?xml version="1.0" encoding="UTF-8"?>
+<fmiModelDescription fmiVersion="3.0" modelName="m3" instantiationToken="{0000}" variableNamingConvention="structured">
+  <CoSimulation modelIdentifier="m3"/>
+  <UnitDefinitions><Unit name="m"><BaseUnit m="1"/></Unit><Unit name="s"><BaseUnit s="1"/></Unit></UnitDefinitions>
+  <ModelVariables>
+    <Float64 name="u" valueReference="1" causality="input" start="0" unit="m"/>
+    <Float64 name="y" valueReference="2" causality="output" unit="m"/>
+    <Float64 name="time" valueReference="0" causality="independent" variability="continuous" unit="s"/>
+  </ModelVariables>
+  <ModelStructure><Output valueReference="2" dependencies="1"/></ModelStructure>
+</fmiModelDescription>
+"""
+
+
+def _fmu(folder: Path, version: str) -> Path:
+    path = folder / f"m{version[0]}.fmu"
+    with zipfile.ZipFile(path, "w") as zf:
+        zf.writestr("modelDescription.xml", MD2 if version == "2.0" else MD3)
+    return path
+
+
+def _ssp(tmp_path: Path, version: str, unit: str | None) -> Path:
+    fmu = _fmu(tmp_path, version)
+    conns = {"a": [("y", "output", "Real")], "b": [("u", "input", "Real")]}
+    ssd = ssd_text({"a": fmu.name, "b": fmu.name}, [("a", "y", "b", "u")], connectors=conns, stop=1.0, step=0.1)
+    if unit is not None:     # the output's connector names a unit (declared in the SSD's Units)
+        ssd = ssd.replace('<ssd:Connector name="y" kind="output"><ssc:Real/>',
+                          f'<ssd:Connector name="y" kind="output"><ssc:Real unit="{unit}"/>', 1)
+        ssd = ssd.replace("  </ssd:System>", f'  </ssd:System>\n  <ssd:Units><ssc:Unit name="{unit}">'
+                          '<ssc:BaseUnit m="1"/></ssc:Unit></ssd:Units>')
+    return write_ssp(tmp_path / f"units{version[0]}.ssp", ssd, {fmu.name: fmu})
+
+
+@pytest.mark.parametrize("version", ("2.0", "3.0"))
+@pytest.mark.parametrize("unit, ok", ((None, True), ("m", True), ("mm", False)), ids=("absent", "same", "other"))
+def test_a_connector_unit_is_checked_alike_for_fmi2_and_fmi3(tmp_path, version, unit, ok):
+    passed, detail = check_ssp(_ssp(tmp_path, version, unit))
+    assert passed is ok, detail
