@@ -461,3 +461,60 @@ def test_cli_serial_sweep_writes_results_maps_and_table(tmp_path, capsys):
     assert "8 runs computed, 0 already" in text and "pe2-step" in text
     assert (tmp_path / "s-maps-pe2-step.png").exists() and (tmp_path / "s-worst-case.csv").exists()
     assert main(argv) == 0 and "0 runs computed, 8 already" in capsys.readouterr().out
+
+
+# ---------------------------------------------------------------------------------------------------------------
+# the FMU kind is one of the recorded settings
+
+def _cosim_settings(kind):
+    from cosim.sweep.cosim_engine import default_algorithm
+
+    return Settings(engine="cosim", model="nonlinear", step=5e-3, stop=3.0, algorithm=default_algorithm(), kind=kind)
+
+
+def test_the_fmu_kind_is_recorded_and_a_resume_with_another_kind_is_refused(tmp_path):
+    from cosim.sweep.store import check_output, read_results
+
+    out = tmp_path / "s.csv"
+    with ResultStore(out, _cosim_settings("python").as_dict()):
+        pass
+    assert read_results(out)[0]["settings"]["kind"] == "python"
+    assert check_output(out, _cosim_settings("python").as_dict()) == set()       # the same kind resumes
+    with pytest.raises(CosimError) as err:
+        check_output(out, _cosim_settings("native").as_dict())
+    assert "\n" not in str(err.value) and "kind='python' (now 'native')" in str(err.value)
+
+
+def test_cli_resume_with_another_kind_is_one_line_and_exit_2_before_any_build(tmp_path, capsys):
+    from cosim.cli import main
+    from cosim.sweep.cosim_engine import default_algorithm
+
+    out = tmp_path / "s.csv"
+    with ResultStore(out, _cosim_settings("python").as_dict()):
+        pass
+    before = out.read_bytes()
+    rc = main(["sweep", "--engine", "cosim", "--kind", "native", "--set", "pi", "--serial", "--grid", "1x1",
+               "--step", "5e-3", "--stop", "3", "--algorithm", default_algorithm(), "--fmus", str(tmp_path / "fmus"),
+               "--out", str(out), "--no-progress"])
+    (line,) = capsys.readouterr().err.strip().splitlines()
+    assert rc == 2 and "kind='python' (now 'native')" in line and "other settings" in line
+    assert out.read_bytes() == before and not (tmp_path / "fmus").exists()      # nothing built, nothing written
+
+
+def test_a_file_from_before_the_kind_was_recorded(tmp_path):
+    """A co-simulated sweep's file without a kind is refused (its kind is unknown: native was the default where a C
+    compiler exists, python elsewhere); a monolithic one resumes (its rows ran no FMUs)."""
+    from cosim.sweep.store import check_output
+
+    def legacy(path, settings):
+        old = {k: v for k, v in settings.as_dict().items() if k != "kind"}
+        with ResultStore(path, old):
+            pass
+
+    legacy(tmp_path / "cosim.csv", _cosim_settings("native"))
+    for kind in ("native", "python"):
+        with pytest.raises(CosimError) as err:
+            check_output(tmp_path / "cosim.csv", _cosim_settings(kind).as_dict())
+        assert "\n" not in str(err.value) and "--kind" in str(err.value)
+    legacy(tmp_path / "mono.csv", SHORT)
+    assert check_output(tmp_path / "mono.csv", SHORT.as_dict()) == set()

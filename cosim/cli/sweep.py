@@ -184,7 +184,7 @@ def _sweep(args) -> int:
     elif algorithm is not None:
         raise CosimError("--algorithm is a co-simulation option; the monolithic engine has none")
     settings = Settings(engine=args.engine, model=args.model, step=step, stop=args.stop, algorithm=algorithm,
-                        point_timeout=args.point_timeout)
+                        kind=args.kind if args.engine == "cosim" else None, point_timeout=args.point_timeout)
     for label in scenarios:
         scenario_case(label, settings)
     out = Path(args.out)

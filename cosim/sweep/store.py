@@ -64,8 +64,16 @@ def _check_metadata(meta, path: Path, settings: Mapping | None) -> None:
     if meta.get("version") != FORMAT_VERSION or meta.get("columns") != list(COLUMNS):
         raise CosimError(f"{path} was written by another version of upfc-cosim sweep (format "
                          f"{meta.get('version')}); give another --out")
-    if settings is not None and meta.get("settings") != dict(settings):
-        old = meta.get("settings") or {}
+    old = dict(meta.get("settings") or {})
+    if settings is not None and "kind" in settings and "kind" not in old:
+        # written before the FMU kind was recorded: a monolithic sweep's rows have no kind; a co-simulated one's
+        # kind is unknown (the default was native or python depending on the machine), so it is not guessed
+        if old.get("engine") == "cosim":
+            raise CosimError(f"{path} holds a co-simulation sweep written before sweeps recorded the FMU kind "
+                             f"(--kind): which kind its rows ran is unknown, so it cannot be resumed; give another "
+                             f"--out")
+        old["kind"] = None
+    if settings is not None and old != dict(settings):
         diff = ", ".join(f"{k}={old.get(k)!r} (now {settings.get(k)!r})" for k in settings
                          if old.get(k) != settings.get(k))
         raise CosimError(f"{path} holds a sweep run with other settings: {diff}; "

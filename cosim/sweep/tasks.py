@@ -50,6 +50,9 @@ class Settings:
     """Stop time (s); ``None``: the scenario's own (16 s, 15 s after the disturbance)."""
     algorithm: str | None = None
     """Co-simulation algorithm (the master's default if ``None``); unused by the monolithic engine."""
+    kind: str | None = None
+    """FMU kind of the co-simulated points (``native``, ``native-fmi3``, ``python``: ``--kind``); stored with the
+    results, so a resume with another kind is refused. ``None`` for the monolithic engine (no FMUs)."""
     point_timeout: float | None = None
     """Wall-clock limit (s) of one co-simulated point: a point over it is a failed row. Not stored with the
     results (it does not change what a finished row holds), so a rerun may change it. Cosim engine only."""
@@ -67,7 +70,7 @@ class Settings:
 
     def as_dict(self) -> dict:
         return {"engine": self.engine, "model": self.model, "step": self.step, "stop": self.stop,
-                "algorithm": self.algorithm}
+                "algorithm": self.algorithm, "kind": self.kind}
 
 
 def scenario_case(label: str, settings: Settings) -> Case:
