@@ -12,7 +12,17 @@ import pytest
 from fmus_for_tests.native import extracted
 
 VERSIONS = ("2.0", "3.0")
-NAMES = ("upfc_plant", "upfc_pi_kpe2")
+
+
+def _names() -> list[str]:
+    """Every native FMU of the available sets (the plant and each controller)."""
+    from controllers.definitions import available_sets
+    from fmus.native.build import native_components
+
+    return sorted(native_components(available_sets()))
+
+
+NAMES = _names()
 
 
 class Instance:
