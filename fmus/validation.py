@@ -145,6 +145,22 @@ def fmi_version_of(fmu: Path) -> str:
         return ""
 
 
+def ssp_fmi_versions(ssp: Path) -> set[str]:
+    """The ``fmiVersion`` of every FMU an SSP archive holds ("" for a member that is no readable FMU)."""
+    import io
+
+    versions = set()
+    with zipfile.ZipFile(ssp) as zf:
+        for name in zf.namelist():
+            if name.lower().endswith(".fmu"):
+                try:
+                    with zipfile.ZipFile(io.BytesIO(zf.read(name))) as inner:
+                        versions.add(_fmi_version(inner))
+                except Exception:  # noqa: BLE001 - an unreadable member: ssp-schema reports it
+                    versions.add("")
+    return versions
+
+
 def check_binaries(fmu: Path) -> tuple[bool, str, dict]:
     """Which platforms the FMU holds binaries for, the newest glibc symbol version each Linux binary needs (read
     from the ELF file: the oldest glibc it loads on) and whether it carries ``sources/``; fails when this machine's
@@ -434,7 +450,8 @@ def validate_dir(folder: Path | str, libcosim: bool = True, log=None) -> Report:
         schema = report.add(ssp.name, "ssp-schema", False, problem) if problem else \
             report.add(ssp.name, "ssp-schema", *_guarded(check_ssp, ssp))
         say(schema)
-        fmi3 = schema.ok and any(fmi_version_of(f).startswith("3") for f in fmus)
+        # the SSP file's own FMUs: an FMI 3.0 FMU elsewhere in the folder does not keep an FMI 2.0 system from libcosim
+        fmi3 = schema.ok and any(v.startswith("3") for v in ssp_fmi_versions(ssp))
         if libcosim and fmi3:   # libcosim (0.0.6) imports FMI 2.0 only
             say(report.add(ssp.name, "libcosim", False, "not run: libcosim imports FMI 2.0 FMUs only, these are "
                            "FMI 3.0", skipped=True))

@@ -61,3 +61,33 @@ def _ssp(tmp_path: Path, version: str, unit: str | None) -> Path:
 def test_a_connector_unit_is_checked_alike_for_fmi2_and_fmi3(tmp_path, version, unit, ok):
     passed, detail = check_ssp(_ssp(tmp_path, version, unit))
     assert passed is ok, detail
+
+
+@pytest.mark.skipif(__import__("shutil").which("cc") is None, reason="needs a C compiler (cc)")
+def test_libcosim_runs_an_fmi2_ssp_file_beside_an_fmi3_fmu(tmp_path):
+    """The libcosim check skips an SSP file for the FMI 3.0 FMUs it holds, not for an FMI 3.0 FMU elsewhere in the
+    folder (every FMI 2.0 system beside one was skipped as 'these are FMI 3.0'). The typed C test FMUs."""
+    import sys
+
+    sys.path.insert(0, str(Path(__file__).parent / "typed_fmus"))
+    import build as typed_build  # tests/typed_fmus/build.py
+
+    from fmus.validation import ssp_fmi_versions, validate_dir
+
+    pytest.importorskip("libcosimpy")
+    fmus = tmp_path / "fmus"
+    fmus.mkdir()
+    typed2, typed3 = typed_build.build_fmu(fmus, 2), typed_build.build_fmu(fmus, 3)
+    folder = tmp_path / "folder"
+    folder.mkdir()
+    for version, fmu in (("2", typed2), ("3", typed3)):
+        inputs = {"u_real": -0.5, "u_int": 7, "u_bool": False, "u_string": "in", "u_enum": 3}   # every input bound
+        write_ssp(folder / f"sys{version}.ssp", ssd_text({"a": fmu.name}, parameters={"a": inputs}, stop=1.0,
+                                                         step=0.1), {fmu.name: fmu})
+    (folder / typed3.name).write_bytes(typed3.read_bytes())          # an FMI 3.0 FMU beside the SSP files
+    assert ssp_fmi_versions(folder / "sys2.ssp") == {"2.0"} and ssp_fmi_versions(folder / "sys3.ssp") == {"3.0"}
+    report = validate_dir(folder, libcosim=True)
+    libcosim = {c.subject: c for c in report.checks if c.what == "libcosim"}
+    assert libcosim["sys3.ssp"].skipped
+    # sys2.ssp is handed to libcosim (its outcome is the study's check, of a plant these FMUs do not have)
+    assert not libcosim["sys2.ssp"].skipped, libcosim["sys2.ssp"].detail
