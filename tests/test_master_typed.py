@@ -296,3 +296,17 @@ def test_iterative_rolls_back_fmi2_and_fmi3_alike(typed, tmp_path):
     k = np.arange(1, len(it.time))
     given = it["b.y_int"][1:] + 3 * k
     assert np.all((given == it["a.y_int"][1:]) | (given == it["a.y_int"][:-1])), given
+
+
+# ---- review of issue 15: what a fresh tester broke ----------------------------------------------------------------
+def test_string_in_record_is_the_error_alone(typed, tmp_path):
+    """A String named in ``record=`` is refused (a record holds numbers) by the CosimError alone, with an empty
+    partial record (the recorder never started), not an AttributeError chained to it."""
+    params = {"a": {**PARAMS, **INPUTS}}
+    ssp = _write(typed, tmp_path / "s.ssp", {"a": "typed2"}, parameters=params, enums=[("a", "p_enum")])
+    with Master(ssp, record=["a.y_real", "a.y_string"]) as master, pytest.raises(CosimError) as info:
+        master.run()
+    e = info.value
+    assert type(e) is CosimError and e.__context__ is None
+    assert (e.file, e.component, e.variable, e.time) == (str(ssp), "a", "y_string", None)
+    assert len(e.partial.series.time) == 0 and not e.partial.complete

@@ -105,9 +105,9 @@ class TimeSeriesRecorder(Observer):
         self._execution = None
 
     def start(self, execution, clock) -> None:
+        slots = _numeric_slots(execution, self.variables)  # may refuse: the recorder then never started
         self._execution = execution
         self._clock = clock
-        slots = _numeric_slots(execution, self.variables)
         self._real_cols = [(k, s.index) for k, s in enumerate(slots) if s.bus == "real"]
         self._int_cols = [(k, s.index) for k, s in enumerate(slots) if s.bus == "int"]
         self._bus, self._ibus = execution.bus, execution.ibus
