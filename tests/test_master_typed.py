@@ -310,3 +310,37 @@ def test_string_in_record_is_the_error_alone(typed, tmp_path):
     assert type(e) is CosimError and e.__context__ is None
     assert (e.file, e.component, e.variable, e.time) == (str(ssp), "a", "y_string", None)
     assert len(e.partial.series.time) == 0 and not e.partial.complete
+
+
+@pytest.mark.parametrize("fmu, variable, value", [("typed2", "u_int", 3_000_000_000), ("typed3", "p_int", -2**31 - 1),
+                                                  ("typed2", "p_int", 2**31)])
+def test_integer_outside_its_type_is_refused(typed, tmp_path, capsys, fmu, variable, value):
+    """An Integer binding outside the variable's type (FMI 2.0 Integer and FMI 3.0 Int32: 32-bit) is refused before
+    any step, not wrapped by the C call; the same value as an override too; the type's bounds pass."""
+    inputs = INPUTS3 if fmu == "typed3" else INPUTS
+    params = {"a": {**PARAMS, **inputs, variable: value}}
+    ssp = _write(typed, tmp_path / "big.ssp", {"a": fmu}, parameters=params, enums=[("a", "p_enum")])
+    with pytest.raises(CosimError) as info:
+        read_system(ssp)
+    assert (info.value.file, info.value.component, info.value.variable) == (str(ssp), "a", variable)
+    code, lines = _cli(capsys, "--ssp", ssp, "--out", tmp_path / "out")
+    assert code == 2 and len(lines) == 1 and lines[0].startswith("upfc-cosim run: error: "), lines
+    assert not (tmp_path / "out").exists()
+    ok = _write(typed, tmp_path / "ok.ssp", {"a": fmu}, parameters={"a": {**PARAMS, **inputs}},
+                enums=[("a", "p_enum")])
+    with Master(ok) as master:
+        with pytest.raises(CosimError) as info:
+            master.run(parameters={f"a.{variable}": value})
+        assert (info.value.component, info.value.variable, info.value.time) == ("a", variable, None)
+        for bound in (-2**31, 2**31 - 1):
+            assert master.system.check_settable("a", variable, bound, "override") == bound
+
+
+def test_integer_ranges_are_the_c_types():
+    """Each FMI integer type's range is its C type's (numpy's iinfo of the same width and signedness)."""
+    from cosim.master.structure import integer_range
+
+    for name in ("Int8", "UInt8", "Int16", "UInt16", "Int32", "UInt32", "Int64", "UInt64"):
+        info = np.iinfo(name.lower())
+        assert integer_range(name) == (int(info.min), int(info.max)), name
+    assert integer_range("Integer") == integer_range("Int32")   # FMI 2.0's fmi2Integer is an int

@@ -155,7 +155,24 @@ class System:
         if v.items is not None and typed not in {value for _, value in v.items}:
             items = ", ".join(f"{n}={k}" for n, k in v.items)
             raise CosimError(f"{where}: {value!r} is not an item of the Enumeration (items: {items})", **facts)
+        if v.type == "Integer":
+            low, high = integer_range(v.declared)
+            if not low <= typed <= high:
+                raise CosimError(f"{where}: {typed} is outside the range of {v.declared} ({low} to {high})",
+                                 **facts)
         return typed
+
+
+INTEGER_RANGES = {"Int8": (-2**7, 2**7 - 1), "UInt8": (0, 2**8 - 1), "Int16": (-2**15, 2**15 - 1),
+                  "UInt16": (0, 2**16 - 1), "Int32": (-2**31, 2**31 - 1), "UInt32": (0, 2**32 - 1),
+                  "Int64": (-2**63, 2**63 - 1), "UInt64": (0, 2**64 - 1), "Integer": (-2**31, 2**31 - 1)}
+"""The values each FMI integer type holds (FMI 2.0's Integer is a 32-bit int): a value outside is refused, not
+wrapped by the C call."""
+
+
+def integer_range(declared: str) -> tuple[int, int]:
+    """(lowest, highest) value of the FMI integer type ``declared`` (``Integer``, ``Int8`` ... ``UInt64``)."""
+    return INTEGER_RANGES[declared]
 
 
 def coerce_value(value, type_name: str, where: str):
