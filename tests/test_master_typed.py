@@ -45,7 +45,12 @@ def typed(tmp_path_factory) -> Path:
     for version in (2, 3):
         typed_build.build_fmu(out, version)
         typed_build.build_fmu(out, version, name=f"typed{version}me", interface="ModelExchange")
+    typed_build.build_fmu(out, 3, name="typed3x", colors=OTHER_COLORS)
     return out
+
+
+OTHER_COLORS = (("red", 1), ("green", 2), ("purple", 3))
+"""typed3x.fmu's Enumeration: its third item differs from Color's blue = 3."""
 
 
 def _write(typed, path, components, connections=(), parameters=None, enums=(), stop=STOP):
@@ -344,3 +349,36 @@ def test_integer_ranges_are_the_c_types():
         info = np.iinfo(name.lower())
         assert integer_range(name) == (int(info.min), int(info.max)), name
     assert integer_range("Integer") == integer_range("Int32")   # FMI 2.0's fmi2Integer is an int
+
+
+def test_enumeration_items_mismatch_names_the_items(typed, tmp_path):
+    """Connected Enumerations whose items differ: the message names the differing items."""
+    ssp = _write(typed, tmp_path / "items.ssp", {"a": "typed2", "b": "typed3x"}, [("a", "y_enum", "b", "u_enum")],
+                 {"a": {**PARAMS, **INPUTS}, "b": {k: v for k, v in INPUTS3.items() if k != "u_enum"}},
+                 enums=[("a", "p_enum")])
+    with pytest.raises(CosimError) as info:
+        read_system(ssp)
+    assert (info.value.component, info.value.variable) == ("b", "u_enum")
+    assert "blue=3" in str(info.value) and "purple=3" in str(info.value)
+
+
+def test_enumeration_outside_value_and_name_said_alike(typed, tmp_path):
+    """An Integer outside the items and a name outside them: the same message but for the value."""
+    said = {}
+    for bad in (7, "purple"):
+        params = {"a": {**PARAMS, **INPUTS3, "p_enum": bad}}
+        ssp = _write(typed, tmp_path / f"e{bad}.ssp", {"a": "typed3"}, parameters=params,
+                     enums=[("a", "p_enum")] if isinstance(bad, str) else ())
+        with pytest.raises(CosimError) as info:
+            read_system(ssp)
+        assert (info.value.component, info.value.variable) == ("a", "p_enum")
+        said[bad] = str(info.value).removeprefix(f"{ssp}: ").replace(repr(bad), "X")
+    assert said[7] == said["purple"]
+
+
+def test_fmu_named_by_its_file_name(typed, tmp_path):
+    """A Model-Exchange-only FMU's refusal names it as every other message does (its file name)."""
+    ssp = _write(typed, tmp_path / "me.ssp", {"a": "typed3me"})
+    with pytest.raises(CosimError) as info:
+        read_system(ssp)
+    assert "(typed3me.fmu)" in str(info.value) and "resources/" not in str(info.value)

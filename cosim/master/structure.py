@@ -145,16 +145,16 @@ class System:
         if v.items is not None and isinstance(value, str):  # an Enumeration given by item name
             named = dict(v.items)
             if value not in named:
-                raise CosimError(f"{where}: {value!r} is not an item of the Enumeration (items: "
-                                 f"{', '.join(named)})", **facts)
+                raise CosimError(f"{where}: {value!r} is not an item of the Enumeration "
+                                 f"(items: {_items(v.items)})", **facts)
             value = named[value]
         try:
             typed = coerce_value(value, v.type, where)
         except CosimError as exc:
             raise exc.fill(**facts)
         if v.items is not None and typed not in {value for _, value in v.items}:
-            items = ", ".join(f"{n}={k}" for n, k in v.items)
-            raise CosimError(f"{where}: {value!r} is not an item of the Enumeration (items: {items})", **facts)
+            raise CosimError(f"{where}: {value!r} is not an item of the Enumeration (items: {_items(v.items)})",
+                             **facts)
         if v.type == "Integer":
             low, high = integer_range(v.declared)
             if not low <= typed <= high:
@@ -173,6 +173,15 @@ wrapped by the C call."""
 def integer_range(declared: str) -> tuple[int, int]:
     """(lowest, highest) value of the FMI integer type ``declared`` (``Integer``, ``Int8`` ... ``UInt64``)."""
     return INTEGER_RANGES[declared]
+
+
+def _items(items) -> str:
+    return ", ".join(f"{n}={k}" for n, k in items)
+
+
+def _differing(a, b) -> list[tuple[str, int]]:
+    """The items one Enumeration has and the other not, by value."""
+    return sorted(set(a or ()) ^ set(b or ()), key=lambda item: (item[1], item[0]))
 
 
 def coerce_value(value, type_name: str, where: str):
@@ -236,7 +245,8 @@ def _validate(structure: SystemStructure, interfaces) -> System:
                 by_path[c.fmu_path] = read_interface(c.fmu_path)
             except CosimError as exc:  # named by the file's own source, not the unzip cache's path
                 text = str(exc).removeprefix(f"{c.fmu_path}: ")
-                raise CosimError(f"{file}: component '{c.name}' ({c.source}): {text}", component=c.name) from None
+                raise CosimError(f"{file}: component '{c.name}' ({c.fmu_path.name}): {text}",
+                                 component=c.name) from None
         read[c.name] = by_path[c.fmu_path]
     for c in structure.components:
         if read[c.name].can_be_instantiated_only_once and sum(
@@ -270,11 +280,15 @@ def _validate(structure: SystemStructure, interfaces) -> System:
             raise CosimError(f"{where}: {conn.end_element}.{conn.end_connector} has causality {dst.causality}, "
                              f"a connection must end at an input", component=conn.end_element,
                              variable=conn.end_connector)
-        if src.type != dst.type or src.items != dst.items:
-            what = "items" if src.type == dst.type else "type"
-            raise CosimError(f"{where}: {what} mismatch, {conn.start_element}.{conn.start_connector} is "
+        if src.type != dst.type:
+            raise CosimError(f"{where}: type mismatch, {conn.start_element}.{conn.start_connector} is "
                              f"{_described(src, read[conn.start_element])} but {conn.end_element}."
                              f"{conn.end_connector} is {_described(dst, read[conn.end_element])}",
+                             component=conn.end_element, variable=conn.end_connector)
+        if src.items != dst.items:
+            raise CosimError(f"{where}: Enumeration items mismatch, {conn.start_element}.{conn.start_connector} "
+                             f"has {_items(src.items or ())} but {conn.end_element}.{conn.end_connector} has "
+                             f"{_items(dst.items or ())} (differing: {_items(_differing(src.items, dst.items))})",
                              component=conn.end_element, variable=conn.end_connector)
         if src.type not in CONNECTABLE:
             raise CosimError(f"{where}: connections of type {src.declared} are not supported",
@@ -299,13 +313,9 @@ def _validate(structure: SystemStructure, interfaces) -> System:
                 raise CosimError(f"{where}: parameter '{p.variable}' is bound as {p.type} but the FMU declares "
                                  f"it {_described(v, read[c.name])}", component=c.name, variable=p.variable)
             value = p.value
-            if p.type == "Enumeration":  # SSP 1.0 names the item
-                named = dict(v.items or ())
-                if value not in named:
-                    raise CosimError(f"{where}: parameter '{p.variable}': {value!r} is not an item of its "
-                                     f"Enumeration (items: {', '.join(named) or 'none declared'})",
-                                     component=c.name, variable=p.variable)
-                value = named[value]
+            if p.type == "Enumeration" and not v.items:  # SSP 1.0 names the item; the FMU declares none
+                raise CosimError(f"{p.origin}: {c.name}.{p.variable}: {value!r} is not an item of the "
+                                 f"Enumeration (items: none declared)", component=c.name, variable=p.variable)
             start_values[c.name][p.variable] = system.check_settable(c.name, p.variable, value, p.origin)
 
     for c in structure.components:

@@ -57,9 +57,10 @@ def variables(version: int):
 
 
 def build_fmu(out: Path, version: int, name: str | None = None, interface: str = "CoSimulation",
-              cc: str = "cc") -> Path:
+              cc: str = "cc", colors=COLORS) -> Path:
     """Compile and zip ``typed<version>.fmu`` (or ``name``) into ``out``; ``interface`` is the element the
-    modelDescription declares (``ModelExchange`` makes an FMU the co-simulation master must refuse)."""
+    modelDescription declares (``ModelExchange`` makes an FMU the co-simulation master must refuse); ``colors``
+    the items of its Enumeration type (other items make an FMU whose Enumerations do not connect to the others)."""
     name = name or f"typed{version}"
     work = out / f"{name}.build"
     shutil.rmtree(work, ignore_errors=True)
@@ -71,7 +72,7 @@ def build_fmu(out: Path, version: int, name: str | None = None, interface: str =
     subprocess.run([cc, "-std=c99", "-O2", "-shared", "-fPIC", f"-I{headers()}", f"-I{SRC}",
                     f"-DFMI_MODEL_NAME={name}", "-o", str(binaries / f"{name}.so"), str(source), str(stubs), "-lm"],
                    check=True, capture_output=True, text=True)
-    (work / "modelDescription.xml").write_text(model_description(version, name, interface))
+    (work / "modelDescription.xml").write_text(model_description(version, name, interface, colors))
     fmu = out / f"{name}.fmu"
     with zipfile.ZipFile(fmu, "w") as zf:
         for f in sorted(work.rglob("*")):
@@ -123,9 +124,9 @@ def _named(param: str, k: int) -> tuple[str, str]:
     return base + ("[]" if array else ""), last
 
 
-def model_description(version: int, name: str, interface: str = "CoSimulation") -> str:
+def model_description(version: int, name: str, interface: str = "CoSimulation", colors=COLORS) -> str:
     guid = "{8c4e810f-3df3-4a00-8276-176fa3c9f0%02d}" % version
-    enum_type = "".join(f'<Item name="{n}" value="{v}"/>' for n, v in COLORS)
+    enum_type = "".join(f'<Item name="{n}" value="{v}"/>' for n, v in colors)
     lines = ['<?xml version="1.0" encoding="UTF-8"?>']
     if version == 2:
         lines.append(f'<fmiModelDescription fmiVersion="2.0" modelName="{name}" guid="{guid}" '
