@@ -382,3 +382,63 @@ def test_fmu_named_by_its_file_name(typed, tmp_path):
     with pytest.raises(CosimError) as info:
         read_system(ssp)
     assert "(typed3me.fmu)" in str(info.value) and "resources/" not in str(info.value)
+
+
+# ---- connector units (SSP 1.0: a connector's unit is the unit of the value there) ---------------------------------
+UNITS_XML = {"mm": '<ssc:Unit name="mm"><ssc:BaseUnit m="1" factor="0.001"/></ssc:Unit>',
+             "s": '<ssc:Unit name="s"><ssc:BaseUnit s="1"/></ssc:Unit>',
+             "degF": '<ssc:Unit name="degF"><ssc:BaseUnit K="1" factor="0.5555555555555556" '
+                     'offset="255.3722222222222"/></ssc:Unit>'}
+
+
+def _unit_ssp(typed, path, units: dict):
+    """a (typed2).y_real -> b (typed3).u_real, the connectors given ``units`` {(instance, connector): unit}; every
+    unit of UNITS_XML defined in ssd:Units. typed's y_real is declared in m (UnitDefinitions: m), u_real has none."""
+    params = {"a": {**PARAMS, **INPUTS}, "b": {**PARAMS, **{k: v for k, v in INPUTS3.items() if k != "u_real"}}}
+    connectors = {}
+    for (inst, name), unit in units.items():
+        kind = "output" if name.startswith("y_") else "input"
+        connectors.setdefault(inst, []).append((name, kind, f'Real unit="{unit}"'))
+    ssd = ssd_text({"a": "typed2.fmu", "b": "typed3.fmu"}, [("a", "y_real", "b", "u_real")], params,
+                   connectors=connectors, stop=STOP, step=STEP)
+    for inst in ("a", "b"):
+        ssd = ssd.replace(f'<ssv:Parameter name="p_enum"><ssv:String value="{PARAMS["p_enum"]}"/>',
+                          f'<ssv:Parameter name="p_enum"><ssv:Enumeration value="{PARAMS["p_enum"]}"/>')
+    ssd = ssd.replace("  </ssd:System>", f"  </ssd:System><ssd:Units>{''.join(UNITS_XML.values())}</ssd:Units>")
+    return write_ssp(path, ssd, {f: typed / f for f in ("typed2.fmu", "typed3.fmu")})
+
+
+@pytest.mark.parametrize("units, where", [
+    ({("a", "y_real"): "ft"}, ("a", "y_real")),          # not defined anywhere: cannot be related to m
+    ({("a", "y_real"): "s"}, ("a", "y_real")),           # defined, another base unit than the FMU's m
+    ({("b", "u_real"): "s"}, ("b", "u_real")),           # the connection m -> s
+    ({("a", "y_real"): "mm", ("b", "u_real"): "degF"}, ("b", "u_real")),   # mm -> degF
+])
+def test_unit_contradiction_is_refused(typed, tmp_path, capsys, units, where):
+    ssp = _unit_ssp(typed, tmp_path / "u.ssp", units)
+    with pytest.raises(CosimError) as info:
+        read_system(ssp)
+    assert (info.value.file, info.value.component, info.value.variable) == (str(ssp), *where)
+    code, lines = _cli(capsys, "--ssp", ssp, "--out", tmp_path / "out")
+    assert code == 2 and len(lines) == 1 and lines[0].startswith("upfc-cosim run: error: "), lines
+    assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.parametrize("units, factor", [
+    ({}, 1.0),
+    ({("a", "y_real"): "mm"}, 1000.0),                   # a's value in mm at its connector; b's has no unit
+    ({("a", "y_real"): "m", ("b", "u_real"): "mm"}, 1000.0),   # b's u_real (no unit of its own) takes mm
+    ({("a", "y_real"): "mm", ("b", "u_real"): "mm"}, 1000.0),
+])
+def test_connector_units_are_converted(typed, tmp_path, units, factor):
+    """b.u_real receives a.y_real converted to the unit at b's connector: b.y_real = p_real t + factor a.y_real,
+    to the rounding of the composed factor (a few eps) and of the sum."""
+    ssp = _unit_ssp(typed, tmp_path / "u.ssp", units)
+    (conn,) = read_system(ssp).connections
+    assert abs(conn.factor - factor) <= 4 * EPS * factor and conn.offset == 0.0
+    with Master(ssp, record=["a.y_real", "b.y_real"]) as master:
+        s = master.run().series
+    expected = PARAMS["p_real"] * s.time + factor * s["a.y_real"]
+    bound = 8 * EPS * (np.abs(PARAMS["p_real"] * s.time) + factor * np.abs(s["a.y_real"]) + 1)
+    # b's output at step k reads a's output of the same step (Gauss-Seidel, a before b)
+    assert np.all(np.abs(s["b.y_real"][1:] - expected[1:]) <= bound[1:])

@@ -7,7 +7,7 @@ connections and SSP 1.0 bindings are checked against (SSP 1.0 knows only these f
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from types import MappingProxyType
 from typing import Mapping
@@ -57,6 +57,8 @@ class FmuInterface:
     feedthrough: Mapping[str, frozenset[str]]
     default_step: float | None = None
     generation_tool: str | None = None
+    units: Mapping[str, "object"] = field(default_factory=dict)
+    """The FMU's UnitDefinitions by name (:class:`cosim.master.structure.Unit`)."""
 
 
 MASTER_TYPES = {"Real": "Real", "Float64": "Real", "Float32": "Real",
@@ -129,7 +131,22 @@ def read_interface(fmu_path: str | Path) -> FmuInterface:
         feedthrough=MappingProxyType(feedthrough),
         default_step=default_step,
         generation_tool=md.generationTool,
+        units=MappingProxyType(_units(md)),
     )
+
+
+def _units(md) -> dict:
+    from cosim.master.structure import BASE_UNITS, Unit
+
+    units = {}
+    for u in getattr(md, "unitDefinitions", None) or ():
+        base = u.baseUnit
+        if base is None:
+            continue
+        units[u.name] = Unit(u.name, tuple(int(getattr(base, n, 0) or 0) for n in BASE_UNITS),
+                             float(base.factor if base.factor is not None else 1.0),
+                             float(base.offset if base.offset is not None else 0.0))
+    return units
 
 
 def _one_line(exc: BaseException) -> str:

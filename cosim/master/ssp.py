@@ -14,11 +14,13 @@ from __future__ import annotations
 
 import zipfile
 from pathlib import Path, PureWindowsPath
+from types import MappingProxyType
 from typing import Iterable
 from urllib.parse import unquote, urlparse
 
 from cosim.master.errors import CosimError
-from cosim.master.structure import Component, Connection, Connector, ParameterValue, SystemStructure, System, validate
+from cosim.master.structure import (BASE_UNITS, Component, Connection, Connector, ParameterValue, SystemStructure,
+                                    System, Unit, validate)
 
 NS = {
     "ssc": "http://ssp-standard.org/SSP1/SystemStructureCommon",
@@ -215,7 +217,27 @@ def _parse_ssd(ssd: Path, label: Path, archive: Path | None = None) -> SystemStr
         start_time=start,
         stop_time=stop,
         step_size=step,
+        units=MappingProxyType(_units(root, label)),
     )
+
+
+def _units(root, label: Path) -> dict[str, Unit]:
+    """The SSD's ``ssd:Units``: each ``ssc:Unit``'s base-unit exponents, factor and offset."""
+    units = {}
+    for u in root.findall("ssd:Units/ssc:Unit", NS):
+        base = u.find("ssc:BaseUnit", NS)
+        name = u.get("name")
+        what = f"ssd:Units unit '{name}'"
+        try:
+            exponents = tuple(int(base.get(n, "0")) if base is not None else 0 for n in BASE_UNITS)
+        except ValueError:
+            raise CosimError(f"{label}: {what}: a base-unit exponent is not an integer") from None
+        factor = _float(base.get("factor", "1") if base is not None else "1", label, f"{what} factor")
+        offset = _float(base.get("offset", "0") if base is not None else "0", label, f"{what} offset")
+        if factor == 0:
+            raise CosimError(f"{label}: {what}: factor 0")
+        units[name] = Unit(name, exponents, factor, offset)
+    return units
 
 
 def _component(element, base: Path, label: Path, archive: Path | None) -> Component:
@@ -229,11 +251,12 @@ def _component(element, base: Path, label: Path, archive: Path | None) -> Compon
     source = element.get("source")
     connectors = []
     for c in element.findall("ssd:Connectors/ssd:Connector", NS):
-        type_name = None
+        type_name = unit = None
         for t in _TYPES:
-            if c.find(f"ssc:{t}", NS) is not None:
-                type_name = t
-        connectors.append(Connector(c.get("name"), c.get("kind"), type_name))
+            typed = c.find(f"ssc:{t}", NS)
+            if typed is not None:
+                type_name, unit = t, typed.get("unit")
+        connectors.append(Connector(c.get("name"), c.get("kind"), type_name, unit))
     step = None
     for hint in element.findall(f"ssd:Annotations/ssc:Annotation[@type='{OSP_ANNOTATION}']/osp:StepSizeHint", NS):
         step = _float(hint.get("value"), label, f"component '{name}' osp:StepSizeHint")

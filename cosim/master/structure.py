@@ -6,7 +6,7 @@ Every problem is reported as one :class:`CosimError` line naming the file, compo
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from types import MappingProxyType
 from typing import Mapping
@@ -25,6 +25,19 @@ class Connector:
     name: str
     kind: str
     type: str | None
+    unit: str | None = None
+    """The unit of the value at this connector (``<ssc:Real unit="..."/>``), or None."""
+
+
+@dataclass(frozen=True)
+class Unit:
+    """A unit defined by SSD's ``ssd:Units`` or an FMU's ``UnitDefinitions``: its SI base-unit exponents
+    (kg, m, s, A, K, mol, cd, rad) and ``value_in_base = factor * value + offset``."""
+
+    name: str
+    exponents: tuple[int, ...]
+    factor: float = 1.0
+    offset: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -83,6 +96,8 @@ class SystemStructure:
     start_time: float | None = None
     stop_time: float | None = None
     step_size: float | None = None
+    units: Mapping[str, Unit] = field(default_factory=dict)
+    """The SSD's ``ssd:Units`` by name."""
 
 
 @dataclass(frozen=True)
@@ -301,6 +316,9 @@ def _validate(structure: SystemStructure, interfaces) -> System:
                              component=key[0], variable=key[1])
         driven[key] = conn
 
+    structure = _convert_units(structure, read)
+    system = System(structure, MappingProxyType(read))
+
     start_values: dict[str, dict] = {c.name: {} for c in structure.components}
     for c in structure.components:
         for p in c.parameters:
@@ -355,3 +373,83 @@ def _check_connectors(system: System, component: Component) -> None:
                              **facts)
         if conn.type is not None and conn.type != v.type:
             raise CosimError(f"{where}: declared {conn.type} but the FMU's variable is {v.declared}", **facts)
+
+
+def _convert_units(structure: SystemStructure, read: Mapping[str, FmuInterface]) -> SystemStructure:
+    """Fold unit conversions into the connections' factor and offset (SSP 1.0: a connector's unit is the unit of
+    the value at that connector; the importer converts where units differ).
+
+    A connector whose unit differs from its FMU variable's declared unit is refused unless both units are defined
+    (SSD ``ssd:Units`` or the FMU's ``UnitDefinitions``) with the same base unit; then the value is converted between
+    them. Two connected connectors with different units are converted alike (without a LinearTransformation; a
+    connection's own LinearTransformation maps the start connector's value to the end connector's as written).
+    """
+    file = structure.file
+    conversions: dict[tuple[str, str], tuple[float, float, str | None]] = {}
+    """(component, connector) -> (a, b, unit at the connector): connector value = a * FMU value + b."""
+    for c in structure.components:
+        interface = read[c.name]
+        for conn in c.connectors:
+            v = interface.variables.get(conn.name)
+            if conn.unit is None or v is None:
+                continue
+            if v.unit is None or v.unit == conn.unit:
+                conversions[(c.name, conn.name)] = (1.0, 0.0, conn.unit)
+                continue
+            where = (f"{file}: component '{c.name}': connector '{conn.name}' has unit '{conn.unit}' but "
+                     f"{interface.path.name} declares {conn.name} in '{v.unit}'")
+            facts = dict(file=file, component=c.name, variable=conn.name)
+            if v.type != "Real":
+                raise CosimError(f"{where}; {v.type} values are not converted", **facts)
+            at_connector = _unit(conn.unit, structure.units, interface.units)
+            at_fmu = _unit(v.unit, interface.units, structure.units)
+            a, b = _conversion(at_fmu, at_connector, where, facts, (v.unit, conn.unit))
+            conversions[(c.name, conn.name)] = (a, b, conn.unit)
+    if not conversions:
+        return structure
+    connections = []
+    for conn in structure.connections:
+        src = read[conn.start_element].variables[conn.start_connector]
+        dst = read[conn.end_element].variables[conn.end_connector]
+        a1, b1, u1 = conversions.get((conn.start_element, conn.start_connector), (1.0, 0.0, src.unit))
+        a3, b3, u3 = conversions.get((conn.end_element, conn.end_connector), (1.0, 0.0, dst.unit))
+        facts = dict(file=file, component=conn.end_element, variable=conn.end_connector)
+        if (conn.factor, conn.offset) != (1.0, 0.0) or u1 is None or u3 is None or u1 == u3:
+            a2, b2 = conn.factor, conn.offset
+        else:
+            where = f"{file}: connection {conn}: the start connector's unit is '{u1}' but the end's is '{u3}'"
+            if src.type != "Real":
+                raise CosimError(f"{where}; {src.type} values are not converted", **facts)
+            a2, b2 = _conversion(_unit(u1, structure.units, read[conn.start_element].units),
+                                 _unit(u3, structure.units, read[conn.end_element].units), where, facts, (u1, u3))
+        # FMU value at the end = (a2 * (a1 x + b1) + b2 - b3) / a3
+        factor = a2 * a1 / a3
+        offset = (a2 * b1 + b2 - b3) / a3
+        if (factor, offset) != (conn.factor, conn.offset) and src.type != "Real":
+            raise CosimError(f"{file}: connection {conn}: the connectors' units need a conversion, which a "
+                             f"{src.type} cannot have", **facts)
+        connections.append(replace(conn, factor=factor, offset=offset))
+    return replace(structure, connections=tuple(connections))
+
+
+def _unit(name: str, first: Mapping[str, Unit], second: Mapping[str, Unit]) -> Unit | None:
+    return first.get(name) or second.get(name)
+
+
+def _conversion(source: Unit | None, target: Unit | None, where: str, facts, names) -> tuple[float, float]:
+    """(a, b) with value in ``target`` = a * value in ``source`` + b; refused unless both share a base unit."""
+    if source is None or target is None:
+        missing = " and ".join(f"'{n}'" for n, u in zip(names, (source, target)) if u is None)
+        raise CosimError(f"{where}, and {missing} is not defined (ssd:Units or the FMU's UnitDefinitions), so "
+                         f"they cannot be converted", **facts)
+    if source.exponents != target.exponents:
+        raise CosimError(f"{where}, which have different base units ({_base(source)} and {_base(target)})",
+                         **facts)
+    return source.factor / target.factor, (source.offset - target.offset) / target.factor
+
+
+BASE_UNITS = ("kg", "m", "s", "A", "K", "mol", "cd", "rad")
+
+
+def _base(unit: Unit) -> str:
+    return "*".join(f"{n}^{e}" if e != 1 else n for n, e in zip(BASE_UNITS, unit.exponents) if e) or "1"

@@ -19,6 +19,9 @@ from pathlib import Path
 SRC = Path(__file__).parent / "src"
 COLORS = (("red", 1), ("green", 2), ("blue", 3))
 """The Enumeration type ``Color`` of p_enum, u_enum and y_enum."""
+UNITS = {"y_real": "m"}
+"""Declared units (defined in UnitDefinitions, base unit m); u_real has none, so an SSP connector may give it one."""
+UNIT_DEFINITIONS = '<UnitDefinitions><Unit name="m"><BaseUnit m="1"/></Unit></UnitDefinitions>'
 
 # name, value reference, causality, master type (FMI 2.0 name), start (None: calculated output)
 VARIABLES = (
@@ -132,11 +135,13 @@ def model_description(version: int, name: str, interface: str = "CoSimulation", 
         lines.append(f'<fmiModelDescription fmiVersion="2.0" modelName="{name}" guid="{guid}" '
                      'variableNamingConvention="flat" numberOfEventIndicators="0">')
         lines.append(_interface(interface, name, version))
+        lines.append(UNIT_DEFINITIONS)
         lines.append(f'<TypeDefinitions><SimpleType name="Color"><Enumeration>{enum_type}</Enumeration>'
                      "</SimpleType></TypeDefinitions>")
     else:
         lines.append(f'<fmiModelDescription fmiVersion="3.0" modelName="{name}" instantiationToken="{guid}">')
         lines.append(_interface(interface, name, version))
+        lines.append(UNIT_DEFINITIONS)
         lines.append(f'<TypeDefinitions><EnumerationType name="Color">{enum_type}</EnumerationType>'
                      "</TypeDefinitions>")
     lines.append('<DefaultExperiment startTime="0" stopTime="1" stepSize="0.1"/>')
@@ -177,6 +182,7 @@ def _variable(version: int, var: str, vr: int, causality: str, kind: str, start)
     continuous = kind in ("Real", "Float32")
     variability = "fixed" if causality == "parameter" else ("continuous" if continuous else "discrete")
     declared = ' declaredType="Color"' if kind == "Enumeration" else ""
+    declared += f' unit="{UNITS[var]}"' if var in UNITS else ""
     attrs = f'name="{var}" valueReference="{vr}" causality="{causality}" variability="{variability}"'
     if version == 2:
         body = f'<{kind}{declared}{"" if start is None else f" start={_quote(_start(start))}"}/>'
