@@ -387,6 +387,7 @@ def test_fmu_named_by_its_file_name(typed, tmp_path):
 # ---- connector units (SSP 1.0: a connector's unit is the unit of the value there) ---------------------------------
 UNITS_XML = {"mm": '<ssc:Unit name="mm"><ssc:BaseUnit m="1" factor="0.001"/></ssc:Unit>',
              "s": '<ssc:Unit name="s"><ssc:BaseUnit s="1"/></ssc:Unit>',
+             "cm+2": '<ssc:Unit name="cm+2"><ssc:BaseUnit m="1" factor="0.01" offset="2"/></ssc:Unit>',
              "degF": '<ssc:Unit name="degF"><ssc:BaseUnit K="1" factor="0.5555555555555556" '
                      'offset="255.3722222222222"/></ssc:Unit>'}
 
@@ -429,16 +430,18 @@ def test_unit_contradiction_is_refused(typed, tmp_path, capsys, units, where):
     ({("a", "y_real"): "mm"}, 1000.0),                   # a's value in mm at its connector; b's has no unit
     ({("a", "y_real"): "m", ("b", "u_real"): "mm"}, 1000.0),   # b's u_real (no unit of its own) takes mm
     ({("a", "y_real"): "mm", ("b", "u_real"): "mm"}, 1000.0),
+    ({("b", "u_real"): "cm+2"}, (100.0, -200.0)),      # m -> cm+2 (SI = 0.01 x + 2): x = 100 m - 200
 ])
 def test_connector_units_are_converted(typed, tmp_path, units, factor):
-    """b.u_real receives a.y_real converted to the unit at b's connector: b.y_real = p_real t + factor a.y_real,
-    to the rounding of the composed factor (a few eps) and of the sum."""
+    """b.u_real receives a.y_real converted to the unit at b's connector: b.y_real = p_real t + factor a.y_real
+    + offset, to the rounding of the composed factor and offset (a few eps) and of the sum."""
+    factor, offset = factor if isinstance(factor, tuple) else (factor, 0.0)
     ssp = _unit_ssp(typed, tmp_path / "u.ssp", units)
     (conn,) = read_system(ssp).connections
-    assert abs(conn.factor - factor) <= 4 * EPS * factor and conn.offset == 0.0
+    assert abs(conn.factor - factor) <= 4 * EPS * factor and abs(conn.offset - offset) <= 4 * EPS * abs(offset)
     with Master(ssp, record=["a.y_real", "b.y_real"]) as master:
         s = master.run().series
-    expected = PARAMS["p_real"] * s.time + factor * s["a.y_real"]
-    bound = 8 * EPS * (np.abs(PARAMS["p_real"] * s.time) + factor * np.abs(s["a.y_real"]) + 1)
+    expected = PARAMS["p_real"] * s.time + factor * s["a.y_real"] + offset
+    bound = 8 * EPS * (np.abs(PARAMS["p_real"] * s.time) + factor * np.abs(s["a.y_real"]) + abs(offset) + 1)
     # b's output at step k reads a's output of the same step (Gauss-Seidel, a before b)
     assert np.all(np.abs(s["b.y_real"][1:] - expected[1:]) <= bound[1:])
