@@ -45,7 +45,12 @@ def typed(tmp_path_factory) -> Path:
     for version in (2, 3):
         typed_build.build_fmu(out, version)
         typed_build.build_fmu(out, version, name=f"typed{version}me", interface="ModelExchange")
+    typed_build.build_fmu(out, 3, name="typed3x", colors=OTHER_COLORS)
     return out
+
+
+OTHER_COLORS = (("red", 1), ("green", 2), ("purple", 3))
+"""typed3x.fmu's Enumeration: its third item differs from Color's blue = 3."""
 
 
 def _write(typed, path, components, connections=(), parameters=None, enums=(), stop=STOP):
@@ -296,3 +301,147 @@ def test_iterative_rolls_back_fmi2_and_fmi3_alike(typed, tmp_path):
     k = np.arange(1, len(it.time))
     given = it["b.y_int"][1:] + 3 * k
     assert np.all((given == it["a.y_int"][1:]) | (given == it["a.y_int"][:-1])), given
+
+
+# ---- review of issue 15: what a fresh tester broke ----------------------------------------------------------------
+def test_string_in_record_is_the_error_alone(typed, tmp_path):
+    """A String named in ``record=`` is refused (a record holds numbers) by the CosimError alone, with an empty
+    partial record (the recorder never started), not an AttributeError chained to it."""
+    params = {"a": {**PARAMS, **INPUTS}}
+    ssp = _write(typed, tmp_path / "s.ssp", {"a": "typed2"}, parameters=params, enums=[("a", "p_enum")])
+    with Master(ssp, record=["a.y_real", "a.y_string"]) as master, pytest.raises(CosimError) as info:
+        master.run()
+    e = info.value
+    assert type(e) is CosimError and e.__context__ is None
+    assert (e.file, e.component, e.variable, e.time) == (str(ssp), "a", "y_string", None)
+    assert len(e.partial.series.time) == 0 and not e.partial.complete
+
+
+@pytest.mark.parametrize("fmu, variable, value", [("typed2", "u_int", 3_000_000_000), ("typed3", "p_int", -2**31 - 1),
+                                                  ("typed2", "p_int", 2**31)])
+def test_integer_outside_its_type_is_refused(typed, tmp_path, capsys, fmu, variable, value):
+    """An Integer binding outside the variable's type (FMI 2.0 Integer and FMI 3.0 Int32: 32-bit) is refused before
+    any step, not wrapped by the C call; the same value as an override too; the type's bounds pass."""
+    inputs = INPUTS3 if fmu == "typed3" else INPUTS
+    params = {"a": {**PARAMS, **inputs, variable: value}}
+    ssp = _write(typed, tmp_path / "big.ssp", {"a": fmu}, parameters=params, enums=[("a", "p_enum")])
+    with pytest.raises(CosimError) as info:
+        read_system(ssp)
+    assert (info.value.file, info.value.component, info.value.variable) == (str(ssp), "a", variable)
+    code, lines = _cli(capsys, "--ssp", ssp, "--out", tmp_path / "out")
+    assert code == 2 and len(lines) == 1 and lines[0].startswith("upfc-cosim run: error: "), lines
+    assert not (tmp_path / "out").exists()
+    ok = _write(typed, tmp_path / "ok.ssp", {"a": fmu}, parameters={"a": {**PARAMS, **inputs}},
+                enums=[("a", "p_enum")])
+    with Master(ok) as master:
+        with pytest.raises(CosimError) as info:
+            master.run(parameters={f"a.{variable}": value})
+        assert (info.value.component, info.value.variable, info.value.time) == ("a", variable, None)
+        for bound in (-2**31, 2**31 - 1):
+            assert master.system.check_settable("a", variable, bound, "override") == bound
+
+
+def test_integer_ranges_are_the_c_types():
+    """Each FMI integer type's range is its C type's (numpy's iinfo of the same width and signedness)."""
+    from cosim.master.structure import integer_range
+
+    for name in ("Int8", "UInt8", "Int16", "UInt16", "Int32", "UInt32", "Int64", "UInt64"):
+        info = np.iinfo(name.lower())
+        assert integer_range(name) == (int(info.min), int(info.max)), name
+    assert integer_range("Integer") == integer_range("Int32")   # FMI 2.0's fmi2Integer is an int
+
+
+def test_enumeration_items_mismatch_names_the_items(typed, tmp_path):
+    """Connected Enumerations whose items differ: the message names the differing items."""
+    ssp = _write(typed, tmp_path / "items.ssp", {"a": "typed2", "b": "typed3x"}, [("a", "y_enum", "b", "u_enum")],
+                 {"a": {**PARAMS, **INPUTS}, "b": {k: v for k, v in INPUTS3.items() if k != "u_enum"}},
+                 enums=[("a", "p_enum")])
+    with pytest.raises(CosimError) as info:
+        read_system(ssp)
+    assert (info.value.component, info.value.variable) == ("b", "u_enum")
+    assert "blue=3" in str(info.value) and "purple=3" in str(info.value)
+
+
+def test_enumeration_outside_value_and_name_said_alike(typed, tmp_path):
+    """An Integer outside the items and a name outside them: the same message but for the value."""
+    said = {}
+    for bad in (7, "purple"):
+        params = {"a": {**PARAMS, **INPUTS3, "p_enum": bad}}
+        ssp = _write(typed, tmp_path / f"e{bad}.ssp", {"a": "typed3"}, parameters=params,
+                     enums=[("a", "p_enum")] if isinstance(bad, str) else ())
+        with pytest.raises(CosimError) as info:
+            read_system(ssp)
+        assert (info.value.component, info.value.variable) == ("a", "p_enum")
+        said[bad] = str(info.value).removeprefix(f"{ssp}: ").replace(repr(bad), "X")
+    assert said[7] == said["purple"]
+
+
+def test_fmu_named_by_its_file_name(typed, tmp_path):
+    """A Model-Exchange-only FMU's refusal names it as every other message does (its file name)."""
+    ssp = _write(typed, tmp_path / "me.ssp", {"a": "typed3me"})
+    with pytest.raises(CosimError) as info:
+        read_system(ssp)
+    assert "(typed3me.fmu)" in str(info.value) and "resources/" not in str(info.value)
+
+
+# ---- connector units (SSP 1.0: a connector's unit is the unit of the value there) ---------------------------------
+UNITS_XML = {"mm": '<ssc:Unit name="mm"><ssc:BaseUnit m="1" factor="0.001"/></ssc:Unit>',
+             "s": '<ssc:Unit name="s"><ssc:BaseUnit s="1"/></ssc:Unit>',
+             "cm+2": '<ssc:Unit name="cm+2"><ssc:BaseUnit m="1" factor="0.01" offset="2"/></ssc:Unit>',
+             "degF": '<ssc:Unit name="degF"><ssc:BaseUnit K="1" factor="0.5555555555555556" '
+                     'offset="255.3722222222222"/></ssc:Unit>'}
+
+
+def _unit_ssp(typed, path, units: dict):
+    """a (typed2).y_real -> b (typed3).u_real, the connectors given ``units`` {(instance, connector): unit}; every
+    unit of UNITS_XML defined in ssd:Units. typed's y_real is declared in m (UnitDefinitions: m), u_real has none."""
+    params = {"a": {**PARAMS, **INPUTS}, "b": {**PARAMS, **{k: v for k, v in INPUTS3.items() if k != "u_real"}}}
+    connectors = {}
+    for (inst, name), unit in units.items():
+        kind = "output" if name.startswith("y_") else "input"
+        connectors.setdefault(inst, []).append((name, kind, f'Real unit="{unit}"'))
+    ssd = ssd_text({"a": "typed2.fmu", "b": "typed3.fmu"}, [("a", "y_real", "b", "u_real")], params,
+                   connectors=connectors, stop=STOP, step=STEP)
+    for inst in ("a", "b"):
+        ssd = ssd.replace(f'<ssv:Parameter name="p_enum"><ssv:String value="{PARAMS["p_enum"]}"/>',
+                          f'<ssv:Parameter name="p_enum"><ssv:Enumeration value="{PARAMS["p_enum"]}"/>')
+    ssd = ssd.replace("  </ssd:System>", f"  </ssd:System><ssd:Units>{''.join(UNITS_XML.values())}</ssd:Units>")
+    return write_ssp(path, ssd, {f: typed / f for f in ("typed2.fmu", "typed3.fmu")})
+
+
+@pytest.mark.parametrize("units, where", [
+    ({("a", "y_real"): "ft"}, ("a", "y_real")),          # not defined anywhere: cannot be related to m
+    ({("a", "y_real"): "s"}, ("a", "y_real")),           # defined, another base unit than the FMU's m
+    ({("b", "u_real"): "s"}, ("b", "u_real")),           # the connection m -> s
+    ({("a", "y_real"): "mm", ("b", "u_real"): "degF"}, ("b", "u_real")),   # mm -> degF
+])
+def test_unit_contradiction_is_refused(typed, tmp_path, capsys, units, where):
+    ssp = _unit_ssp(typed, tmp_path / "u.ssp", units)
+    with pytest.raises(CosimError) as info:
+        read_system(ssp)
+    assert (info.value.file, info.value.component, info.value.variable) == (str(ssp), *where)
+    code, lines = _cli(capsys, "--ssp", ssp, "--out", tmp_path / "out")
+    assert code == 2 and len(lines) == 1 and lines[0].startswith("upfc-cosim run: error: "), lines
+    assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.parametrize("units, factor", [
+    ({}, 1.0),
+    ({("a", "y_real"): "mm"}, 1000.0),                   # a's value in mm at its connector; b's has no unit
+    ({("a", "y_real"): "m", ("b", "u_real"): "mm"}, 1000.0),   # b's u_real (no unit of its own) takes mm
+    ({("a", "y_real"): "mm", ("b", "u_real"): "mm"}, 1000.0),
+    ({("b", "u_real"): "cm+2"}, (100.0, -200.0)),      # m -> cm+2 (SI = 0.01 x + 2): x = 100 m - 200
+])
+def test_connector_units_are_converted(typed, tmp_path, units, factor):
+    """b.u_real receives a.y_real converted to the unit at b's connector: b.y_real = p_real t + factor a.y_real
+    + offset, to the rounding of the composed factor and offset (a few eps) and of the sum."""
+    factor, offset = factor if isinstance(factor, tuple) else (factor, 0.0)
+    ssp = _unit_ssp(typed, tmp_path / "u.ssp", units)
+    (conn,) = read_system(ssp).connections
+    assert abs(conn.factor - factor) <= 4 * EPS * factor and abs(conn.offset - offset) <= 4 * EPS * abs(offset)
+    with Master(ssp, record=["a.y_real", "b.y_real"]) as master:
+        s = master.run().series
+    expected = PARAMS["p_real"] * s.time + factor * s["a.y_real"] + offset
+    bound = 8 * EPS * (np.abs(PARAMS["p_real"] * s.time) + factor * np.abs(s["a.y_real"]) + abs(offset) + 1)
+    # b's output at step k reads a's output of the same step (Gauss-Seidel, a before b)
+    assert np.all(np.abs(s["b.y_real"][1:] - expected[1:]) <= bound[1:])

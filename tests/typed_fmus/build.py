@@ -19,6 +19,9 @@ from pathlib import Path
 SRC = Path(__file__).parent / "src"
 COLORS = (("red", 1), ("green", 2), ("blue", 3))
 """The Enumeration type ``Color`` of p_enum, u_enum and y_enum."""
+UNITS = {"y_real": "m"}
+"""Declared units (defined in UnitDefinitions, base unit m); u_real has none, so an SSP connector may give it one."""
+UNIT_DEFINITIONS = '<UnitDefinitions><Unit name="m"><BaseUnit m="1"/></Unit></UnitDefinitions>'
 
 # name, value reference, causality, master type (FMI 2.0 name), start (None: calculated output)
 VARIABLES = (
@@ -57,9 +60,10 @@ def variables(version: int):
 
 
 def build_fmu(out: Path, version: int, name: str | None = None, interface: str = "CoSimulation",
-              cc: str = "cc") -> Path:
+              cc: str = "cc", colors=COLORS) -> Path:
     """Compile and zip ``typed<version>.fmu`` (or ``name``) into ``out``; ``interface`` is the element the
-    modelDescription declares (``ModelExchange`` makes an FMU the co-simulation master must refuse)."""
+    modelDescription declares (``ModelExchange`` makes an FMU the co-simulation master must refuse); ``colors``
+    the items of its Enumeration type (other items make an FMU whose Enumerations do not connect to the others)."""
     name = name or f"typed{version}"
     work = out / f"{name}.build"
     shutil.rmtree(work, ignore_errors=True)
@@ -71,7 +75,7 @@ def build_fmu(out: Path, version: int, name: str | None = None, interface: str =
     subprocess.run([cc, "-std=c99", "-O2", "-shared", "-fPIC", f"-I{headers()}", f"-I{SRC}",
                     f"-DFMI_MODEL_NAME={name}", "-o", str(binaries / f"{name}.so"), str(source), str(stubs), "-lm"],
                    check=True, capture_output=True, text=True)
-    (work / "modelDescription.xml").write_text(model_description(version, name, interface))
+    (work / "modelDescription.xml").write_text(model_description(version, name, interface, colors))
     fmu = out / f"{name}.fmu"
     with zipfile.ZipFile(fmu, "w") as zf:
         for f in sorted(work.rglob("*")):
@@ -123,19 +127,21 @@ def _named(param: str, k: int) -> tuple[str, str]:
     return base + ("[]" if array else ""), last
 
 
-def model_description(version: int, name: str, interface: str = "CoSimulation") -> str:
+def model_description(version: int, name: str, interface: str = "CoSimulation", colors=COLORS) -> str:
     guid = "{8c4e810f-3df3-4a00-8276-176fa3c9f0%02d}" % version
-    enum_type = "".join(f'<Item name="{n}" value="{v}"/>' for n, v in COLORS)
+    enum_type = "".join(f'<Item name="{n}" value="{v}"/>' for n, v in colors)
     lines = ['<?xml version="1.0" encoding="UTF-8"?>']
     if version == 2:
         lines.append(f'<fmiModelDescription fmiVersion="2.0" modelName="{name}" guid="{guid}" '
                      'variableNamingConvention="flat" numberOfEventIndicators="0">')
         lines.append(_interface(interface, name, version))
+        lines.append(UNIT_DEFINITIONS)
         lines.append(f'<TypeDefinitions><SimpleType name="Color"><Enumeration>{enum_type}</Enumeration>'
                      "</SimpleType></TypeDefinitions>")
     else:
         lines.append(f'<fmiModelDescription fmiVersion="3.0" modelName="{name}" instantiationToken="{guid}">')
         lines.append(_interface(interface, name, version))
+        lines.append(UNIT_DEFINITIONS)
         lines.append(f'<TypeDefinitions><EnumerationType name="Color">{enum_type}</EnumerationType>'
                      "</TypeDefinitions>")
     lines.append('<DefaultExperiment startTime="0" stopTime="1" stepSize="0.1"/>')
@@ -176,6 +182,7 @@ def _variable(version: int, var: str, vr: int, causality: str, kind: str, start)
     continuous = kind in ("Real", "Float32")
     variability = "fixed" if causality == "parameter" else ("continuous" if continuous else "discrete")
     declared = ' declaredType="Color"' if kind == "Enumeration" else ""
+    declared += f' unit="{UNITS[var]}"' if var in UNITS else ""
     attrs = f'name="{var}" valueReference="{vr}" causality="{causality}" variability="{variability}"'
     if version == 2:
         body = f'<{kind}{declared}{"" if start is None else f" start={_quote(_start(start))}"}/>'
