@@ -248,8 +248,10 @@ def ssd_facts(ssp: Path) -> dict:
 
     with zipfile.ZipFile(ssp) as zf:
         root = fromstring(zf.read("SystemStructure.ssd"))
-    units = {}
+    units, connectors = {}, {}
     for comp in root.iterfind("ssd:System/ssd:Elements/ssd:Component", SSD_NS):
+        connectors[comp.get("name")] = {conn.get("name") for conn in comp.iterfind("ssd:Connectors/ssd:Connector",
+                                                                                  SSD_NS)}
         for conn in comp.iterfind("ssd:Connectors/ssd:Connector", SSD_NS):
             real = conn.find("ssc:Real", SSD_NS)
             if real is not None and real.get("unit") is not None:
@@ -261,8 +263,8 @@ def ssd_facts(ssp: Path) -> dict:
         raw = None if element is None else element.get(name)
         return None if raw is None else float(raw)
 
-    return {"units": units, "start": number(exp, "startTime") or 0.0, "stop": number(exp, "stopTime"),
-            "step": number(algo, "baseStepSize")}
+    return {"units": units, "connectors": connectors, "start": number(exp, "startTime") or 0.0,
+            "stop": number(exp, "stopTime"), "step": number(algo, "baseStepSize")}
 
 
 def check_ssp(ssp: Path) -> tuple[bool, str]:
@@ -366,6 +368,19 @@ def _not_growing(times: np.ndarray, values: np.ndarray) -> bool:
     return bool(late <= early + 1e-9 * max(1.0, float(np.max(np.abs(values)))))
 
 
+LIBCOSIM_OUTPUTS = ("Pe2", "Vdc", "dw")
+"""The plant outputs the libcosim check follows (and compares with the master's Jacobi run)."""
+
+
+def _is_study_system(ssp: Path) -> bool:
+    """Whether the SSP file wires the study's plant (a component ``plant``, whose outputs libcosim is checked on):
+    other systems (a user's own FMUs) get no libcosim check."""
+    try:
+        return "plant" in ssd_facts(ssp)["connectors"]
+    except Exception:  # noqa: BLE001 - an unreadable file: check_libcosim reports it
+        return True
+
+
 def check_libcosim(ssp: Path, compare: bool = True) -> tuple[bool, str, dict]:
     """libcosim runs ``ssp`` to its stop time at its own step with finite, not growing plant outputs; with
     ``compare``, the master's Jacobi run of the same file at the same step equals it to :data:`ENGINES_RTOL`.
@@ -376,7 +391,7 @@ def check_libcosim(ssp: Path, compare: bool = True) -> tuple[bool, str, dict]:
     step = facts["step"] or DEFAULT_STEP
     seconds = facts["stop"] - facts["start"]
     data = {"stop": facts["stop"], "step": step, "reached": None, "max_rel_diff": None}
-    outputs = ("Pe2", "Vdc", "dw")
+    outputs = LIBCOSIM_OUTPUTS
     ours = None
     if compare:
         from cosim.master.compat.pythonfmu07 import before_foreign_instantiation
@@ -454,7 +469,11 @@ def validate_dir(folder: Path | str, libcosim: bool = True, log=None) -> Report:
         fmi3 = schema.ok and any(v.startswith("3") for v in ssp_fmi_versions(ssp))
         if libcosim and fmi3:   # libcosim (0.0.6) imports FMI 2.0 only
             say(report.add(ssp.name, "libcosim", False, "not run: libcosim imports FMI 2.0 FMUs only, these are "
-                           "FMI 3.0", skipped=True))
+                           "FMI 3.0", {"not_run": "fmi3"}, skipped=True))
+        elif libcosim and schema.ok and not _is_study_system(ssp):
+            say(report.add(ssp.name, "libcosim", False, "not run: the libcosim comparison follows the study's plant "
+                           f"outputs ({', '.join('plant.' + n for n in LIBCOSIM_OUTPUTS)}); this system has no plant",
+                           {"not_run": "no study plant"}, skipped=True))
         elif libcosim and schema.ok:
             say(report.add(ssp.name, "libcosim", *_guarded(check_libcosim, ssp)))
         elif libcosim:  # libcosim is not given a file that failed the checks above (it may crash on it)

@@ -88,6 +88,7 @@ def test_libcosim_runs_an_fmi2_ssp_file_beside_an_fmi3_fmu(tmp_path):
     assert ssp_fmi_versions(folder / "sys2.ssp") == {"2.0"} and ssp_fmi_versions(folder / "sys3.ssp") == {"3.0"}
     report = validate_dir(folder, libcosim=True)
     libcosim = {c.subject: c for c in report.checks if c.what == "libcosim"}
-    assert libcosim["sys3.ssp"].skipped
-    # sys2.ssp is handed to libcosim (its outcome is the study's check, of a plant these FMUs do not have)
-    assert not libcosim["sys2.ssp"].skipped, libcosim["sys2.ssp"].detail
+    # sys3.ssp is not run for its own FMI 3.0 FMUs; sys2.ssp not because it wires no study plant (the check follows
+    # plant.Pe2, Vdc, dw), not because of the FMI 3.0 FMU beside it
+    assert libcosim["sys3.ssp"].skipped and libcosim["sys3.ssp"].data["not_run"] == "fmi3"
+    assert libcosim["sys2.ssp"].skipped and libcosim["sys2.ssp"].data["not_run"] == "no study plant"
