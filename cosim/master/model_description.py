@@ -13,6 +13,7 @@ from types import MappingProxyType
 from typing import Mapping
 
 from cosim.master.errors import CosimError
+from cosim.master.units import BASE_UNITS, Unit
 
 
 @dataclass(frozen=True)
@@ -58,7 +59,7 @@ class FmuInterface:
     default_step: float | None = None
     generation_tool: str | None = None
     units: Mapping[str, "object"] = field(default_factory=dict)
-    """The FMU's UnitDefinitions by name (:class:`cosim.master.structure.Unit`)."""
+    """The FMU's UnitDefinitions by name (:class:`cosim.master.units.Unit`)."""
 
 
 MASTER_TYPES = {"Real": "Real", "Float64": "Real", "Float32": "Real",
@@ -136,8 +137,6 @@ def read_interface(fmu_path: str | Path) -> FmuInterface:
 
 
 def _units(md) -> dict:
-    from cosim.master.structure import BASE_UNITS, Unit
-
     units = {}
     for u in getattr(md, "unitDefinitions", None) or ():
         base = u.baseUnit

@@ -19,8 +19,8 @@ from typing import Iterable
 from urllib.parse import unquote, urlparse
 
 from cosim.master.errors import CosimError
-from cosim.master.structure import (BASE_UNITS, Component, Connection, Connector, ParameterValue, SystemStructure,
-                                    System, Unit, validate)
+from cosim.master.structure import Component, Connection, Connector, ParameterValue, SystemStructure, System, validate
+from cosim.master.units import BASE_UNITS, Unit
 
 NS = {
     "ssc": "http://ssp-standard.org/SSP1/SystemStructureCommon",

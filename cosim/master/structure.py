@@ -12,6 +12,7 @@ from types import MappingProxyType
 from typing import Mapping
 
 from cosim.master.errors import CosimError
+from cosim.master.units import Unit, conversion
 from cosim.master.model_description import FmuInterface, read_interface
 
 SETTABLE_CAUSALITIES = ("parameter", "input")
@@ -27,17 +28,6 @@ class Connector:
     type: str | None
     unit: str | None = None
     """The unit of the value at this connector (``<ssc:Real unit="..."/>``), or None."""
-
-
-@dataclass(frozen=True)
-class Unit:
-    """A unit defined by SSD's ``ssd:Units`` or an FMU's ``UnitDefinitions``: its SI base-unit exponents
-    (kg, m, s, A, K, mol, cd, rad) and ``value_in_base = factor * value + offset``."""
-
-    name: str
-    exponents: tuple[int, ...]
-    factor: float = 1.0
-    offset: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -403,7 +393,7 @@ def _convert_units(structure: SystemStructure, read: Mapping[str, FmuInterface])
                 raise CosimError(f"{where}; {v.type} values are not converted", **facts)
             at_connector = _unit(conn.unit, structure.units, interface.units)
             at_fmu = _unit(v.unit, interface.units, structure.units)
-            a, b = _conversion(at_fmu, at_connector, where, facts, (v.unit, conn.unit))
+            a, b = conversion(at_fmu, at_connector, where, facts, (v.unit, conn.unit))
             conversions[(c.name, conn.name)] = (a, b, conn.unit)
     if not conversions:
         return structure
@@ -420,7 +410,7 @@ def _convert_units(structure: SystemStructure, read: Mapping[str, FmuInterface])
             where = f"{file}: connection {conn}: the start connector's unit is '{u1}' but the end's is '{u3}'"
             if src.type != "Real":
                 raise CosimError(f"{where}; {src.type} values are not converted", **facts)
-            a2, b2 = _conversion(_unit(u1, structure.units, read[conn.start_element].units),
+            a2, b2 = conversion(_unit(u1, structure.units, read[conn.start_element].units),
                                  _unit(u3, structure.units, read[conn.end_element].units), where, facts, (u1, u3))
         # FMU value at the end = (a2 * (a1 x + b1) + b2 - b3) / a3
         factor = a2 * a1 / a3
@@ -434,22 +424,3 @@ def _convert_units(structure: SystemStructure, read: Mapping[str, FmuInterface])
 
 def _unit(name: str, first: Mapping[str, Unit], second: Mapping[str, Unit]) -> Unit | None:
     return first.get(name) or second.get(name)
-
-
-def _conversion(source: Unit | None, target: Unit | None, where: str, facts, names) -> tuple[float, float]:
-    """(a, b) with value in ``target`` = a * value in ``source`` + b; refused unless both share a base unit."""
-    if source is None or target is None:
-        missing = " and ".join(f"'{n}'" for n, u in zip(names, (source, target)) if u is None)
-        raise CosimError(f"{where}, and {missing} is not defined (ssd:Units or the FMU's UnitDefinitions), so "
-                         f"they cannot be converted", **facts)
-    if source.exponents != target.exponents:
-        raise CosimError(f"{where}, which have different base units ({_base(source)} and {_base(target)})",
-                         **facts)
-    return source.factor / target.factor, (source.offset - target.offset) / target.factor
-
-
-BASE_UNITS = ("kg", "m", "s", "A", "K", "mol", "cd", "rad")
-
-
-def _base(unit: Unit) -> str:
-    return "*".join(f"{n}^{e}" if e != 1 else n for n, e in zip(BASE_UNITS, unit.exponents) if e) or "1"
