@@ -435,19 +435,19 @@ def test_a_signal_stops_the_monolithic_engine_within_a_second_with_its_time(mode
 # --------------------------------------------------------------------------------------------------------------
 
 @pytest.mark.slow
-@pytest.mark.parametrize("delay", [0.05, 0.2, 0.4, 0.7, 1.0, 1.5])
+@pytest.mark.parametrize("delay", [0.0, 0.1, 0.3, 0.6, 1.0, 1.5])
 def test_a_native_build_stops_wherever_the_signal_lands(tmp_path, delay):
-    """SIGINT at a range of moments of a native build (imports, the controllers' matrices, compiles on two threads):
-    exit 130 and one line every time. A signal raised in the middle of an import while a compile thread waited on
-    that module's lock once left the command hung for good in the thread pool's shut-down."""
+    """SIGINT at a range of moments after a native build printed its first line (the controllers' matrices and
+    the compiles on two threads): exit 130 and one line every time. A signal raised in the middle of an import
+    while a compile thread waited on that module's lock once left the command hung for good in the thread pool's
+    shut-down. (A signal during Python's own start-up, before the command runs, is Python's: not tested here.)"""
     cmd = Command("build", "--kind", "native", "--force", "--set", "pi", "--out", str(tmp_path / "fmus"))
+    cmd.wait_for(lambda: bool(cmd.out or cmd.lines))
     time.sleep(delay)
     if cmd.proc.poll() is not None:
-        pytest.skip(f"the build ended within {delay} s")
+        pytest.skip(f"the build ended within {delay} s of its first line")
     code, after = cmd.stop(signal.SIGINT, len(cmd.lines), times=1)
-    # 0: the signal came after the last FMU was written; -SIGINT: it came while Python itself started, before any
-    # of upfc-cosim ran (the console script's first import), where Python's own default applies (the shell's 130)
-    assert code in (0, 130, -signal.SIGINT), "".join(cmd.lines)[-2000:]
+    assert code in (0, 130), "".join(cmd.lines)[-2000:]     # 0: the signal came after the last FMU was written
     if code == 130:
         _one_line_no_traceback(cmd, after)
 
