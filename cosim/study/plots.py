@@ -90,10 +90,16 @@ def _autoscale_y(ax, window: tuple[float, float]) -> None:
         ax.set_ylim(lo - pad, hi + pad)
 
 
-def _new_figure(width: float, height: float) -> Figure:
-    fig = Figure(figsize=(width, height), layout="constrained")
+def _new_figure(width: float, height: float, layout: str | None = "constrained") -> Figure:
+    fig = Figure(figsize=(width, height), layout=layout)
     FigureCanvasAgg(fig)
     return fig
+
+
+CASE_MARGINS_IN = {"left": 0.95, "right": 0.2, "top": 0.55, "bottom": 0.5, "gap": 0.3}
+"""Fixed margins (inches) of :func:`case_figure`: its layout is always the same stack of axes, so it is placed
+directly instead of by the constrained-layout engine, which measured every tick label twice (0.5 s of the run
+command's 1.7 s)."""
 
 
 def case_figure(runs: Runs, title: str, signals: Sequence[str] = PAPER_SIGNALS,
@@ -103,7 +109,12 @@ def case_figure(runs: Runs, title: str, signals: Sequence[str] = PAPER_SIGNALS,
     ``window`` (s) limits the time axis, e.g. to the paper's plotted window; default: the whole record.
     """
     _check(signals)
-    fig = _new_figure(7.0, 1.0 + 2.1 * len(signals))
+    width, height = 7.0, 1.0 + 2.1 * len(signals)
+    fig = _new_figure(width, height, layout=None)
+    m = CASE_MARGINS_IN
+    axes_height = (height - m["top"] - m["bottom"] - m["gap"] * (len(signals) - 1)) / len(signals)
+    fig.subplots_adjust(left=m["left"] / width, right=1 - m["right"] / width, top=1 - m["top"] / height,
+                        bottom=m["bottom"] / height, hspace=m["gap"] / axes_height)
     axes = np.atleast_1d(fig.subplots(len(signals), 1, sharex=True, squeeze=False)[:, 0])
     for ax, signal in zip(axes, signals):
         _draw(ax, runs, signal, window)
