@@ -359,6 +359,20 @@ def test_a_signal_to_one_report_worker_ends_the_report_with_one_line_and_writes_
     assert psutil.wait_procs(workers, timeout=10)[1] == []
 
 
+@TWO_CORES
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="the workers follow their parent on Linux only")
+def test_the_report_workers_end_with_a_report_killed_by_sigkill(native_fmus, tmp_path):
+    """kill -9 of the command leaves it no chance to stop its workers: they ended with it (before, they stayed
+    idle for good and ignored SIGTERM)."""
+    cmd = _report(native_fmus, tmp_path / "report")
+    cmd.wait_for(_first_run_ended(cmd))
+    workers = psutil.Process(cmd.proc.pid).children()
+    assert workers
+    cmd.proc.kill()
+    cmd.proc.wait(timeout=10)
+    assert psutil.wait_procs(workers, timeout=10)[1] == [], "worker processes outlived the killed report"
+
+
 # --------------------------------------------------------------------------------------------------------------
 # the master, in this process
 # --------------------------------------------------------------------------------------------------------------

@@ -11,8 +11,10 @@ picklable values, so every method works; none is forced.
 """
 from __future__ import annotations
 
+import ctypes
 import os
 import signal
+import sys
 from dataclasses import dataclass
 from typing import Callable, Iterator, Sequence
 
@@ -55,7 +57,7 @@ def run_jobs(jobs: Sequence[Job], workers: int, interrupt=None, process_per_job:
     from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
     from multiprocessing import active_children, get_context
 
-    from cosim.master.interrupts import Interrupt, forward, install_in_worker
+    from cosim.master.interrupts import Interrupt, forward
 
     interrupt = interrupt or Interrupt(raises=False)
     sigint_ignored = signal.getsignal(signal.SIGINT) == signal.SIG_IGN
@@ -64,8 +66,8 @@ def run_jobs(jobs: Sequence[Job], workers: int, interrupt=None, process_per_job:
     def pool():
         if idle:
             return idle.pop()
-        return ProcessPoolExecutor(max_workers=1, mp_context=get_context(), initializer=install_in_worker,
-                                   initargs=(sigint_ignored,))
+        return ProcessPoolExecutor(max_workers=1, mp_context=get_context(), initializer=_worker_start,
+                                   initargs=(sigint_ignored, os.getpid()))
 
     with interrupt.deferred():
         try:
@@ -105,6 +107,35 @@ def run_jobs(jobs: Sequence[Job], workers: int, interrupt=None, process_per_job:
                 executor.shutdown(wait=True, cancel_futures=True)
             for executor in idle:
                 executor.shutdown(wait=True)
+
+
+def _worker_start(sigint_ignored: bool, parent: int) -> None:
+    """A worker's initializer: stop signals recorded, not raised (:func:`cosim.master.interrupts.install_in_worker`),
+    and the worker ends with the command's process (:func:`_die_with_parent`)."""
+    from cosim.master.interrupts import install_in_worker
+
+    install_in_worker(sigint_ignored)
+    _die_with_parent(parent)
+
+
+def _die_with_parent(parent: int) -> None:
+    """Linux: the kernel kills this worker (SIGKILL) when the process that started it ends, also by ``kill -9``,
+    which leaves the command no chance to stop its workers (they were left idle for good, ignoring SIGTERM: they
+    only record it). The pools are started by the thread that runs the jobs, which lives until they are done.
+    Elsewhere nothing: the pools' own shut-down covers every orderly end."""
+    if not sys.platform.startswith("linux"):
+        return
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+        libc.prctl(PR_SET_PDEATHSIG, signal.SIGKILL, 0, 0, 0)
+    except (OSError, AttributeError):
+        return
+    if os.getppid() != parent:      # the command ended before the request took effect
+        os._exit(1)
+
+
+PR_SET_PDEATHSIG = 1
+"""Linux prctl(2) option: the signal this process gets when its parent ends."""
 
 
 def stopped_alone(signum: int, at: str = "", process: str = "worker process") -> str:
