@@ -310,7 +310,7 @@ class Simulator:
             what += f" at t = {t:.6g} s"
         parts.append(what)
         reason = self.log.last_problem() or (" ".join(detail.split()) if detail else None)
-        if reason:
+        if reason and not reason.startswith(f"{function} failed"):   # FMPy's own text says only what `what` says
             parts.append(reason)
         return ": ".join(parts)
 
