@@ -317,6 +317,18 @@ def test_string_in_record_is_the_error_alone(typed, tmp_path):
     assert len(e.partial.series.time) == 0 and not e.partial.complete
 
 
+def test_recording_fmi3s_independent_variable_is_refused_before_the_run(typed, tmp_path):
+    """FMI 3.0's ``time`` (causality independent) cannot be read through fmi3GetFloat64: refused in one line when
+    the record is laid out, not an fmi3GetFloat64 error at t = 0 s."""
+    params = {"a": {**PARAMS, **INPUTS3}}
+    ssp = _write(typed, tmp_path / "s.ssp", {"a": "typed3"}, parameters=params, enums=[("a", "p_enum")])
+    with pytest.raises(CosimError) as info:
+        with Master(ssp, record=["a.y_real", "a.time"]) as master:
+            master.run()
+    e = info.value
+    assert (e.file, e.component, e.variable, e.time) == (str(ssp), "a", "time", None)
+
+
 @pytest.mark.parametrize("fmu, variable, value", [("typed2", "u_int", 3_000_000_000), ("typed3", "p_int", -2**31 - 1),
                                                   ("typed2", "p_int", 2**31)])
 def test_integer_outside_its_type_is_refused(typed, tmp_path, capsys, fmu, variable, value):

@@ -454,6 +454,10 @@ class Execution:
             inputs[conn.end_element].append(conn.end_connector)
         for q in observe:
             comp, v = system.resolve(q)
+            if v.causality == "independent":   # FMI 3.0's time variable: the FMI calls do not read it
+                raise CosimError(f"{system.file}: {q} is the FMU's independent variable (time), which the FMU does "
+                                 f"not let be read; every record has the time column", file=system.file,
+                                 component=comp, variable=v.name)
             if v.causality == "input":
                 if v.name not in inputs[comp]:  # an unconnected input: read it back as an output-like value
                     wanted_outputs[comp].append(v.name)
