@@ -91,11 +91,17 @@ def _named(names: tuple[str, ...]) -> list[str]:
     return [m for m in sys.modules if m in names or m.startswith(tuple(n + "." for n in names))]
 
 
-@contextmanager
 def _build_imports(component: comp.Component):
-    """Yield the installed pythonfmu package; while the block runs, ``pythonfmu`` and the component's own modules
-    (its slave script and runtime package) are imported fresh, from the installed distribution and the staging
-    folder. Afterwards the process's own modules of those names are put back.
+    """:func:`installed_pythonfmu` for a component's build: its slave script and runtime package imported fresh."""
+    return installed_pythonfmu((component.package, component.module))
+
+
+@contextmanager
+def installed_pythonfmu(own: tuple[str, ...] = ()):
+    """Yield the installed pythonfmu package; while the block runs, ``pythonfmu`` and the modules ``own`` (a slave
+    script's and its packages' names) are imported fresh, from the installed distribution and the build's own
+    folder. Afterwards the process's own modules of those names are put back. Use it around any
+    ``FmuBuilder.build_FMU`` in a process that may have run a Python FMU.
 
     A process that has run a Python FMU holds the copy of pythonfmu bundled in that FMU's ``resources/`` (its
     slave code put that folder on sys.path) and that FMU's runtime package, whose slave classes derive from that
@@ -106,7 +112,7 @@ def _build_imports(component: comp.Component):
     import importlib.util
 
     init = _installed_pythonfmu_init()
-    own = (component.package, component.module)
+    own = tuple(own)
     saved = {m: sys.modules.pop(m) for m in _named(("pythonfmu",) + own)}
     installed = saved.get("pythonfmu")
     if installed is not None and Path(getattr(installed, "__file__", "") or "").resolve() == init:

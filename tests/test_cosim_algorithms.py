@@ -95,10 +95,9 @@ def test_newton_solves_a_loop_fixed_point_iteration_cannot(tmp_path, lag_fmu):
 
 
 def test_iterative_needs_state_handling(tmp_path):
-    from pythonfmu.builder import FmuBuilder
-    from fmus_for_tests.support import LAG_SCRIPT
+    from fmus_for_tests.support import LAG_SCRIPT, build_test_fmu
 
-    fmu = FmuBuilder.build_FMU(LAG_SCRIPT, dest=tmp_path / "nostate", canGetAndSetFMUstate="false")
+    fmu = build_test_fmu(LAG_SCRIPT, tmp_path / "nostate", canGetAndSetFMUstate="false")
     ssp = write_ssp(tmp_path / "s.ssp", ssd_text({"a": "lag.fmu", "b": "lag.fmu"}, LOOP_CONNECTIONS,
                                                  parameters=LOOP), {"lag.fmu": fmu})
     with Execution(read_system(ssp)) as ex:

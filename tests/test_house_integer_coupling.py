@@ -11,11 +11,10 @@ from fmus_for_tests.support import HERE, ssd_text, write_ssp
 
 @pytest.fixture(scope="module")
 def counter_ssp(tmp_path_factory):
-    from pythonfmu.builder import FmuBuilder
+    from fmus_for_tests.support import build_test_fmu
 
     dest = tmp_path_factory.mktemp("counter")
-    fmu = FmuBuilder.build_FMU(HERE / "cosim_test_counter.py", dest=dest, needsExecutionTool="false",
-                               canGetAndSetFMUstate="true")
+    fmu = build_test_fmu(HERE / "cosim_test_counter.py", dest, needsExecutionTool="false", canGetAndSetFMUstate="true")
     ssd = ssd_text({"a": "counter.fmu", "b": "counter.fmu"}, [("a", "count", "b", "k")],
                    parameters={"a": {"k": 0}}, stop=0.1, step=0.01)
     return write_ssp(dest / "counter.ssp", ssd, {"counter.fmu": fmu})

@@ -44,10 +44,10 @@ print(json.dumps(out))
 @pytest.fixture(scope="module")
 def noreset_ssp(tmp_path_factory):
     """Lags ``a`` (T = 0.3 s, x0 = 1) and ``b`` (T = 0.7 s, x0 = -0.5) in a loop, both refusing fmi2Reset."""
-    from pythonfmu.builder import FmuBuilder
+    from fmus_for_tests.support import build_test_fmu
 
     dest = tmp_path_factory.mktemp("noreset")
-    fmu = FmuBuilder.build_FMU(HERE / "cosim_test_noreset.py", dest=dest, needsExecutionTool="false")
+    fmu = build_test_fmu(HERE / "cosim_test_noreset.py", dest, needsExecutionTool="false")
     ssd = ssd_text({"a": "noreset.fmu", "b": "noreset.fmu"}, [("a", "y", "b", "u"), ("b", "y", "a", "u")],
                    parameters={"a": {"T": 0.3, "x0": 1.0}, "b": {"T": 0.7, "x0": -0.5}}, stop=1.0, step=0.01)
     return write_ssp(dest / "loop.ssp", ssd, {"noreset.fmu": fmu})

@@ -12,12 +12,22 @@ HERE = Path(__file__).parent
 LAG_SCRIPT = HERE / "cosim_test_lag.py"
 
 
-def build_lag_fmu(dest: Path) -> Path:
-    """Build CosimTestLag.fmu (pythonfmu, with state handling) into ``dest``."""
-    from pythonfmu.builder import FmuBuilder
+def build_test_fmu(script: Path, dest: Path, **options) -> Path:
+    """pythonfmu's build of a test FMU ``script`` into ``dest`` (``options``: FmuBuilder.build_FMU's), with the
+    installed pythonfmu: a test process that already ran a Python FMU holds the copy bundled in that FMU, which has
+    no binaries, and an FMU built with it has none either (fmus.builder.installed_pythonfmu)."""
+    import importlib
+
+    from fmus.builder import installed_pythonfmu
 
     dest.mkdir(parents=True, exist_ok=True)
-    return FmuBuilder.build_FMU(LAG_SCRIPT, dest=dest, needsExecutionTool="false", canGetAndSetFMUstate="true")
+    with installed_pythonfmu((Path(script).stem,)):
+        return importlib.import_module("pythonfmu.builder").FmuBuilder.build_FMU(script, dest=dest, **options)
+
+
+def build_lag_fmu(dest: Path) -> Path:
+    """Build CosimTestLag.fmu (pythonfmu, with state handling) into ``dest``."""
+    return build_test_fmu(LAG_SCRIPT, dest, needsExecutionTool="false", canGetAndSetFMUstate="true")
 
 
 def _value(v) -> str:
