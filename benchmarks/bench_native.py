@@ -30,28 +30,44 @@ CTRL_IO = (["u"], ["y"])
 
 
 def step_us(path: Path, inputs, outputs, start_values=None) -> float:
-    """Median microseconds per (setReal, doStep, getReal) over REPEATS runs of N steps, raw ctypes calls.
-    ``start_values``: parameters set before initialisation (bool values through fmi2SetBoolean)."""
+    """Median microseconds per (set the inputs, doStep, get the outputs) over REPEATS runs of N steps, raw ctypes
+    calls of the FMI version the FMU declares (fmi2SetReal... or fmi3SetFloat64...). ``start_values``: parameters
+    set during initialisation (bool values through setBoolean)."""
     from fmpy import extract, read_model_description
-    from fmpy.fmi2 import FMU2Slave
 
     md = read_model_description(str(path))
     vr = {v.name: v.valueReference for v in md.modelVariables}
     unzip = extract(str(path))
+    loop = _loop_fmi3 if md.fmiVersion.startswith("3") else _loop
     times = []
     for _ in range(REPEATS):
-        fmu = FMU2Slave(guid=md.guid, unzipDirectory=unzip, modelIdentifier=md.coSimulation.modelIdentifier,
-                        instanceName="bench")
-        fmu.instantiate()
-        fmu.setupExperiment(startTime=0.0)
-        for name, value in (start_values or {}).items():
-            (fmu.setBoolean if isinstance(value, bool) else fmu.setReal)([vr[name]], [value])
-        fmu.enterInitializationMode()
-        fmu.exitInitializationMode()
-        times.append(_loop(fmu, [vr[n] for n in inputs], [vr[n] for n in outputs], path.name))
+        fmu = _initialised(md, unzip, {vr[name]: value for name, value in (start_values or {}).items()}, "bench")
+        times.append(loop(fmu, [vr[n] for n in inputs], [vr[n] for n in outputs], path.name))
         fmu.terminate()
         fmu.freeInstance()
     return statistics.median(times)
+
+
+def _initialised(md, unzip, start_values: dict, name: str):
+    """An FMPy instance of the FMU (FMU2Slave or FMU3Slave, as it declares), initialised at t = 0 with
+    ``start_values`` ({value reference: value}) set."""
+    from fmpy.fmi2 import FMU2Slave
+    from fmpy.fmi3 import FMU3Slave
+
+    fmi3 = md.fmiVersion.startswith("3")
+    fmu = (FMU3Slave if fmi3 else FMU2Slave)(guid=md.guid, unzipDirectory=unzip,
+                                             modelIdentifier=md.coSimulation.modelIdentifier, instanceName=name)
+    fmu.instantiate()
+    if fmi3:
+        fmu.enterInitializationMode(startTime=0.0)
+    else:
+        fmu.setupExperiment(startTime=0.0)
+    for ref, value in start_values.items():
+        (fmu.setBoolean if isinstance(value, bool) else fmu.setFloat64 if fmi3 else fmu.setReal)([ref], [value])
+    if not fmi3:
+        fmu.enterInitializationMode()
+    fmu.exitInitializationMode()
+    return fmu
 
 
 def _loop(fmu, in_vr, out_vr, label, floor=False) -> float:
@@ -81,29 +97,6 @@ def _loop(fmu, in_vr, out_vr, label, floor=False) -> float:
     return (time.perf_counter() - t0) / N * 1e6
 
 
-def step_us_fmi3(path: Path, inputs, outputs, start_values=None) -> float:
-    """:func:`step_us` for an FMI 3.0 FMU: fmi3SetFloat64, fmi3DoStep, fmi3GetFloat64 as raw ctypes calls."""
-    from fmpy import extract, read_model_description
-    from fmpy.fmi3 import FMU3Slave
-
-    md = read_model_description(str(path))
-    vr = {v.name: v.valueReference for v in md.modelVariables}
-    unzip = extract(str(path))
-    times = []
-    for _ in range(REPEATS):
-        fmu = FMU3Slave(guid=md.guid, unzipDirectory=unzip, modelIdentifier=md.coSimulation.modelIdentifier,
-                        instanceName="bench")
-        fmu.instantiate()
-        fmu.enterInitializationMode(startTime=0.0)
-        for name, value in (start_values or {}).items():
-            (fmu.setBoolean if isinstance(value, bool) else fmu.setFloat64)([vr[name]], [value])
-        fmu.exitInitializationMode()
-        times.append(_loop_fmi3(fmu, [vr[n] for n in inputs], [vr[n] for n in outputs], path.name))
-        fmu.terminate()
-        fmu.freeInstance()
-    return statistics.median(times)
-
-
 def _loop_fmi3(fmu, in_vr, out_vr, label) -> float:
     """Microseconds per step of the bare FMI 3.0 loop (pre-built ctypes arguments, no argtypes conversion)."""
     lib = ctypes.CDLL(fmu.dll._name)
@@ -128,15 +121,9 @@ def _loop_fmi3(fmu, in_vr, out_vr, label) -> float:
 def floor_us(path: Path) -> float:
     """The ctypes floor: three calls per step that return at once, through the same loop."""
     from fmpy import extract, read_model_description
-    from fmpy.fmi2 import FMU2Slave
 
     md = read_model_description(str(path))
-    fmu = FMU2Slave(guid=md.guid, unzipDirectory=extract(str(path)),
-                    modelIdentifier=md.coSimulation.modelIdentifier, instanceName="floor")
-    fmu.instantiate()
-    fmu.setupExperiment(startTime=0.0)
-    fmu.enterInitializationMode()
-    fmu.exitInitializationMode()
+    fmu = _initialised(md, extract(str(path)), {}, "floor")
     us = statistics.median(_loop(fmu, [2], [3], "floor", floor=True) for _ in range(REPEATS))
     fmu.terminate()
     fmu.freeInstance()
@@ -237,7 +224,7 @@ def main() -> None:
     for label, kind, (ins, outs), start in cases:
         name = label.split()[0]
         us = step_us(paths[name], ins, outs, start)
-        us3 = step_us_fmi3(paths3[name], ins, outs, start)
+        us3 = step_us(paths3[name], ins, outs, start)
         target = TARGETS_US[kind]
         in_c = c_host_us(paths[name], ins, outs) if label == name else None
         line = (f"{label:30s} {us:10.2f} {target:7.1f} {'yes' if us <= target else 'NO':>3s} "
@@ -251,8 +238,8 @@ def main() -> None:
     print(f"pi set, 15 s at 1 ms, us per FMU per macro step (the bare loop's mean over its 4 FMUs: {bare:.2f} us):")
     for label, us in engines_us(out, "pi").items():
         print(f"  {label:20s} {us:6.2f} us  ({us / bare:4.2f}x the bare loop)")
-    bare3 = statistics.mean([step_us_fmi3(paths3["upfc_plant"], *PLANT_IO)] + [
-        step_us_fmi3(paths3[n], *CTRL_IO) for n in ("upfc_pi_kpe2", "upfc_pi_kvdc", "upfc_damping")])
+    bare3 = statistics.mean([step_us(paths3["upfc_plant"], *PLANT_IO)] + [
+        step_us(paths3[n], *CTRL_IO) for n in ("upfc_pi_kpe2", "upfc_pi_kvdc", "upfc_damping")])
     print(f"the same with the FMI 3.0 twins (bare FMI 3.0 loop's mean: {bare3:.2f} us; libcosim reads FMI 2.0 only):")
     for label, us in engines_us(out3, "pi", libcosim=False).items():
         print(f"  {label:20s} {us:6.2f} us  ({us / bare3:4.2f}x the bare FMI 3.0 loop, {us / bare:4.2f}x FMI 2.0's)")
