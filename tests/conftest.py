@@ -135,14 +135,14 @@ class FmuInstance:
             self.fmu.freeInstance()
 
 
-@pytest.fixture
-def open_fmu(_extracted):
-    """Factory: ``open_fmu(name, instance="x")`` -> FmuInstance, freed after the test."""
+def freed_after(open_one, tolerant: bool = False):
+    """A factory fixture's body: yields ``factory(name, instance=None)``, which calls ``open_one`` the same way and
+    keeps the instance; every instance is freed after the test (``tolerant``: an instance whose free fails, e.g.
+    one a test left in an error state, does not fail the test)."""
     opened = []
 
     def factory(name, instance=None):
-        md, unzip = _extracted(name)
-        inst = FmuInstance(md, unzip, instance or name)
+        inst = open_one(name, instance)
         opened.append(inst)
         return inst
 
@@ -151,4 +151,15 @@ def open_fmu(_extracted):
         try:
             inst.free()
         except Exception:
-            pass
+            if not tolerant:
+                raise
+
+
+@pytest.fixture
+def open_fmu(_extracted):
+    """Factory: ``open_fmu(name, instance="x")`` -> FmuInstance, freed after the test."""
+    def open_one(name, instance):
+        md, unzip = _extracted(name)
+        return FmuInstance(md, unzip, instance or name)
+
+    yield from freed_after(open_one, tolerant=True)

@@ -15,6 +15,7 @@ from fmpy.fmi1 import FMICallException
 
 from controllers.definitions import available_sets
 from fmus.native.build import native_components
+from conftest import freed_after
 from fmus_for_tests.native import Fmu3Instance, native_dir, open_native
 
 NATIVE = sorted(native_components(available_sets()))
@@ -25,16 +26,7 @@ TWIN_RTOL = 1e-12
 
 @pytest.fixture
 def fmu3():
-    opened = []
-
-    def factory(name, instance=None):
-        inst = Fmu3Instance(name, instance)
-        opened.append(inst)
-        return inst
-
-    yield factory
-    for inst in opened:
-        inst.free()
+    yield from freed_after(Fmu3Instance)
 
 
 def _refused(inst, call, *args, words=(), **kwargs):

@@ -9,6 +9,7 @@ from fmpy.fmi1 import FMICallException
 
 from controllers.definitions import available_sets
 from fmus.native.build import native_components
+from conftest import freed_after
 from fmus_for_tests.native import native_dir, open_native
 
 NATIVE = sorted(native_components(available_sets()))
@@ -17,16 +18,7 @@ ERROR = 3
 
 @pytest.fixture
 def fmu():
-    opened = []
-
-    def factory(name, instance=None):
-        inst = open_native(name, instance)
-        opened.append(inst)
-        return inst
-
-    yield factory
-    for inst in opened:
-        inst.free()
+    yield from freed_after(open_native)
 
 
 def _error_logged(inst, *words):
