@@ -20,7 +20,9 @@ import pytest
 # processes beside it, so OpenBLAS's default of one thread per core per process oversubscribes the machine; its
 # threads then spin-wait (a 166 x 333 SVD of the stability check took 2.7 s instead of 16 ms on a loaded 2-core
 # machine). Set before NumPy loads in this process; the commands the tests start inherit it.
-for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+from cosim.cli import BLAS_THREAD_VARIABLES  # noqa: E402 - the command line's own list; it loads no NumPy
+
+for _var in BLAS_THREAD_VARIABLES:
     os.environ.setdefault(_var, "1")
 
 
